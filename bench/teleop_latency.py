@@ -6,7 +6,7 @@ and prints p50/p99 of ``session.stats.latency_us`` (the number the demo reports;
 per-stage breakdown: each stage timed in its own run (wrapping adds its own overhead, so the timed run's
 session latency is reported separately from the clean one).
 
-    .venv/bin/python bench/teleop_latency.py [--seed 1] [--repeat 1] [--calibration full|nominal] [--no-stages]
+    .venv/bin/python bench/teleop_latency.py [--seed 1] [--repeat 1] [--calibration truth|nominal] [--no-stages]
 """
 
 from __future__ import annotations
@@ -56,17 +56,20 @@ class _StagedSession(TeleopSession):
 
 
 def _calibration(cell: SimCell, which: str) -> Calibration:
-    """nominal: data-sheet scales only; full: every term apply_counts has (K, b, tempco, G, a mount), all tiny,
-    so the cost is the demo's (its calibration has them all) while the attitude stays the device's."""
+    """nominal: data-sheet scales only (the gyro offsets of a few °/s left in: the attitude drifts);
+    truth: the simulator's own error model as a calibration (K, b, tempco, G and the board→body mount, every term
+    apply_counts has), which is what the demo's full calibration finds to a few ppm: the demo's cost and path."""
     cal = Calibration.nominal(mag_part=cell.device.mag_part.name)
     if which == "nominal":
         return cal
-    k = np.eye(3) + 1e-4 * np.array([[1.0, 0.2, -0.1], [0.3, -1.0, 0.1], [-0.2, 0.1, 0.5]])
-    acc = SensorCal(bias=np.full(3, 1e-3), matrix=k, bias_std=np.zeros(3), matrix_std=np.zeros((3, 3)),
-                    tempco=np.full(3, 1e-5))
-    gyr = SensorCal(bias=np.full(3, 1e-5), matrix=k.T, bias_std=np.zeros(3), matrix_std=np.zeros((3, 3)),
-                    tempco=np.full(3, 1e-7), g_sensitivity=np.full((3, 3), 1e-6))
-    return cal.replace(acc=acc, gyr=gyr, mounting_rotation=np.eye(3))
+    model = cell.device.sensor.model
+    at, gt = model.acc_truth(), model.gyr_truth()
+    z3, z33, t_ref = np.zeros(3), np.zeros((3, 3)), model.temperature.reference_c
+    acc = SensorCal(bias=at.bias_m_s2, matrix=at.K, bias_std=z3, matrix_std=z33,
+                    tempco=np.array(model.accel.bias_tempco_m_s2_per_c), t_ref_c=t_ref)
+    gyr = SensorCal(bias=gt.bias_rad_s, matrix=gt.K, bias_std=z3, matrix_std=z33,
+                    tempco=np.array(model.gyro.bias_tempco_rad_s_per_c), t_ref_c=t_ref, g_sensitivity=gt.g_sensitivity)
+    return cal.replace(acc=acc, gyr=gyr, mounting_rotation=model.mounting_matrix())
 
 
 def run(seed: int, staged: bool, which: str) -> tuple[np.ndarray, dict]:
@@ -89,7 +92,7 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--repeat", type=int, default=1, help="clean runs (the p50/p99 of each is printed)")
-    p.add_argument("--calibration", choices=("nominal", "full"), default="full")
+    p.add_argument("--calibration", choices=("nominal", "truth"), default="truth")
     p.add_argument("--no-stages", action="store_true")
     args = p.parse_args()
     for r in range(args.repeat):
