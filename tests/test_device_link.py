@@ -229,3 +229,30 @@ def test_self_test_flags_an_accelerometer_whose_response_is_out_of_limits():
     device.sensor.self_test_response = lambda: (healthy()[0] * 0 + (10, -300, 400), healthy()[1])  # X barely moves
     result = link.self_test()
     assert result.passed == 0x06 and result.acc_delta == (10, -300, 400)
+
+
+def test_each_kind_of_received_frame_is_delivered_or_counted_once():
+    # The host decodes with the core's decoder and unpacks SAMPLE frames on a fast path: every other outcome
+    # (short SAMPLE payload, another protocol version, an unknown type, a broken CRC, a status) must still be
+    # counted exactly as docs/device-protocol.md §4 says, and the samples must carry the counts that were sent.
+    host_end, device_end = memory_pair()
+    link = DeviceLink(host_end)
+    sample = m.Sample((1, -2, 3), (-400, 500, -600), (7, 8, -9), -13200, int(m.SampleFlag.MAG_FRESH))
+    bad_crc = bytearray(fr.cobs_decode(m.encode(sample, 4, 40_000)[:-1]))
+    bad_crc[-1] ^= 0x01
+    device_end.write(m.encode(sample, 0, 10_000)
+                     + fr.encode_frame(int(m.MsgType.SAMPLE), 1, 20_000, sample.pack()[:20])  # payload error
+                     + fr.encode_frame(int(m.MsgType.SAMPLE), 2, 30_000, sample.pack(), version=2)  # version
+                     + fr.encode_frame(0x3F, 3, 35_000, b"")  # unknown type: a payload (message) error
+                     + fr.cobs_encode(bytes(bad_crc)) + b"\x00"  # CRC: a corrupt frame
+                     + m.encode(sample, 5, 50_000))
+    link.poll(0.0)
+    got = link.pending()
+    assert [(s.seq, s.t_dev_s, s.acc, s.gyr, s.mag, s.temp, s.mag_fresh) for s in got] == [
+        (0, 10_000 * 1e-6, (1, -2, 3), (-400, 500, -600), (7, 8, -9), -13200, True),
+        (5, 50_000 * 1e-6, (1, -2, 3), (-400, 500, -600), (7, 8, -9), -13200, True)]
+    st = link.stats
+    # frames_ok: the two samples and the frames whose message layer failed after an intact frame (0, 5)…
+    assert (st.samples, st.frames_ok, st.version_mismatch, st.frames_corrupt) == (2, 2, 1, 3)
+    # …and the sequence gap 0 → 5 counts the four frames not delivered as lost (the device's view of them)
+    assert st.frames_lost == 4

@@ -7,11 +7,14 @@ import time
 from dataclasses import asdict, dataclass
 from typing import Callable, Iterator
 
+from imuarm import _core
 from imuarm.protocol import frame as fr
 from imuarm.protocol import messages as m
 from imuarm.transport.base import EndOfStream, Transport
 
 BAUD_DEFAULT = 115200
+_PROTOCOL_VERSION, _SAMPLE = fr.PROTOCOL_VERSION, int(m.MsgType.SAMPLE)
+_SAMPLE_LEN = len(m.Sample((0, 0, 0), (0, 0, 0), (0, 0, 0), 0, 0).pack())  # 21 bytes
 
 
 class DeviceError(RuntimeError):
@@ -106,7 +109,9 @@ class DeviceLink:
         self.late_after_s = late_after_s
         self.stats = LinkStats()
         self.info: m.IdentifyInfo | None = None
-        self._decoder = fr.FrameDecoder()
+        # The core's stream decoder (core/src/frame.c): the same frames and counts as fr.FrameDecoder, its Python
+        # twin (tests/test_protocol_c_vs_python.py), at a fraction of the per-frame cost (docs/teleop.md §6).
+        self._decoder = _core.FrameDecoder()
         self._seqr = _Sequencer()
         self._cmd_seq = 0
         self._samples: collections.deque[DeviceSample] = collections.deque()
@@ -137,34 +142,35 @@ class DeviceLink:
             return 0
         t_host = self.transport.now()
         self._notify("rx", t_host, data)
-        frames = self._decoder.push(data)
+        frames = self._decoder.push(data if type(data) is bytes else bytes(data))
         for frame in frames:
             self._handle(frame, t_host)
-        d = self._decoder.stats
+        d = self._decoder
         self.stats.bytes_discarded = d.bytes_discarded
         self.stats.frames_corrupt = d.frames_corrupt + self._payload_errors
         return len(frames)
 
-    def _handle(self, frame: fr.Frame, t_host: float) -> None:
+    def _handle(self, frame: tuple, t_host: float) -> None:
+        """One intact frame (version, type, seq, t_us, payload) from the decoder."""
+        version, type_, seq, t_us, payload = frame
+        if version == _PROTOCOL_VERSION and type_ == _SAMPLE and len(payload) == _SAMPLE_LEN:
+            # the per-sample path: the core unpacks it (m.decode would give the same Sample, ~30× slower)
+            self._count_frame(seq)
+            acc, gyr, mag, temp, flags = _core.unpack_sample(payload)
+            self._on_sample(seq, acc, gyr, mag, temp, flags, self._seqr.unwrap_s(t_us), t_host)
+            return
         try:
-            msg = m.decode(frame)
+            msg = m.decode(fr.Frame(version, type_, seq, t_us, payload))
         except m.VersionMismatch:
             self.stats.version_mismatch += 1
             return
         except m.MessageError:
             self._payload_errors += 1
             return
-        self.stats.frames_ok += 1
-        gap = self._seqr.gap(frame.seq)
-        if gap is None:
-            self.stats.device_restarts += 1
-            self._seqr.reset()
-            self._seqr.gap(frame.seq)
-        else:
-            self.stats.frames_lost += gap
-        t_dev = self._seqr.unwrap_s(frame.t_us)
-        if isinstance(msg, m.Sample):
-            self._on_sample(frame, msg, t_dev, t_host)
+        self._count_frame(seq)
+        t_dev = self._seqr.unwrap_s(t_us)
+        if isinstance(msg, m.Sample):  # not reached: an intact SAMPLE takes the path above
+            self._on_sample(seq, msg.acc, msg.gyr, msg.mag, msg.temp, msg.flags, t_dev, t_host)
         elif isinstance(msg, m.Ack):
             self._acks[(msg.cmd_type, msg.cmd_seq)] = (msg, t_dev)
         elif isinstance(msg, m.Attitude):
@@ -172,17 +178,28 @@ class DeviceLink:
         elif isinstance(msg, m.Status):
             self.statuses.append((t_dev, t_host, msg))
 
-    def _on_sample(self, frame: fr.Frame, s: m.Sample, t_dev: float, t_host: float) -> None:
+    def _count_frame(self, seq: int) -> None:
+        self.stats.frames_ok += 1
+        gap = self._seqr.gap(seq)
+        if gap is None:
+            self.stats.device_restarts += 1
+            self._seqr.reset()
+            self._seqr.gap(seq)
+        else:
+            self.stats.frames_lost += gap
+
+    def _on_sample(self, seq: int, acc, gyr, mag, temp: int, flags: int, t_dev: float, t_host: float) -> None:
         # Late = the link delay exceeds the smallest delay seen so far by more than late_after_s.
         delay = t_host - t_dev
         if self._min_delay_s is None or delay < self._min_delay_s:
             self._min_delay_s = delay
         if delay - self._min_delay_s > self.late_after_s:
             self.stats.frames_late += 1
-        sample = DeviceSample(frame.seq, t_dev, t_host, s.acc, s.gyr, s.mag, s.temp, s.flags)
+        sample = DeviceSample(seq, t_dev, t_host, acc, gyr, mag, temp, flags)
         self.stats.samples += 1
         self._samples.append(sample)
-        self._notify("sample", t_host, sample)
+        if self.observers:
+            self._notify("sample", t_host, sample)
 
     def _notify(self, kind: str, t: float, data) -> None:
         t0 = time.perf_counter()
