@@ -541,3 +541,15 @@ def test_a_sweep_gives_an_offset_body_centripetal_and_tangential_acceleration():
                                                                         .pos_earth_m - 0.02 * quat_to_matrix(
                                                                             flange.state(t_start / 2).q_wxyz)[:, 2]))
     assert tangential == pytest.approx(alpha * r, rel=1e-6)
+
+
+def test_quaternion_of_a_rotation_matrix_is_scipys_including_the_half_turns():
+    # the flange attitude the handheld samples: our Shepperd form against scipy's Rotation (the reference)
+    from imuarm.sim.arm import _quat_from_matrix
+
+    rng = np.random.default_rng(5)
+    mats = list(Rotation.random(2000, random_state=rng).as_matrix()) + [np.eye(3), np.diag([1.0, -1, -1]),
+                                                                         np.diag([-1.0, 1, -1]), np.diag([-1.0, -1, 1])]
+    for m in mats:
+        x, y, z, w = Rotation.from_matrix(m).as_quat()
+        np.testing.assert_allclose(_quat_from_matrix(m), [w, x, y, z], rtol=0, atol=1e-15)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
-from dataclasses import asdict
 from pathlib import Path
 
 from mcap.reader import make_reader
@@ -70,7 +69,8 @@ class Recorder:
             self._t0_host = t_host_s
         log_ns = self._t0_wall_ns + int(round((t_host_s - self._t0_host) * 1e9))
         if kind == "sample":
-            self._add(TOPIC_SAMPLE, self._ch_sample, log_ns, json.dumps(asdict(data)).encode())
+            # vars(): the fields in order, as asdict gives them for this flat record (asdict's deep copy is slow)
+            self._add(TOPIC_SAMPLE, self._ch_sample, log_ns, json.dumps(vars(data)).encode())
         else:
             topic, ch = (TOPIC_RX, self._ch_rx) if kind == "rx" else (TOPIC_TX, self._ch_tx)
             self._add(topic, ch, log_ns, bytes(data))

@@ -333,8 +333,20 @@ def _solve(jac: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _quat_from_matrix(rot: np.ndarray) -> np.ndarray:
-    x, y, z, w = Rotation.from_matrix(rot).as_quat()
-    return np.array([w, x, y, z])
+    """(w, x, y, z) of a rotation matrix: Shepperd's method, built on the largest of trace and diagonal (the branch
+    scipy's Rotation.from_matrix takes, so the same sign), in plain floats — scipy costs ~50× more for one matrix."""
+    m = rot.tolist()
+    trace = m[0][0] + m[1][1] + m[2][2]
+    decision = (m[0][0], m[1][1], m[2][2], trace)
+    choice = max(range(4), key=decision.__getitem__)
+    if choice == 3:
+        q = [m[2][1] - m[1][2], m[0][2] - m[2][0], m[1][0] - m[0][1], 1.0 + trace]
+    else:
+        i, j, k = choice, (choice + 1) % 3, (choice + 2) % 3
+        q = [0.0, 0.0, 0.0, m[k][j] - m[j][k]]
+        q[i], q[j], q[k] = 1.0 - trace + 2.0 * m[i][i], m[j][i] + m[i][j], m[k][i] + m[i][k]
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return np.array([q[3] / n, q[0] / n, q[1] / n, q[2] / n])
 
 
 def _check_transform(t: ArrayLike, what: str) -> np.ndarray:
@@ -473,6 +485,7 @@ class ArmSim:
         self._motions: list[_JointMotion | _LinearMotion] = []
         self._stopping = False
         self._fault: ArmFault | None = None
+        self._kin_cache: tuple | None = None  # (q, q̇ bytes), model, TCP pose, twist: see _state_of
         self.last_stop_reason = "NONE"
         self._cmd_q = self._q.copy()
         self._cmd_pose = kin.fk(self._q, self.model)
@@ -698,10 +711,26 @@ class ArmSim:
         """The arm now (after the last ``advance``)."""
         return self._state_of(self._t, self._q, self._qd, self._qdd)
 
+    @property
+    def moving(self) -> bool:
+        """``state.moving`` without the kinematics: a motion is running or queued."""
+        return bool(self._motions)
+
+    @property
+    def fault(self) -> ArmFault | None:
+        """``state.fault`` without the kinematics."""
+        return self._fault
+
     def _state_of(self, t_s: float, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> ArmState:
-        frames = kin.fk_all(q, self.model)
-        twist = _jacobian_from_frames(frames) @ qd
-        return ArmState(t_s, q.copy(), qd.copy(), qdd.copy(), frames[7].copy(), twist[:3], twist[3:],
+        # The TCP pose and twist depend on q, q̇ and the model only; the controller's tasks and the monitor ask for
+        # the state several times between two steps of the arm, so the kinematics of the last (q, q̇) are kept.
+        key = (q.tobytes(), qd.tobytes())
+        cached = self._kin_cache
+        if cached is None or cached[0] != key or cached[1] is not self.model:
+            frames = kin.fk_all(q, self.model)
+            cached = self._kin_cache = (key, self.model, frames[7].copy(), _jacobian_from_frames(frames) @ qd)
+        tcp, twist = cached[2], cached[3]
+        return ArmState(t_s, q.copy(), qd.copy(), qdd.copy(), tcp.copy(), twist[:3].copy(), twist[3:].copy(),
                         bool(self._motions), self._stopping, self._cmd_pose.copy(), self._fault)
 
     # ---- acceptance ----------------------------------------------------------------------------------------

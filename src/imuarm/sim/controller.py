@@ -348,14 +348,14 @@ class ControllerProgram:
     def step(self, t_s: float) -> None:
         """Run the program's tasks up to t_s (call after the arm was advanced to t_s)."""
         self._t_s = t_s
-        fault = getattr(self.arm.state, "fault", None)
+        fault = self.arm.fault
         if fault and self.state in ("MOVING", "STREAMING", "STOPPING") and self.error == 0:
             self.stream = None
             self.state, self.error, self.stop_reason = "STOPPING", int(ErrCode.FAULT), "ERROR"
             self._after_stop = "ERROR"
         if self.state == "STREAMING":
             self._stream_step(t_s)
-        if self.state in ("MOVING", "STOPPING") and not self.arm.state.moving and self.arm.queue_free():
+        if self.state in ("MOVING", "STOPPING") and not self.arm.moving and self.arm.queue_free():
             self.state, self._after_stop = self._after_stop, "IDLE"
         self._log_step(t_s)
         self._wait_step(t_s)
