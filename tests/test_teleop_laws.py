@@ -1,4 +1,5 @@
-"""Control laws (imuarm.teleop.laws) and their config: the report's seed law, the continuous law, batch == streaming."""
+"""Control laws (imuarm.teleop.laws over core/law.c) and their config: the report's seed law, the continuous law,
+batch == streaming, and the C core against its numpy oracle (tests/teleop_law_reference.py)."""
 
 from __future__ import annotations
 
@@ -9,11 +10,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import teleop_law_reference as oracle
+from imuarm import _core
+from imuarm.attitude.broad import default_data_dir, load_trial
 from imuarm.attitude.quaternion import euler_to_quaternion
 from imuarm.teleop.config import TeleopConfig, parameter_table
-from imuarm.teleop.laws import ControlLaw, law_angles, velocity_commands, wrap_angle
+from imuarm.teleop.laws import ControlLaw, LawOutput, law_angles, velocity_commands, within_deadbands, wrap_angle
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
+BROAD = default_data_dir()
 VMAX = 0.25  # default max_speed, m/s
 DT = 0.01
 
@@ -220,6 +225,93 @@ def test_step_before_engage_is_refused():
 def test_non_finite_attitude_is_refused():
     with pytest.raises(ValueError, match="non-finite"):
         engaged().step([np.nan, 0, 0, 0], DT)
+    with pytest.raises(ValueError, match=r"got shape \(4,\) with non-finite values"):  # the C core's check
+        engaged().step(np.array([1.0, 0.0, np.inf, 0.0]), DT)
+    with pytest.raises(ValueError, match="non-finite"):
+        ControlLaw().engage(np.array([np.nan, 0.0, 0.0, 0.0]))
+
+
+def test_a_refused_step_leaves_the_state_as_it_was():
+    law = engaged("continuous")
+    law.step(q_of(90.0), DT)
+    last = law.last
+    for q, dt in ((np.array([np.nan, 0, 0, 0]), DT), (q_of(90.0), -DT), (q_of(90.0), math.inf)):
+        with pytest.raises(ValueError):
+            law.step(q, dt)
+    assert law.last is last
+    assert law.step(q_of(90.0), DT)[0] == pytest.approx(0.010)  # the ramp goes on from 5 mm/s
+
+
+def test_bad_dt_is_refused():
+    with pytest.raises(ValueError, match="dt_s must be a finite time"):
+        engaged().step(q_of(0.0), -0.01)
+    with pytest.raises(ValueError, match="dt_s must be a finite time"):
+        engaged().step(q_of(0.0), math.nan)
+
+
+def test_step_takes_one_quaternion_as_an_array_or_a_sequence():
+    law = engaged()
+    v = law.step([math.cos(math.radians(15.0)), math.sin(math.radians(15.0)), 0, 0], DT)  # roll 30°, as a list
+    np.testing.assert_allclose(v, [VMAX / 3, 0, 0], rtol=1e-12)
+    np.testing.assert_array_equal(law.step(q_of(30.0).astype(np.float32), DT), law.step(q_of(30.0).astype(
+        np.float32).astype(float), DT))
+    np.testing.assert_array_equal(law.step(np.repeat(q_of(30.0), 2)[::2], DT), law.step(q_of(30.0), DT))  # strided
+    with pytest.raises(ValueError, match=r"one quaternion .* got shape \(2, 4\)"):
+        law.step(np.stack([q_of(30.0), q_of(30.0)]), DT)
+    with pytest.raises(ValueError, match=r"got shape \(3,\)"):
+        law.step([1.0, 0.0, 0.0], DT)
+
+
+def test_step_twist_returns_copies_and_last_is_a_law_output():
+    law = engaged("continuous", orientation_control=True)
+    v, w = law.step_twist(q_of(47.5), DT)
+    out = law.last
+    assert isinstance(out, LawOutput) and out.axis is None
+    assert all(isinstance(x, np.ndarray) and x.shape == (3,) and x.dtype == float
+               for x in (v, w, out.angles_rad, out.v_m_s, out.omega_rad_s))
+    np.testing.assert_allclose(out.angles_rad, [math.radians(47.5), 0, 0], atol=1e-12)
+    np.testing.assert_array_equal(out.v_m_s, v)
+    v[:] = 9.0
+    w[:] = 9.0
+    assert out.v_m_s[0] == pytest.approx(0.005) and np.all(out.omega_rad_s == 0.0)
+    law.step_twist(q_of(47.5), DT)
+    assert law.last is not out and out.v_m_s[0] == pytest.approx(0.005)  # an earlier output stays as it was
+
+
+def test_engage_disengage_and_select_are_reflected_in_the_attributes():
+    law = ControlLaw(TeleopConfig(mode="continuous", orientation_control=True))
+    assert not law.engaged and law.yaw_ref_rad is None and law.last is None and law.target == "translation"
+    law.engage(q_of(0.0, 0.0, 170.0))
+    assert law.engaged and law.yaw_ref_rad == pytest.approx(math.radians(170.0))
+    law.select("orientation")
+    law.step(q_of(10.0, 0.0, 170.0), DT)
+    assert law.target == "orientation" and law.last is not None
+    law.disengage()
+    assert not law.engaged and law.yaw_ref_rad is None and law.last is None and law.target == "orientation"
+    with pytest.raises(ValueError, match="target"):
+        law.select("wrist")
+
+
+def test_the_c_defaults_are_the_configs_defaults():
+    # imu_law_settings_default (core/src/law.c) duplicates TeleopConfig's law defaults for C users: keep them equal
+    c = TeleopConfig()
+    assert _core.law_default_settings() == {
+        "mode": c.mode, "axis": (0, 1, 2), "sign": (1.0, 1.0, 1.0),
+        "deadband_rad": (c.deadband_roll_rad, c.deadband_pitch_rad, c.deadband_yaw_rad),
+        "full_speed_angle_rad": c.full_speed_angle_rad, "max_speed_m_s": c.max_speed_m_s,
+        "tie_hysteresis_rad": c.tie_hysteresis_rad, "curve_exponent": c.curve_exponent,
+        "accel_limit_m_s2": c.accel_limit_m_s2, "orientation_control": c.orientation_control,
+        "max_angular_speed_rad_s": c.max_angular_speed_rad_s,
+        "angular_accel_limit_rad_s2": c.angular_accel_limit_rad_s2}
+
+
+def test_the_core_refuses_bad_settings_and_unknown_keys():
+    with pytest.raises(ValueError, match="unknown key"):
+        _core.Law({"deadband_roll_rad": 0.1})
+    with pytest.raises(ValueError, match="invalid law settings"):
+        _core.Law({"axis": (0, 0, 2)})
+    with pytest.raises(ValueError, match="mode"):
+        _core.Law({"mode": "joystick"})
 
 
 def test_unknown_mode_is_refused():
@@ -274,6 +366,173 @@ def test_batch_refuses_bad_input():
         velocity_commands(np.tile([1.0, 0, 0, 0], (3, 1)), 0.0, "seed")
     with pytest.raises(ValueError, match=r"\(N, 4\)"):
         velocity_commands(np.array([1.0, 0, 0, 0]), 100.0, "seed")
+
+
+# ------------------------------------------------------------------------------ the C core against its oracle
+#
+# core/law.c does the oracle's IEEE operations in the oracle's order. Bits can differ only where the two call
+# different implementations of a transcendental function: the C core calls libm's atan2, asin and pow; numpy's
+# float64 arctan2, arcsin and power call the same libm unless numpy has SIMD loops of its own for them on the CPU
+# (its SVML loops, on AVX-512 machines). So the comparison is exact whenever numpy gives libm's results on the
+# inputs at hand (checked below, with Python's math module, which calls libm); otherwise within 1e-12 and with
+# the same axis choices. u² is not one of these: numpy squares for ** 2, and so does the C core (glibc's pow(u, 2)
+# is sometimes 1 ulp off u·u).
+
+CONFIGS = {
+    "default": {},
+    "mapped": dict(axis_roll="-y", axis_pitch="+z", axis_yaw="-x", max_speed_m_s=0.1,
+                   full_speed_angle_rad=math.radians(60.0)),
+    "unequal": dict(deadband_roll_rad=math.radians(9.0), deadband_pitch_rad=math.radians(3.0),
+                    deadband_yaw_rad=math.radians(10.0), tie_hysteresis_rad=math.radians(4.0)),
+    "curve 1.5": dict(curve_exponent=1.5, accel_limit_m_s2=2.0),
+    "curve 2": dict(curve_exponent=2.0),
+}
+
+
+def _hand_motion(n: int, seed: int, rate_hz: float = 100.0) -> np.ndarray:
+    """BROAD-like hand motion: slow random leans (roll/pitch up to ±70°, often near the 5° deadbands), heading
+    turns through ±180°, 8–12 Hz tremor of about 0.5°, and now and then a spell of roll ≈ pitch (near ties)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / rate_hz
+    slow = np.cumsum(rng.normal(0.0, 0.8, (n, 3)), axis=0)
+    slow -= np.linspace(0.0, 1.0, n)[:, None] * slow[-1]  # ends where it started
+    e = np.empty((n, 3))
+    e[:, :2] = 70.0 * np.tanh(slow[:, :2] / 40.0)
+    e[:, 2] = 2.5 * slow[:, 2] + 175.0
+    e += 0.5 * np.sin(2 * np.pi * rng.uniform(8, 12, 3) * t[:, None] + rng.uniform(0, 2 * np.pi, 3))
+    for k0 in rng.integers(0, n - 60, 4):
+        e[k0:k0 + 60, 1] = np.sign(e[k0:k0 + 60, 1] + 1e-9) * np.abs(e[k0:k0 + 60, 0]) + rng.normal(0, 0.3, 60)
+    return euler_to_quaternion(np.radians(e))
+
+
+def _tumbling(n: int, seed: int) -> np.ndarray:
+    """Uniformly random attitudes, unnormalised by up to 1e-9 (pitch near ±90° and every wrap included)."""
+    rng = np.random.default_rng(seed)
+    q = rng.normal(size=(n, 4))
+    return q / np.linalg.norm(q, axis=1, keepdims=True) * (1.0 + 1e-9 * rng.uniform(-1, 1, (n, 1)))
+
+
+def _numpy_is_libm(q: np.ndarray, cfg: TeleopConfig) -> bool:
+    """Whether numpy's arctan2, arcsin and power give libm's results (the C core's) on the law's inputs from q."""
+    w, x, y, z = q.T
+    for a, b in ((2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
+                 (2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))):
+        if not np.array_equal(np.arctan2(a, b), [math.atan2(i, j) for i, j in zip(a, b)]):
+            return False
+    s = np.clip(2.0 * (w * y - x * z), -1.0, 1.0)
+    if not np.array_equal(np.arcsin(s), [math.asin(v) for v in s]):
+        return False
+    p = cfg.curve_exponent
+    if p in (1.0, 2.0):
+        return True
+    db = oracle._deadbands(cfg)
+    u = np.clip((np.abs(oracle.law_angles(q, 0.0)) - db) / (cfg.full_speed_angle_rad - db), 0.0, 1.0).ravel()
+    return np.array_equal(u ** p, [math.pow(v, p) for v in u])  # (yaw_ref 0 is enough: a proxy of the same range)
+
+
+def _same(got: np.ndarray, want: np.ndarray, exact: bool) -> None:
+    if exact:
+        np.testing.assert_array_equal(got, want)
+    else:
+        np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-12)
+
+
+def _stream_both(q: np.ndarray, mode: str, cfg: TeleopConfig, dt: float = DT, switch_at: int | None = None):
+    """The C ControlLaw and the oracle's side by side: (angles, axis, v, ω) of both, per step."""
+    laws = ControlLaw(cfg, mode), oracle.ControlLaw(cfg, mode)
+    out = ([], [])
+    for law in laws:
+        law.engage(q[0])
+    for k, qk in enumerate(q):
+        for law, rows in zip(laws, out):
+            if k == switch_at:
+                law.select("orientation")
+            v, w = law.step_twist(qk, dt)
+            rows.append((law.last.angles_rad, law.last.axis, v, w))
+    return out
+
+
+def _compare_streams(c, ref, exact: bool) -> None:
+    assert [r[1] for r in c] == [r[1] for r in ref]  # the same axis choices, always
+    for i in (0, 2, 3):
+        _same(np.array([r[i] for r in c]), np.array([r[i] for r in ref]), exact)
+
+
+@pytest.mark.parametrize("mode", ["seed", "continuous"])
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_the_c_law_equals_the_oracle_step_by_step_on_hand_motion(mode, name):
+    cfg = TeleopConfig(**CONFIGS[name])
+    for seed in (1, 2):
+        q = _hand_motion(2000, seed)
+        c, ref = _stream_both(q, mode, cfg)
+        _compare_streams(c, ref, _numpy_is_libm(q, cfg))
+        if mode == "seed":  # the sequence exercised what it is meant to
+            axes = {r[1] for r in c}
+            assert axes == {"roll", "pitch", "yaw", None}, axes
+
+
+@pytest.mark.parametrize("mode", ["seed", "continuous"])
+def test_the_c_law_equals_the_oracle_on_tumbling_attitudes(mode):
+    cfg = TeleopConfig(curve_exponent=1.5, accel_limit_m_s2=50.0)
+    q = _tumbling(3000, 5)
+    c, ref = _stream_both(q, mode, cfg)
+    _compare_streams(c, ref, _numpy_is_libm(q, cfg))
+    _same(velocity_commands(q, 100.0, mode, cfg), oracle.velocity_commands(q, 100.0, mode, cfg),
+          _numpy_is_libm(q, cfg))
+
+
+def test_the_c_law_equals_the_oracle_through_a_switch_to_orientation():
+    cfg = TeleopConfig(mode="continuous", orientation_control=True, curve_exponent=2.0)
+    q = _hand_motion(1500, 3)
+    c, ref = _stream_both(q, "continuous", cfg, switch_at=700)
+    _compare_streams(c, ref, _numpy_is_libm(q, cfg))
+    assert np.any(np.array([r[3] for r in c[700:]]) != 0.0)  # ω was driven
+
+
+def test_the_c_law_equals_the_oracle_on_an_exact_tie():
+    # the excesses equal to the bit (Sterbenz, as core/test/test_law.c): from rest roll wins, pitch keeps its axis
+    q = q_of(20.0, 19.0)
+    a = law_angles(q, 0.0)
+    db_r = abs(a[0]) / 2
+    cfg = TeleopConfig(deadband_roll_rad=db_r, deadband_pitch_rad=abs(a[1]) - db_r, tie_hysteresis_rad=0.0)
+    assert abs(a[0]) - cfg.deadband_roll_rad == abs(a[1]) - cfg.deadband_pitch_rad
+    seq = np.stack([q_of(0.0), q, q_of(0.0), q_of(0.0, 30.0), q])
+    c, ref = _stream_both(seq, "seed", cfg)
+    assert [r[1] for r in c] == [r[1] for r in ref] == [None, "roll", None, "pitch", "pitch"]
+
+
+@pytest.mark.skipif(not (BROAD / "07_undisturbed_fast_rotation_B.mat").is_file(), reason="BROAD data not available")
+@pytest.mark.parametrize("trial", ["07_undisturbed_fast_rotation_B", "21_undisturbed_fast_combined"])
+def test_the_c_law_equals_the_oracle_on_broad_optical_truth(trial):
+    t = load_trial(BROAD / f"{trial}.mat")
+    q = t.quat.copy()
+    for k in np.nonzero(np.isnan(q).any(axis=1))[0]:  # forward fill the tracking gaps (bench/teleop_broad.py)
+        q[k] = q[k - 1] if k > 0 else (1.0, 0.0, 0.0, 0.0)
+    for name in ("default", "curve 1.5"):
+        cfg = TeleopConfig(**CONFIGS[name])
+        exact = _numpy_is_libm(q, cfg)
+        _same(law_angles(q, 0.3), oracle.law_angles(q, 0.3), exact)
+        for mode in ("seed", "continuous"):
+            v = velocity_commands(q, t.rate_hz, mode, cfg)
+            _same(v, oracle.velocity_commands(q, t.rate_hz, mode, cfg), exact)
+            assert np.count_nonzero(np.any(v != 0.0, axis=1)) > len(q) // 4  # the trial moves the arm
+        # the seed law's speed outside a deadband is never 0: equal velocities mean the same axis choices
+        # (a 1e-12 tolerance could not hide a different axis, whose speed is at least 5/90·250 mm/s)
+
+
+def test_law_angles_and_wrap_angle_equal_the_oracle():
+    q = _tumbling(500, 11)
+    refs = np.random.default_rng(0).uniform(-math.pi, math.pi, 500)
+    exact = _numpy_is_libm(q, TeleopConfig())
+    _same(law_angles(q, 0.7), oracle.law_angles(q, 0.7), exact)
+    _same(law_angles(q, refs), oracle.law_angles(q, refs), exact)  # a yaw reference per sample
+    _same(law_angles(q.reshape(50, 10, 4), 0.7), oracle.law_angles(q.reshape(50, 10, 4), 0.7), exact)
+    for qk in q[:50]:
+        _same(law_angles(qk, -2.0), oracle.law_angles(qk, -2.0), exact)
+    a = np.concatenate([np.linspace(-7.0, 7.0, 1001), [math.pi, -math.pi, 3 * math.pi, -math.pi - 4e-16, 0.0, -0.0]])
+    np.testing.assert_array_equal([_core.law_wrap_angle(x) for x in a], wrap_angle(a))  # fmod: exact everywhere
+    assert np.all(within_deadbands(law_angles(q, 0.0), TeleopConfig()) == oracle.within_deadbands(
+        oracle.law_angles(q, 0.0), TeleopConfig()))
 
 
 # -------------------------------------------------------------------------------------------------- config

@@ -14,6 +14,11 @@ referenced to gravity (the device held level is zero, whatever its heading); yaw
   changes by at most accel_limit·dt per step.
 
 ``velocity_commands`` applies a law to a whole recording; it equals ``ControlLaw`` sample by sample, to the bit.
+
+The laws live in the C core (core/src/law.c, bound as ``imuarm._core.Law`` and ``law_batch``): one source of truth,
+and ``velocity_commands`` runs the same C step in a loop, so batch and streaming agree by construction. This module
+is the Python API: it validates, converts and names things. tests/teleop_law_reference.py is the numpy oracle the
+tests compare the C laws with.
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from imuarm.attitude.quaternion import quaternion_to_euler
+from imuarm import _core
 from imuarm.teleop.config import MODES, TeleopConfig
 
 __all__ = ["ROLL", "PITCH", "YAW", "NO_AXIS", "AXIS_NAMES", "LawOutput", "ControlLaw", "velocity_commands",
@@ -35,8 +40,6 @@ ROLL, PITCH, YAW, NO_AXIS = 0, 1, 2, -1
 AXIS_NAMES = {ROLL: "roll", PITCH: "pitch", YAW: "yaw", NO_AXIS: None}
 TARGETS = ("translation", "orientation")
 
-_AMBIGUOUS = -2  # batch selection: roll and pitch within the hysteresis of each other, the active axis decides
-
 
 def wrap_angle(a: ArrayLike) -> np.ndarray:
     """Angle(s) wrapped into [−π, π)."""
@@ -45,8 +48,19 @@ def wrap_angle(a: ArrayLike) -> np.ndarray:
 
 def law_angles(q_wxyz: ArrayLike, yaw_ref_rad: float | ArrayLike) -> np.ndarray:
     """(roll, pitch, yaw − yaw_ref wrapped) in rad, shape (..., 3), of body→ENU quaternion(s) (w, x, y, z)."""
-    e = quaternion_to_euler(q_wxyz)
-    return np.stack([e[..., 0], e[..., 1], wrap_angle(e[..., 2] - yaw_ref_rad)], axis=-1)
+    if isinstance(yaw_ref_rad, (float, int)):  # one attitude, one reference (the supervisor, every step): C in one call
+        try:
+            return _core.law_angles(q_wxyz, yaw_ref_rad)
+        except TypeError:  # not a numpy array of shape (4,)
+            pass
+    q = np.asarray(q_wxyz, dtype=float)
+    if q.shape == (4,) and np.ndim(yaw_ref_rad) == 0:
+        return _core.law_angles(q, float(yaw_ref_rad))
+    if q.shape[-1:] != (4,):
+        raise ValueError(f"law_angles: expected quaternion(s) (w, x, y, z) of shape (..., 4), got {q.shape}")
+    e = _core.law_euler(np.ascontiguousarray(q.reshape(-1, 4))).reshape(q.shape[:-1] + (3,))
+    # the same wrap, bit for bit, as imu_law_wrap_angle: fmod is exact and the floor correction is the same
+    return np.stack(np.broadcast_arrays(e[..., 0], e[..., 1], wrap_angle(e[..., 2] - yaw_ref_rad)), axis=-1)
 
 
 def _deadbands(cfg: TeleopConfig) -> np.ndarray:
@@ -64,68 +78,21 @@ def _axis_map(cfg: TeleopConfig) -> tuple[tuple[int, int, int], tuple[float, flo
     return tuple("xyz".index(s[1]) for s in specs), tuple(1.0 if s[0] == "+" else -1.0 for s in specs)
 
 
-def _to_robot(s: np.ndarray, axes, signs) -> np.ndarray:
-    """Per-angle signed speeds (..., 3) → robot-frame vector: v[axis_j] = sign_j · s_j (exact, no sums)."""
-    out = np.zeros_like(s)
-    for j in range(3):
-        out[..., axes[j]] = signs[j] * s[..., j]
-    return out
+def _core_settings(cfg: TeleopConfig, mode: str) -> dict:
+    """The law's part of a TeleopConfig as the fields of ImuLawSettings (core/include/imuarm/law.h)."""
+    axes, signs = _axis_map(cfg)
+    return {"mode": mode, "axis": axes, "sign": signs,
+            "deadband_rad": (cfg.deadband_roll_rad, cfg.deadband_pitch_rad, cfg.deadband_yaw_rad),
+            "full_speed_angle_rad": cfg.full_speed_angle_rad, "max_speed_m_s": cfg.max_speed_m_s,
+            "tie_hysteresis_rad": cfg.tie_hysteresis_rad, "curve_exponent": cfg.curve_exponent,
+            "accel_limit_m_s2": cfg.accel_limit_m_s2, "orientation_control": cfg.orientation_control,
+            "max_angular_speed_rad_s": cfg.max_angular_speed_rad_s,
+            "angular_accel_limit_rad_s2": cfg.angular_accel_limit_rad_s2}
 
 
-def _seed_speeds(a: np.ndarray, cfg: TeleopConfig, vmax: float) -> np.ndarray:
-    """The report's per-angle speed: sign(a)·min(|a|, full)/full·vmax outside the deadband, else 0."""
-    mag = np.minimum(np.abs(a), cfg.full_speed_angle_rad) / cfg.full_speed_angle_rad * vmax
-    return np.where(np.abs(a) > _deadbands(cfg), np.sign(a) * mag, 0.0)
-
-
-def _continuous_speeds(a: np.ndarray, cfg: TeleopConfig, vmax: float) -> np.ndarray:
-    """sign(a)·u^p·vmax with u = (|a| − deadband)/(full − deadband) clipped to [0, 1]: continuous at the edge."""
-    db = _deadbands(cfg)
-    u = np.clip((np.abs(a) - db) / (cfg.full_speed_angle_rad - db), 0.0, 1.0)
-    if cfg.curve_exponent != 1.0:
-        u = u ** cfg.curve_exponent
-    return np.sign(a) * u * vmax
-
-
-def _norm3(v: np.ndarray) -> np.ndarray:
-    """|v| over the last axis, written out so that one vector and a stack give the same bits."""
-    return np.sqrt(v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1] + v[..., 2] * v[..., 2])
-
-
-def _cap_norm(v: np.ndarray, vmax: float) -> np.ndarray:
-    """v scaled down (direction kept) where |v| > vmax."""
-    n = _norm3(v)
-    factor = np.where(n > vmax, vmax / np.where(n > vmax, n, 1.0), 1.0)
-    return v * factor[..., None]
-
-
-def _rate_limit(prev: np.ndarray, desired: np.ndarray, max_step: float) -> np.ndarray:
-    """prev moved toward desired by at most max_step (vector norm): |Δv| ≤ a·dt."""
-    d = desired - prev
-    n = float(_norm3(d))
-    if n > max_step:
-        return prev + d * (max_step / n)
-    return desired.copy()
-
-
-def _select(prev: int, a: np.ndarray, cfg: TeleopConfig) -> int:
-    """The seed law's active axis given the previous one (module docstring; docs/teleop.md §2.2)."""
-    db = _deadbands(cfg)
-    act = np.abs(a) > db
-    if act[ROLL] and act[PITCH]:
-        d = (abs(a[ROLL]) - db[ROLL]) - (abs(a[PITCH]) - db[PITCH])  # excess of roll minus excess of pitch
-        if d > cfg.tie_hysteresis_rad:
-            return ROLL
-        if -d > cfg.tie_hysteresis_rad:
-            return PITCH
-        if prev in (ROLL, PITCH):
-            return prev
-        return ROLL if d >= 0.0 else PITCH
-    if act[ROLL]:
-        return ROLL
-    if act[PITCH]:
-        return PITCH
-    return YAW if act[YAW] else NO_AXIS
+def _check_mode(mode: str) -> None:
+    if mode not in MODES:
+        raise ValueError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
 
 
 @dataclass(frozen=True)
@@ -142,32 +109,43 @@ class ControlLaw:
     """Streaming control law: ``engage(q_ref)``, then ``step(q, dt)`` per attitude sample. Pure and deterministic."""
 
     def __init__(self, config: TeleopConfig | None = None, mode: str | None = None) -> None:
-        self.config = config if config is not None else TeleopConfig()
-        self.mode = self.config.mode if mode is None else mode
-        if self.mode not in MODES:
-            raise ValueError(f"mode: expected one of {', '.join(MODES)}, got {self.mode!r}")
-        self._axes, self._signs = _axis_map(self.config)
-        self.target = "translation"
-        self.yaw_ref_rad: float | None = None
+        self._config = config if config is not None else TeleopConfig()
+        self._mode = self._config.mode if mode is None else mode
+        _check_mode(self._mode)
+        self._law = _core.Law(_core_settings(self._config, self._mode))
         self.last: LawOutput | None = None
-        self._axis = NO_AXIS
-        self._v = np.zeros(3)
-        self._w = np.zeros(3)
+
+    @property
+    def config(self) -> TeleopConfig:
+        return self._config
+
+    @property
+    def mode(self) -> str:
+        return self._mode
+
+    @property
+    def target(self) -> str:
+        """'translation' or 'orientation' (``select``)."""
+        return self._law.target
 
     @property
     def engaged(self) -> bool:
-        return self.yaw_ref_rad is not None
+        return self._law.engaged
+
+    @property
+    def yaw_ref_rad(self) -> float | None:
+        """The yaw at engage, rad (the zero of the yaw axis); None when not engaged."""
+        return self._law.yaw_ref_rad if self._law.engaged else None
 
     def engage(self, q_ref_wxyz: ArrayLike) -> None:
         """Start: the yaw of q_ref becomes the zero of the yaw axis; the velocity starts from rest."""
-        q = _check_quaternion(q_ref_wxyz)
-        self.yaw_ref_rad = float(quaternion_to_euler(q)[2])
-        self._axis, self._v, self._w, self.last = NO_AXIS, np.zeros(3), np.zeros(3), None
+        self._law.engage(_one_quaternion(q_ref_wxyz))
+        self.last = None
 
     def disengage(self) -> None:
         """Forget the reference and the state; ``step`` refuses until the next ``engage``."""
-        self.yaw_ref_rad, self.last = None, None
-        self._axis, self._v, self._w = NO_AXIS, np.zeros(3), np.zeros(3)
+        self._law.disengage()
+        self.last = None
 
     def select(self, target: str) -> None:
         """Continuous mode with orientation_control: drive the tool's 'translation' or its 'orientation'.
@@ -179,7 +157,7 @@ class ControlLaw:
             raise ValueError(f"target: expected one of {', '.join(TARGETS)}, got {target!r}")
         if target == "orientation" and not (self.mode == "continuous" and self.config.orientation_control):
             raise ValueError("orientation control needs mode continuous and orientation_control: true in the config")
-        self.target = target
+        self._law.select(target)
 
     def step(self, q_wxyz: ArrayLike, dt_s: float) -> np.ndarray:
         """TCP velocity command (3,) in m/s, robot frame, for the attitude q (w, x, y, z) dt_s after the last step."""
@@ -187,84 +165,19 @@ class ControlLaw:
 
     def step_twist(self, q_wxyz: ArrayLike, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
         """(v m/s, ω rad/s), both (3,) in the robot frame; ω is zero unless orientation is selected."""
-        if not self.engaged:
+        law = self._law
+        if not law.engaged:
             raise RuntimeError("ControlLaw.step before engage(): engage with the attitude at the start of control")
         if not (math.isfinite(dt_s) and dt_s >= 0.0):
             raise ValueError(f"dt_s must be a finite time ≥ 0 s, got {dt_s!r}")
-        q = _check_quaternion(q_wxyz)
-        if q.ndim == 1:  # one attitude (always, in the loop): law_angles' values without np.stack's overhead
-            e = quaternion_to_euler(q)
-            a = np.array([e[0], e[1], wrap_angle(e[2] - self.yaw_ref_rad)])
-        else:
-            a = law_angles(q, self.yaw_ref_rad)
-        if self.mode == "seed" and a.shape == (3,):
-            v, w = self._seed_one(a), np.zeros(3)
-        elif self.mode == "seed":
-            v, w = self._seed(a), np.zeros(3)
-        else:
-            v, w = self._continuous(a, dt_s)
-        self.last = LawOutput(a, AXIS_NAMES[self._axis] if self.mode == "seed" else None, v, w)
-        return v.copy(), w.copy()
-
-    def _seed_one(self, a: np.ndarray) -> np.ndarray:
-        """``_seed`` for one (3,) sample in plain float arithmetic: the same IEEE operations on the same values
-        (abs, min, /, ·, comparisons), so the same bits as ``_seed`` and the batch law, at a fraction of the cost."""
-        cfg = self.config
-        a0, a1, a2 = a.tolist()
-        db0, db1, db2 = cfg.deadband_roll_rad, cfg.deadband_pitch_rad, cfg.deadband_yaw_rad
-        r, p = abs(a0) > db0, abs(a1) > db1
-        if r and p:
-            d = (abs(a0) - db0) - (abs(a1) - db1)  # as _select
-            if d > cfg.tie_hysteresis_rad:
-                axis = ROLL
-            elif -d > cfg.tie_hysteresis_rad:
-                axis = PITCH
-            elif self._axis in (ROLL, PITCH):
-                axis = self._axis
-            else:
-                axis = ROLL if d >= 0.0 else PITCH
-        elif r:
-            axis = ROLL
-        elif p:
-            axis = PITCH
-        else:
-            axis = YAW if abs(a2) > db2 else NO_AXIS
-        self._axis = axis
-        s = [0.0, 0.0, 0.0]
-        if axis != NO_AXIS:
-            x, full = (a0, a1, a2)[axis], cfg.full_speed_angle_rad
-            # _seed_speeds: sign(a)·min(|a|, full)/full·vmax (x ≠ 0: it is outside its deadband)
-            s[axis] = (1.0 if x > 0.0 else -1.0) * (min(abs(x), full) / full * cfg.max_speed_m_s)
-        out = [0.0, 0.0, 0.0]
-        axes, signs = self._axes, self._signs
-        for j in range(3):  # _to_robot, signed zeros included
-            out[axes[j]] = signs[j] * s[j]
-        return np.array(out)
-
-    def _seed(self, a: np.ndarray) -> np.ndarray:
-        self._axis = _select(self._axis, a, self.config)
-        s = np.zeros(3)
-        if self._axis != NO_AXIS:
-            s[self._axis] = _seed_speeds(a, self.config, self.config.max_speed_m_s)[self._axis]
-        return _to_robot(s, self._axes, self._signs)
-
-    def _continuous(self, a: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-        cfg, zero = self.config, np.zeros(3)
-        v_des = _desired_continuous(a, cfg, self._axes, self._signs, cfg.max_speed_m_s)
-        if self.target == "orientation":
-            w_des = _desired_continuous(a, cfg, self._axes, self._signs, cfg.max_angular_speed_rad_s)
-            v_des = zero
-        else:
-            w_des = zero
-        # |v_k − v_{k−1}| ≤ a_max·dt, and the same for ω
-        self._v = _rate_limit(self._v, v_des, cfg.accel_limit_m_s2 * dt_s)
-        self._w = _rate_limit(self._w, w_des, cfg.angular_accel_limit_rad_s2 * dt_s)
-        return self._v, self._w
-
-
-def _desired_continuous(a: np.ndarray, cfg: TeleopConfig, axes, signs, vmax: float) -> np.ndarray:
-    """Continuous law before rate limiting: shaped speeds on their robot axes, |·| capped at vmax."""
-    return _cap_norm(_to_robot(_continuous_speeds(a, cfg, vmax), axes, signs), vmax)
+        try:  # a numpy array of shape (4,), as the filters give it: straight to C (which refuses non-finite values)
+            rows, axis = law.step(q_wxyz, dt_s)
+        except TypeError:  # anything else: convert, or refuse with the reason
+            rows, axis = law.step(_one_quaternion(q_wxyz), dt_s)
+        # one new (5, 3) array: the LawOutput's angles, v and ω, then the caller's own copies of v and ω
+        angles, v, w, v_out, w_out = rows
+        self.last = LawOutput(angles, AXIS_NAMES[axis], v, w)
+        return v_out, w_out
 
 
 def _check_quaternion(q: ArrayLike) -> np.ndarray:
@@ -272,6 +185,13 @@ def _check_quaternion(q: ArrayLike) -> np.ndarray:
     if q.shape[-1:] != (4,) or not np.all(np.isfinite(q)):
         raise ValueError(f"attitude must be finite quaternion(s) (w, x, y, z), got shape {q.shape}"
                          + ("" if q.shape[-1:] != (4,) else " with non-finite values"))
+    return q
+
+
+def _one_quaternion(q: ArrayLike) -> np.ndarray:
+    q = _check_quaternion(q)
+    if q.shape != (4,):
+        raise ValueError(f"attitude must be one quaternion (w, x, y, z) of shape (4,), got shape {q.shape}")
     return q
 
 
@@ -283,12 +203,11 @@ def velocity_commands(quat_wxyz: ArrayLike, rate_hz: float, mode: str | None = N
     """The law applied to a recording of attitudes (N, 4) at rate_hz, engaged at the first sample: (N, 3) mm/s.
 
     Equal, to the bit, to ``ControlLaw.engage(q[0])`` followed by ``step(q[k], 1/rate_hz)`` for every k (times
-    1000). Vectorised except the continuous law's rate limiter, which is a recursion (one cheap step per sample).
+    1000): both run the C core's step (imu_law_batch loops over imu_law_step, without a Python loop).
     """
     cfg = config if config is not None else TeleopConfig()
     mode = cfg.mode if mode is None else mode
-    if mode not in MODES:
-        raise ValueError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
+    _check_mode(mode)
     if not (math.isfinite(rate_hz) and rate_hz > 0.0):
         raise ValueError(f"rate_hz must be a positive number, got {rate_hz!r}")
     q = _check_quaternion(quat_wxyz)
@@ -296,55 +215,5 @@ def velocity_commands(quat_wxyz: ArrayLike, rate_hz: float, mode: str | None = N
         raise ValueError(f"quat_wxyz must have shape (N, 4), got {q.shape}")
     if len(q) == 0:
         return np.zeros((0, 3))
-    yaw_ref = float(quaternion_to_euler(q[0])[2])
-    a = law_angles(q, yaw_ref)
-    axes, signs = _axis_map(cfg)
-    if mode == "seed":
-        v = _seed_batch(a, cfg, axes, signs)
-    else:
-        v = _continuous_batch(a, cfg, axes, signs, 1.0 / rate_hz)
+    v = _core.law_batch(np.ascontiguousarray(q), 1.0 / rate_hz, _core_settings(cfg, mode))
     return v * 1000.0
-
-
-def _seed_batch(a: np.ndarray, cfg: TeleopConfig, axes, signs) -> np.ndarray:
-    """The seed law over a stack of angles; the active-axis recursion is resolved by forward filling."""
-    choice = _select_batch(a, cfg)
-    speeds = _seed_speeds(a, cfg, cfg.max_speed_m_s)
-    s = np.zeros_like(a)
-    rows = np.nonzero(choice != NO_AXIS)[0]
-    s[rows, choice[rows]] = speeds[rows, choice[rows]]
-    return _to_robot(s, axes, signs)
-
-
-def _select_batch(a: np.ndarray, cfg: TeleopConfig) -> np.ndarray:
-    """``_select`` over a stack: each sample's choice is forced by its own angles, except when roll and pitch are
-    both active within the hysteresis of each other (ambiguous): then the last forced choice, if roll or pitch,
-    holds over the whole ambiguous run; otherwise the run's first sample breaks the tie and the run keeps it."""
-    db = _deadbands(cfg)
-    act = np.abs(a) > db
-    d = (np.abs(a[:, ROLL]) - db[ROLL]) - (np.abs(a[:, PITCH]) - db[PITCH])
-    h = cfg.tie_hysteresis_rad
-    both = act[:, ROLL] & act[:, PITCH]
-    forced = np.where(act[:, YAW], YAW, NO_AXIS)
-    forced = np.where(act[:, ROLL] & ~act[:, PITCH], ROLL, forced)
-    forced = np.where(act[:, PITCH] & ~act[:, ROLL], PITCH, forced)
-    forced = np.where(both, np.where(d > h, ROLL, np.where(-d > h, PITCH, _AMBIGUOUS)), forced)
-    n = len(a)
-    idx = np.arange(n)
-    last = np.maximum.accumulate(np.where(forced != _AMBIGUOUS, idx, -1))  # last forced sample at or before k
-    prev = np.where(last >= 0, forced[np.maximum(last, 0)], NO_AXIS)
-    tie = np.where(d >= 0.0, ROLL, PITCH)
-    run_start = np.minimum(last + 1, n - 1)
-    held = np.where((prev == ROLL) | (prev == PITCH), prev, tie[run_start])
-    return np.where(forced == _AMBIGUOUS, held, forced)
-
-
-def _continuous_batch(a: np.ndarray, cfg: TeleopConfig, axes, signs, dt_s: float) -> np.ndarray:
-    v_des = _desired_continuous(a, cfg, axes, signs, cfg.max_speed_m_s)
-    out = np.empty_like(v_des)
-    v = np.zeros(3)
-    max_step = cfg.accel_limit_m_s2 * dt_s
-    for k in range(len(v_des)):
-        v = _rate_limit(v, v_des[k], max_step)
-        out[k] = v
-    return out
