@@ -527,28 +527,27 @@ class Calibration:
         return acc, gyr, mag
 
     def _apply_counts_one(self, acc_counts, gyr_counts, mag_counts, temp_counts):
-        """apply_counts for one sample (float (3,) arrays, a scalar temperature): the teleoperation loop's path.
+        """apply_counts for one sample (float (3,) arrays, a scalar temperature): the C conversion (sample_converter).
 
-        The same operations in the same order as the general path (SensorCal.apply / _offset), so the same bits,
-        without its checks, broadcasts and copies.
+        The same operations in the same order as the general path (SensorCal.apply / _offset / MagCal.apply); the
+        results differ from it only by how numpy's BLAS rounds the 3×3 products (it may fuse and reorder them), a
+        few ulp (tests/test_calibration_apply_c.py).
         """
-        c = self.counts_to_si
-        acc_cal, gyr_cal = self.acc, self.gyr
-        if temp_counts is None:
-            acc_off = acc_cal.bias
-        else:
-            temp_c = chips.temp_counts_to_c(float(temp_counts))
-            acc_off = acc_cal.bias + (temp_c - acc_cal.t_ref_c) * acc_cal.tempco
-        acc = (acc_counts * c["acc_m_s2_per_lsb"] - acc_off) @ acc_cal._inverse.T
-        gyr_off = gyr_cal.bias if temp_counts is None else gyr_cal.bias + (temp_c - gyr_cal.t_ref_c) * gyr_cal.tempco
-        gyr_off = gyr_off + acc @ gyr_cal.g_sensitivity.T
-        gyr = (gyr_counts * c["gyr_rad_s_per_lsb"] - gyr_off) @ gyr_cal._inverse.T
-        mag = None
-        if mag_counts is not None:
-            if self.mag is None or c["mag_ut_per_lsb"] is None:
-                raise ValueError("mag_counts: this calibration has no magnetometer part (mag: null)")
-            mag = self.mag.apply(np.asarray(mag_counts, dtype=float) * c["mag_ut_per_lsb"])
-        return acc, gyr, mag
+        return self.sample_converter().apply_sensor(acc_counts, gyr_counts, mag_counts, temp_counts)
+
+    def sample_converter(self):
+        """The per-sample conversion in C (imuarm._core.Cal, core/calib.c), built on first use and kept.
+
+        conv.apply(acc, gyr, mag, temp) → (acc m/s², gyr rad/s, mag µT or None) in the mount (device body) frame,
+        conv.apply_sensor(…) in the sensor frame (= apply_counts); counts as 3 numbers each (DeviceSample's tuples
+        of ints, lists or float arrays), mag None: no magnetometer sample, temp: TEMP_OUT counts or None; results
+        are fresh numpy (3,) float arrays. ValueError for magnetometer counts when there is no magnetometer part.
+        """
+        conv = self.__dict__.get("_sample_converter")
+        if conv is None:
+            conv = _sample_converter(self)
+            object.__setattr__(self, "_sample_converter", conv)
+        return conv
 
     def apply_si(self, acc_m_s2, gyr_rad_s, mag_ut=None, temp_c=None):
         """Like apply_counts for signals already converted with the nominal scales."""
@@ -565,10 +564,31 @@ class Calibration:
     def replace(self, **changes) -> Calibration:
         return dataclasses.replace(self, **changes)
 
+    def __getstate__(self):
+        # the C converter is derived (and cannot be pickled): copies and unpickled calibrations build their own
+        state = dict(self.__dict__)
+        state.pop("_sample_converter", None)
+        return state
+
     def __eq__(self, other):
         return _fields_equal(self, other)
 
     __hash__ = None
+
+
+def _sample_converter(cal: Calibration):
+    """imuarm._core.Cal of `cal`: the nominal scales, b, K⁻¹, c, T_ref of each triad, G, h and R K_m⁻¹, the mount."""
+    from imuarm import _core  # here, not at the top: the model and its file need no compiled extension
+
+    c, acc, gyr = cal.counts_to_si, cal.acc, cal.gyr
+    mag = cal.mag if c["mag_ut_per_lsb"] is not None else None  # no scale: magnetometer counts are refused
+    return _core.Cal(acc_scale=c["acc_m_s2_per_lsb"], acc_bias=acc.bias, acc_correction=acc.correction,
+                     acc_tempco=acc.tempco, acc_t_ref_c=acc.t_ref_c,
+                     gyr_scale=c["gyr_rad_s_per_lsb"], gyr_bias=gyr.bias, gyr_correction=gyr.correction,
+                     gyr_tempco=gyr.tempco, gyr_t_ref_c=gyr.t_ref_c, gyr_g_sensitivity=gyr.g_sensitivity,
+                     mag_scale=None if mag is None else c["mag_ut_per_lsb"],
+                     mag_hard_iron_ut=None if mag is None else mag.hard_iron_ut,
+                     mag_correction=None if mag is None else mag.correction, mount=cal.mounting_rotation)
 
 
 # ---------------------------------------------------------------------------------------------------------------------
