@@ -14,11 +14,15 @@ import copy
 import dataclasses
 import itertools
 import pickle
+import shutil
+import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from imuarm import _core
+from imuarm.calibration import export
 from imuarm.calibration.model import Calibration, MagCal, SensorCal, nominal_counts_to_si
 from imuarm.sim import chips
 
@@ -285,3 +289,16 @@ def test_a_converter_with_a_bad_number_or_half_a_magnetometer_is_refused():
         _core.Cal(**{**good, "gyr_scale": 0.0})
     with pytest.raises(ValueError, match="together"):
         _core.Cal(**good, mag_scale=0.1, mag_hard_iron_ut=Z3)
+
+
+@pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc) on PATH")
+def test_the_core_header_and_an_exported_calibration_header_go_into_one_file(tmp_path):
+    # imu_cal_ / ImuCal* must not collide with the names export.to_c_header writes (ImuCalData, ImuCalTriad, …)
+    cal = _random_calibration(np.random.default_rng(10))
+    (tmp_path / "cal.h").write_text(export.to_c_header(cal))
+    (tmp_path / "both.c").write_text('#include "imuarm/calib.h"\n#include "cal.h"\n'
+                                     "double first_bias(void) { ImuCal c; c.acc.bias[0] = IMU_CAL_DATA.acc.bias[0]; "
+                                     "return c.acc.bias[0]; }\n")
+    include = Path(__file__).resolve().parents[1] / "core" / "include"
+    subprocess.run(["cc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-I", str(include), "-c",
+                    "-o", str(tmp_path / "both.o"), str(tmp_path / "both.c")], check=True)

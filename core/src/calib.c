@@ -27,7 +27,7 @@ static int all_finite(const double *v, int n) {
     return 1;
 }
 
-static int triad_valid(const ImuCalTriad *t) {
+static int triad_valid(const ImuCalInertial *t) {
     return t->scale > 0.0 && isfinite(t->scale) && all_finite(t->bias, 3) && all_finite(&t->correction[0][0], 9) &&
            all_finite(t->tempco, 3) && isfinite(t->t_ref_c);
 }
@@ -37,7 +37,7 @@ int imu_cal_valid(const ImuCal *cal) {
     if (cal->has_mag != 0 && cal->has_mag != 1) return 0;
     if (cal->has_mount != 0 && cal->has_mount != 1) return 0;
     if (cal->has_mag) {
-        const ImuCalMag *m = &cal->mag;
+        const ImuCalMagnetometer *m = &cal->mag;
         if (!(m->scale > 0.0) || !isfinite(m->scale) || !all_finite(m->hard_iron_ut, 3) ||
             !all_finite(&m->correction[0][0], 9)) {
             return 0;
@@ -52,7 +52,7 @@ double imu_cal_temp_counts_to_c(double temp_counts) {
 }
 
 /* The triad's offset without G f: b + c (T - T_ref), or b alone without a temperature (SensorCal._offset). */
-static void triad_offset(const ImuCalTriad *t, const double *temp_c, double off[3]) {
+static void triad_offset(const ImuCalInertial *t, const double *temp_c, double off[3]) {
     int i;
     if (temp_c == NULL) {
         for (i = 0; i < 3; i++) off[i] = t->bias[i];
@@ -65,7 +65,7 @@ static void triad_offset(const ImuCalTriad *t, const double *temp_c, double off[
 }
 
 /* f = K_a^-1 (s_a n_a - b_a - c_a dT) */
-static void acc_apply(const ImuCalTriad *t, const double counts[3], const double *temp_c, double f[3]) {
+static void acc_apply(const ImuCalInertial *t, const double counts[3], const double *temp_c, double f[3]) {
     double off[3], x[3];
     int i;
     triad_offset(t, temp_c, off);
@@ -76,7 +76,7 @@ static void acc_apply(const ImuCalTriad *t, const double counts[3], const double
 /* w = K_g^-1 (s_g n_g - (b_g + c_g dT + G f)), f the calibrated specific force of the same sample */
 static void gyr_apply(const ImuCal *cal, const double counts[3], const double *temp_c, const double f[3],
                       double w[3]) {
-    const ImuCalTriad *t = &cal->gyr;
+    const ImuCalInertial *t = &cal->gyr;
     double off[3], gf[3], x[3];
     int i;
     triad_offset(t, temp_c, off);
@@ -86,7 +86,7 @@ static void gyr_apply(const ImuCal *cal, const double counts[3], const double *t
 }
 
 /* m = R K_m^-1 (s_m n_m - h) */
-static void mag_apply(const ImuCalMag *mc, const double counts[3], double m[3]) {
+static void mag_apply(const ImuCalMagnetometer *mc, const double counts[3], double m[3]) {
     double x[3];
     int i;
     for (i = 0; i < 3; i++) x[i] = counts[i] * mc->scale - mc->hard_iron_ut[i];

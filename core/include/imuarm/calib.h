@@ -6,7 +6,9 @@
 extern "C" {
 #endif
 
-/* Module prefix imu_cal_ (not imu_calib_: that is the firmware's float32-blob conversion, firmware/app/convert.h).
+/* Module prefix imu_cal_ (not imu_calib_ / ImuCalib: the firmware's float32-blob conversion, firmware/app/convert.h),
+ * and none of the names of the header imuarm.calibration.export.to_c_header writes (ImuCalData, ImuCalTriad,
+ * ImuCalMag, IMU_CAL_DATA, IMU_CAL_HAS_*, IMU_CAL_BLOB_*), so that a file can include both.
  *
  * The model is the one of imuarm.calibration.model (Calibration.apply_counts, SensorCal.apply, MagCal.apply),
  * with the same operations in the same order, so the two agree to the rounding of the 3x3 products (numpy's
@@ -24,23 +26,23 @@ typedef struct {
     double correction[3][3]; /* K^-1 (SensorCal.correction), row-major */
     double tempco[3];        /* c: bias change per degC, m/s^2/degC or rad/s/degC */
     double t_ref_c;          /* T_ref: the temperature where bias holds, degC */
-} ImuCalTriad;
+} ImuCalInertial;
 
 /* The magnetometer: measured = K_m R^T m + h, m in the accelerometer frame. */
 typedef struct {
     double scale;            /* nominal data-sheet scale, uT per LSB */
     double hard_iron_ut[3];  /* h, uT */
     double correction[3][3]; /* R K_m^-1 (MagCal.correction), row-major */
-} ImuCalMag;
+} ImuCalMagnetometer;
 
 /* A whole calibration, as the host uses it per sample. Plain data: fill it (imuarm._core.Cal does, from a
  * Calibration) and check it with imu_cal_valid. */
 typedef struct {
-    ImuCalTriad acc;
-    ImuCalTriad gyr;
+    ImuCalInertial acc;
+    ImuCalInertial gyr;
     double g_sensitivity[3][3]; /* G of the gyro, (rad/s)/(m/s^2), against the calibrated specific force */
     int has_mag;                /* 1: mag is a calibration; 0: none (imu_cal_apply refuses magnetometer counts) */
-    ImuCalMag mag;
+    ImuCalMagnetometer mag;
     int has_mount;              /* 1: mount is the mounting rotation; 0: the mount frame is the sensor frame */
     double mount[3][3];         /* v_mount = mount v_sensor (Calibration.mounting_rotation), row-major */
 } ImuCal;
