@@ -196,12 +196,18 @@ def test_without_a_mounting_rotation_the_mount_frame_is_the_sensor_frame():
         np.testing.assert_array_equal(a, b)
 
 
-@pytest.mark.parametrize("cal", [
-    Calibration.nominal(mag_part=None),
+# Built in the test, not at collection: a calibration kept by pytest's parameters would keep its converter (an
+# extension object) alive until the interpreter's end, where nanobind reports it as leaked.
+_NO_MAG = {
+    "no mag part": lambda: Calibration.nominal(mag_part=None),
     # a magnetometer part but no scale for its counts: the general path refuses the counts too
-    Calibration.nominal().replace(counts_to_si={**nominal_counts_to_si(None, None)}),
-], ids=["no mag part", "no mag scale"])
-def test_magnetometer_counts_without_a_magnetometer_part_are_refused_like_apply_counts(cal):
+    "no mag scale": lambda: Calibration.nominal().replace(counts_to_si=nominal_counts_to_si(None, None)),
+}
+
+
+@pytest.mark.parametrize("which", list(_NO_MAG))
+def test_magnetometer_counts_without_a_magnetometer_part_are_refused_like_apply_counts(which):
+    cal = _NO_MAG[which]()
     a, g, m = np.array([1.0, 2.0, 250.0]), np.array([1.0, 2.0, 3.0]), np.array([100.0, 0.0, 0.0])
     with pytest.raises(ValueError) as general:
         cal.apply_counts(a[None], g[None], m[None])
