@@ -106,7 +106,8 @@ struct Cal {
         copy3(gyr_tempco, c.gyr.tempco);
         c.gyr.t_ref_c = gyr_t_ref_c;
         copy33(gyr_g_sensitivity, c.g_sensitivity);
-        if (mag_scale.has_value() != mag_hard_iron_ut.has_value() || mag_scale.has_value() != mag_correction.has_value()) {
+        bool m = mag_scale.has_value();
+        if (m != mag_hard_iron_ut.has_value() || m != mag_correction.has_value()) {
             throw nb::value_error("Cal: give mag_scale, mag_hard_iron_ut and mag_correction together, or none of them");
         }
         if (mag_scale) {

@@ -177,7 +177,8 @@ def test_no_temperature_is_the_calibration_at_its_reference_temperature():
     rng = np.random.default_rng(4)
     cal = _random_calibration(rng)
     at_ref = chips.temp_counts_to_c(-13000.0)  # both triads' T_ref set to the temperature of TEMP_OUT -13000
-    cal = cal.replace(acc=dataclasses.replace(cal.acc, t_ref_c=at_ref), gyr=dataclasses.replace(cal.gyr, t_ref_c=at_ref))
+    cal = cal.replace(acc=dataclasses.replace(cal.acc, t_ref_c=at_ref),
+                      gyr=dataclasses.replace(cal.gyr, t_ref_c=at_ref))
     conv = cal.sample_converter()
     sample = ((100, -2000, 250), (5, -3, 12), (100, 200, -300))
     none, ref, warm = conv.apply(*sample, None), conv.apply(*sample, -13000), conv.apply(*sample, -10000)

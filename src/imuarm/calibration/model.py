@@ -577,7 +577,7 @@ class Calibration:
 
 
 def _sample_converter(cal: Calibration):
-    """imuarm._core.Cal of `cal`: the nominal scales, b, K⁻¹, c, T_ref of each triad, G, h and R K_m⁻¹, the mount."""
+    """imuarm._core.Cal of `cal`: nominal scales, b, K⁻¹, c, T_ref of each triad, G, h, R K_m⁻¹ and the mount."""
     from imuarm import _core  # here, not at the top: the model and its file need no compiled extension
 
     c, acc, gyr = cal.counts_to_si, cal.acc, cal.gyr
