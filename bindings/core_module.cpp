@@ -20,6 +20,7 @@ namespace nb = nanobind;
 void register_ekf6(nanobind::module_ &m);
 void register_ahrs(nanobind::module_ &m);
 void register_law(nanobind::module_ &m);
+void register_cal(nanobind::module_ &m);
 
 namespace {
 
@@ -149,4 +150,5 @@ NB_MODULE(_core, m) {
     register_ekf6(m);
     register_ahrs(m);
     register_law(m);
+    register_cal(m);
 }
