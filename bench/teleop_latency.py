@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from imuarm.calibration.model import Calibration, SensorCal
+from imuarm.calibration.model import Calibration
 from imuarm import demo_cell
 from imuarm.sim.cell import SimCell
 from imuarm.teleop import demo_run
@@ -40,36 +40,41 @@ def _timed(name, fn):
     return wrapper
 
 
+def _timed_minus_observers(name, fn, link):
+    """As _timed, without the time the link's observers (the recorder) took: the session's clock excludes it too."""
+    acc = _STAGES.setdefault(name, [])
+
+    def wrapper(*a, **k):
+        obs0, t0 = link.observer_time_s, time.perf_counter()
+        try:
+            return fn(*a, **k)
+        finally:
+            acc.append((time.perf_counter() - t0 - (link.observer_time_s - obs0)) * 1e6)
+    return wrapper
+
+
 class _StagedSession(TeleopSession):
     """TeleopSession with its stages wrapped in timers (only for the breakdown run)."""
 
     def __init__(self, link, robot, calibration, *a, **k):
         super().__init__(link, robot, calibration, *a, **k)
-        cal = self.calibration
-        object.__setattr__(cal, "apply_counts", _timed("calibrate (apply_counts)", cal.apply_counts))
+        self._convert = _timed("calibrate (Cal.apply, into the body frame)", self._convert)
         self.filter.update = _timed("filter (Ahrs.update)", self.filter.update)
         self.teleop.law.step_twist = _timed("law (step_twist)", self.teleop.law.step_twist)
         self.teleop.supervisor.step = _timed("supervisor (Supervisor.step)", self.teleop.supervisor.step)
         self.teleop.step = _timed("Teleop.step (law+supervisor+wiring)", self.teleop.step)
         self._process_sample = _timed("_process_sample (cal+mount+filter)", self._process_sample)
-        self.link._handle = _timed("decode (DeviceLink._handle, per frame)", self.link._handle)
+        self.link._handle = _timed_minus_observers("decode (DeviceLink._handle, per frame)", self.link._handle,
+                                                   self.link)
 
 
 def _calibration(cell: SimCell, which: str) -> Calibration:
     """nominal: data-sheet scales only (the gyro offsets of a few °/s left in: the attitude drifts);
-    truth: the simulator's own error model as a calibration (K, b, tempco, G and the board→body mount, every term
-    apply_counts has), which is what the demo's full calibration finds to a few ppm: the demo's cost and path."""
-    cal = Calibration.nominal(mag_part=cell.device.mag_part.name)
+    truth: the simulator's own error model as a calibration (every term the conversion has, and the board→body
+    mount), which is what the demo's full calibration finds to a few ppm: the demo's cost and path."""
     if which == "nominal":
-        return cal
-    model = cell.device.sensor.model
-    at, gt = model.acc_truth(), model.gyr_truth()
-    z3, z33, t_ref = np.zeros(3), np.zeros((3, 3)), model.temperature.reference_c
-    acc = SensorCal(bias=at.bias_m_s2, matrix=at.K, bias_std=z3, matrix_std=z33,
-                    tempco=np.array(model.accel.bias_tempco_m_s2_per_c), t_ref_c=t_ref)
-    gyr = SensorCal(bias=gt.bias_rad_s, matrix=gt.K, bias_std=z3, matrix_std=z33,
-                    tempco=np.array(model.gyro.bias_tempco_rad_s_per_c), t_ref_c=t_ref, g_sensitivity=gt.g_sensitivity)
-    return cal.replace(acc=acc, gyr=gyr, mounting_rotation=model.mounting_matrix())
+        return Calibration.nominal(mag_part=cell.device.mag_part.name)
+    return demo_cell.truth_calibration(cell)
 
 
 def run(seed: int, staged: bool, which: str) -> tuple[np.ndarray, dict]:

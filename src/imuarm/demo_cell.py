@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from imuarm.calibration.cli import run_calibration
-from imuarm.calibration.model import Calibration
+from imuarm.calibration.model import Calibration, SensorCal
 from imuarm.sim.cell import SimCell, flange_mount
 from imuarm.teleop.demo_run import TeleopResult, run_teleop
 
@@ -22,6 +22,20 @@ def _row_angles_deg(k: np.ndarray) -> np.ndarray:
     """Angles between the sensitive axes (rows of K): 90° for a perfect triad; independent of the frame K is in."""
     rows = k / np.linalg.norm(k, axis=1, keepdims=True)
     return np.degrees(np.arccos(np.clip([rows[0] @ rows[1], rows[0] @ rows[2], rows[1] @ rows[2]], -1, 1)))
+
+
+def truth_calibration(cell: SimCell) -> Calibration:
+    """The simulated device's own error model as a Calibration (K, b, tempco, g-sensitivity, the board→body mount;
+    the magnetometer at its nominal scale): what a perfect calibration would find, bias random walk excluded."""
+    model = cell.device.sensor.model
+    at, gt = model.acc_truth(), model.gyr_truth()
+    z3, z33, t_ref = np.zeros(3), np.zeros((3, 3)), model.temperature.reference_c
+    acc = SensorCal(bias=at.bias_m_s2, matrix=at.K, bias_std=z3, matrix_std=z33,
+                    tempco=np.array(model.accel.bias_tempco_m_s2_per_c), t_ref_c=t_ref)
+    gyr = SensorCal(bias=gt.bias_rad_s, matrix=gt.K, bias_std=z3, matrix_std=z33,
+                    tempco=np.array(model.gyro.bias_tempco_rad_s_per_c), t_ref_c=t_ref, g_sensitivity=gt.g_sensitivity)
+    nominal = Calibration.nominal(mag_part=cell.device.mag_part.name)
+    return nominal.replace(acc=acc, gyr=gyr, mounting_rotation=model.mounting_matrix())
 
 
 def calibration_errors(cal: Calibration, cell: SimCell, walks: tuple[np.ndarray, np.ndarray]) -> dict:

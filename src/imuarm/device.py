@@ -14,6 +14,7 @@ from imuarm.transport.base import EndOfStream, Transport
 
 BAUD_DEFAULT = 115200
 _PROTOCOL_VERSION, _SAMPLE = fr.PROTOCOL_VERSION, int(m.MsgType.SAMPLE)
+_MAG_FRESH = int(m.SampleFlag.MAG_FRESH)  # a plain int: IntFlag arithmetic costs microseconds per sample
 _SAMPLE_LEN = len(m.Sample((0, 0, 0), (0, 0, 0), (0, 0, 0), 0, 0).pack())  # 21 bytes
 
 
@@ -69,7 +70,7 @@ class DeviceSample:
 
     @property
     def mag_fresh(self) -> bool:
-        return bool(self.flags & m.SampleFlag.MAG_FRESH)
+        return bool(self.flags & _MAG_FRESH)
 
 
 class _Sequencer:

@@ -49,6 +49,8 @@ class TeleopSession:
         self.link, self.robot, self.calibration = link, robot, calibration
         self.teleop = Teleop(config, mode, model)
         self.filter = Ahrs(rate_hz)
+        self._convert = calibration.sample_converter().apply  # counts → SI, body frame (Calibration.sample_converter)
+        self._use_mag = calibration.mag is not None
         self.stats = SessionStats()
         self.q = None                 # latest attitude, body → ENU
         self.sample_t_s = None        # host time of the latest sample
@@ -97,18 +99,14 @@ class TeleopSession:
         return st
 
     def _process_sample(self, s: DeviceSample) -> None:
-        cal = self.calibration
-        acc, gyr, mag = cal.apply_counts(np.array(s.acc, float), np.array(s.gyr, float), np.array(s.mag, float),
-                                         s.temp)
-        # the law wants the handheld's attitude, not the sensor board's: turn into the device body frame
-        # (Calibration.to_mount's product, inlined: these are float (3,) arrays already)
-        rot = cal.mounting_rotation
-        if rot is not None:
-            rot_t = rot.T
-            acc, gyr, mag = acc @ rot_t, gyr @ rot_t, mag @ rot_t
+        # counts → SI in the device body frame (the law wants the handheld's attitude, not the sensor board's):
+        # one call into the core (core/src/calib.c); the magnetometer only when it has a fresh sample and the
+        # calibration a magnetometer part (otherwise the filter runs 6D: yaw from the gyro alone)
+        mag = s.mag if self._use_mag and s.mag_fresh else None
+        acc, gyr, mag = self._convert(s.acc, s.gyr, mag, s.temp)
         dt = None if self._last_t_dev is None else s.t_dev_s - self._last_t_dev
         self._last_t_dev = s.t_dev_s
-        self.filter.update(gyr, acc, mag if s.mag_fresh else None, dt)
+        self.filter.update(gyr, acc, mag, dt)
         self.q = self.filter.quaternion  # Ahrs.quaternion is a fresh array each call: no copy needed
         self.sample_t_s = s.t_host_s
         self.stats.samples += 1
