@@ -14,6 +14,7 @@ set(IMUARM_CORE_SOURCES
   ${CMAKE_CURRENT_SOURCE_DIR}/src/messages.c
   ${CMAKE_CURRENT_SOURCE_DIR}/src/ekf6.c
   ${CMAKE_CURRENT_SOURCE_DIR}/src/ahrs.c
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/limits.c
   CACHE INTERNAL "C sources of the core")
 
 add_library(imuarm_core STATIC ${IMUARM_CORE_SOURCES})
@@ -27,7 +28,7 @@ endif()
 
 if(IMUARM_BUILD_TESTS)
   set(IMUARM_VECTORS ${PROJECT_SOURCE_DIR}/tests/vectors/frames.txt)
-  foreach(name test_frame test_messages test_vectors test_ekf6 test_ahrs)
+  foreach(name test_frame test_messages test_vectors test_ekf6 test_ahrs test_limits)
     add_executable(${name} test/${name}.c test/check.c)
     target_link_libraries(${name} PRIVATE imuarm_core imuarm_core_flags)
     add_test(NAME core.${name} COMMAND ${name} ${IMUARM_VECTORS})
