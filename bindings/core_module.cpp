@@ -19,6 +19,7 @@ namespace nb = nanobind;
 // Each bindings/<module>_binding.cpp defines one of these; they are called at the end of NB_MODULE.
 void register_ekf6(nanobind::module_ &m);
 void register_ahrs(nanobind::module_ &m);
+void register_limits(nanobind::module_ &m);
 
 namespace {
 
@@ -147,4 +148,5 @@ NB_MODULE(_core, m) {
 
     register_ekf6(m);
     register_ahrs(m);
+    register_limits(m);
 }
