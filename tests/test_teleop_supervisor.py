@@ -2,17 +2,19 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
+from teleop_limits_reference import ReferenceLimits
 
 from imuarm import kinematics as kin
 from imuarm.attitude.quaternion import euler_to_quaternion
 from imuarm.robot import RobotStatus
 from imuarm.teleop.config import TeleopConfig
-from imuarm.teleop.supervisor import (Code, CommandKind, State, Supervisor, SupervisorInputs, Teleop, braking_speed,
-                                      send)
+from imuarm.teleop.supervisor import (Code, Command, CommandKind, State, Supervisor, SupervisorInputs,
+                                      SupervisorStatus, Teleop, braking_speed, send)
 
 LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
 TICK = 0.01
@@ -417,7 +419,6 @@ class _SpyRobot:
 
 
 def test_send_turns_commands_into_robot_client_calls():
-    from imuarm.teleop.supervisor import Command
     spy = _SpyRobot()
     send(spy, Command(CommandKind.VEL, np.array([0.1, 0, 0])))
     send(spy, Command(CommandKind.NONE))
@@ -442,3 +443,144 @@ def test_teleop_in_continuous_mode_with_orientation_control_sends_omega():
     cmd, st = tel.step(0.51, q_of(0.0, 0.0, 60.0), 0.51, robot=robot_at(), robot_t_s=0.51)
     assert cmd.omega_rad_s[2] == pytest.approx(math.radians(90.0) * 0.01)  # ramping at the angular limit
     assert np.all(cmd.v_m_s == 0.0)
+
+
+# ------------------------------------------------------------------ the C limit stage against the Python reference
+
+
+_LIMIT_CONFIGS = [
+    TeleopConfig(),
+    TeleopConfig(reaction_time_s=0.0, brake_decel_m_s2=2.5, horizon_s=0.3, joint_margin_rad=math.radians(2.0),
+                 wrist_singularity_rad=math.radians(15.0), elbow_singularity_rad=math.radians(8.0),
+                 shoulder_singularity_m=0.08, speed_limit_m_s=0.1, angular_speed_limit_rad_s=math.radians(20.0),
+                 workspace_min_m=(-0.4, -0.5, -0.1), workspace_max_m=(0.5, 0.45, 0.6)),
+]
+_LIMIT_CODES = {Code.SPEED_CLAMP, Code.WORKSPACE_SLOWDOWN, Code.WORKSPACE_HALT, Code.JOINT_LIMIT_SLOWDOWN,
+                Code.JOINT_LIMIT_HALT, Code.SINGULARITY_SLOWDOWN, Code.SINGULARITY_HALT}
+
+
+def _random_q(rng: np.random.Generator, cfg: TeleopConfig, model: kin.C3Model) -> np.ndarray:
+    """Joints anywhere, or with one joint near, at or past its margin, or near (or at) a singularity."""
+    lo, hi = model.q_min, model.q_max
+    q = rng.uniform(lo + 0.2, hi - 0.2)
+    kind = rng.integers(6)
+    if kind == 1:  # a joint within a few degrees of its margin, on either side of it, or exactly at it
+        j, off = rng.integers(6), (0.0 if rng.random() < 0.2 else math.radians(rng.uniform(-3.0, 12.0)))
+        q[j] = hi[j] - cfg.joint_margin_rad - off if rng.random() < 0.5 else lo[j] + cfg.joint_margin_rad + off
+    elif kind == 2:  # the wrist: J5 near 0, sometimes exactly 0 (singular)
+        q[4] = 0.0 if rng.random() < 0.1 else math.radians(rng.uniform(-25.0, 25.0))
+    elif kind == 3:  # the elbow: J3 near 90° (stretched)
+        q[2] = math.radians(90.0 + rng.uniform(-15.0, 15.0))
+    elif kind == 4:  # the shoulder: wrist centre a few cm from the J1 axis
+        q[1:5] = np.radians([-30.0, 155.0, 0.0, -60.0]) + np.radians(rng.uniform(-6.0, 6.0, 4))
+    return q
+
+
+def _random_p(rng: np.random.Generator, cfg: TeleopConfig) -> np.ndarray:
+    """A TCP position inside the box, near a wall, on it or beyond it."""
+    lo, hi = np.array(cfg.workspace_min_m), np.array(cfg.workspace_max_m)
+    p = rng.uniform(lo, hi)
+    for i in np.nonzero(rng.random(3) < 0.5)[0]:
+        d = 0.0 if rng.random() < 0.1 else rng.uniform(-0.05, 0.1)  # distance inside the wall (< 0: beyond)
+        p[i] = hi[i] - d if rng.random() < 0.5 else lo[i] + d
+    return p
+
+
+def _random_vector(rng: np.random.Generator, max_norm: float) -> np.ndarray:
+    """A random direction and size up to max_norm, some components exactly zero (sometimes all)."""
+    x = rng.normal(size=3)
+    x *= rng.uniform(0.0, max_norm) / np.linalg.norm(x)
+    x[rng.random(3) < 0.25] = 0.0
+    return x
+
+
+@pytest.mark.parametrize("cfg", _LIMIT_CONFIGS, ids=["defaults", "tight"])
+def test_the_c_limit_stage_equals_the_python_reference_on_random_inputs(cfg):
+    """The C stage against the arithmetic it replaced (tests/teleop_limits_reference.py): the same interventions with
+    the same codes and reason texts, the same scales and commands. Equal to the bit except where the two sum in
+    another order: q̇ = J⁻¹·[v; ω] and ṁ = ∇m·q̇ (numpy's BLAS, FMA included, against C's plain loops), and
+    t_r² (Python's ``** 2`` is libm's pow, C's is t_r·t_r): an ulp or two, far inside 1e-12."""
+    rng = np.random.default_rng(20240617)
+    model = kin.C3Model()
+    sup, t = engaged_supervisor(cfg)
+    ref = ReferenceLimits(cfg, model)
+    seen = set()
+    for _ in range(250):
+        q = _random_q(rng, cfg, model)
+        for _ in range(8):
+            t = round(t + TICK, 2)
+            p = _random_p(rng, cfg)
+            v = _random_vector(rng, 2.0 * cfg.speed_limit_m_s)
+            w = None if rng.random() < 0.5 else _random_vector(rng, 2.0 * cfg.angular_speed_limit_rad_s)
+            pose = kin.fk(q, model)
+            pose[:3, 3] = p
+            robot = RobotStatus("STREAMING", q, pose, np.zeros(3), "LOW", 0, "NONE")
+            cmd, st = sup.step(inputs(t, v=v, robot=robot, omega_rad_s=w), t)
+            v_ref, w_ref, iv_ref = ref.limit(q, p, v, w)
+            case = f"q={q.tolist()} p={p.tolist()} v={v.tolist()} w={None if w is None else w.tolist()}"
+            assert cmd.kind is CommandKind.VEL and st.state is State.ENGAGED, case
+            assert [(i.code, i.reason) for i in st.interventions] == [(i.code, i.reason) for i in iv_ref], case
+            np.testing.assert_allclose([i.scale for i in st.interventions], [i.scale for i in iv_ref], rtol=0,
+                                       atol=1e-12, err_msg=case)
+            np.testing.assert_allclose(cmd.v_m_s, v_ref, rtol=0, atol=1e-12, err_msg=case)
+            assert (cmd.omega_rad_s is None) == (w_ref is None), case
+            if w_ref is not None:
+                np.testing.assert_allclose(cmd.omega_rad_s, w_ref, rtol=0, atol=1e-12, err_msg=case)
+            assert st.code == max((i.code for i in iv_ref), default=Code.OK), case
+            seen |= {i.code for i in iv_ref}
+    assert seen == _LIMIT_CODES  # every limit acted, slowing and halting, somewhere in the sample
+
+
+def test_a_tcp_position_that_is_not_finite_halts_every_component_that_moves():
+    sup, _ = engaged_supervisor()
+    pose = kin.fk(Q_HOME)
+    pose[0, 3] = np.nan
+    robot = RobotStatus("STREAMING", Q_HOME, pose, np.zeros(3), "LOW", 0, "NONE")
+    cmd, st = sup.step(inputs(0.51, v=(0.1, 0.0, 0.0), robot=robot), 0.51)
+    assert np.all(cmd.v_m_s == 0.0) and st.code is Code.WORKSPACE_HALT and "x max" in st.reasons[0]
+
+
+def test_a_config_replaced_on_a_running_supervisor_applies_to_its_limits():
+    sup, _ = engaged_supervisor()
+    sup.step(inputs(0.51, v=(0.2, 0.0, 0.0)), 0.51)
+    sup.config = TeleopConfig(speed_limit_m_s=0.1)
+    cmd, st = sup.step(inputs(0.52, v=(0.2, 0.0, 0.0)), 0.52)
+    np.testing.assert_allclose(cmd.v_m_s, [0.1, 0.0, 0.0], rtol=1e-12)
+    assert st.code is Code.SPEED_CLAMP
+
+
+def _field_names(obj) -> set[str]:
+    return {f.name for f in dataclasses.fields(obj)}
+
+
+def test_every_status_and_command_of_a_step_carries_all_its_fields():
+    sup = Supervisor()
+    sup.engage()
+    built = [sup.step(inputs(0.0), 0.0)]  # arming
+    for t in ticks(0.01, 0.5):
+        built.append(sup.step(inputs(t), t))  # ... engaging
+    built += [sup.step(inputs(0.51, v=(0.0, 0.0, 0.0)), 0.51),  # engaged, no motion
+              sup.step(inputs(0.52, v=(0.4, 0.0, 0.0)), 0.52),  # engaged, clamped
+              sup.step(inputs(0.53, v=(0.1, 0.0, 0.0), omega_rad_s=(0.0, 0.1, 0.0)), 0.53)]
+    for cmd, st in built:
+        assert vars(cmd).keys() == _field_names(Command) and vars(st).keys() == _field_names(SupervisorStatus)
+        assert dataclasses.replace(st, hold_s=1.0).hold_s == 1.0 and st.law is None
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            st.code = Code.OK
+
+
+def test_teleop_hands_the_supervisor_complete_inputs():
+    tel = Teleop()
+    seen = []
+    step = tel.supervisor.step
+    tel.supervisor.step = lambda inp, t: (seen.append(inp), step(inp, t))[1]
+    tel.engage()
+    for t in ticks(0.0, 0.5):
+        tel.step(t, LEVEL, t, robot=robot_at(), robot_t_s=t)
+    for t in (0.51, 0.52):
+        tel.step(t, q_of(-30.0), t, robot=robot_at(), robot_t_s=t)
+    assert all(vars(inp).keys() == _field_names(SupervisorInputs) for inp in seen)
+    np.testing.assert_allclose(seen[-1].v_m_s, [-0.25 / 3, 0, 0], rtol=1e-9)
+    assert seen[-1].v_m_s is not seen[-2].v_m_s  # the law's fresh output of each new sample
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        seen[-1].link_ok = False

@@ -4,6 +4,10 @@ A pure step function in the manner of MoveIt Servo: ``Supervisor.step(inputs, t_
 with the time passed in, an enumerated state and status code, and every intervention listed with its reason.
 docs/safety.md describes each intervention, its trigger, what the arm does and the numbers. ``Teleop`` wires the
 law and the supervisor the way the host runs them; ``send`` turns a Command into RobotClient calls.
+
+The numeric limits (speed clamp, workspace braking, joint limits and singularities) run in the C core
+(core/src/limits.c, bound as ``imuarm._core.Limits``); this module computes their kinematic terms once per robot state
+and writes the reasons of the limits that acted. Everything on the per-sample path avoids allocations it does not need.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
+from imuarm import _core
 from imuarm import kinematics as kin
 from imuarm.robot import RobotStatus
 from imuarm.teleop.config import TeleopConfig
@@ -24,9 +29,14 @@ __all__ = ["State", "Code", "CommandKind", "Command", "Intervention", "Superviso
            "Supervisor", "Teleop", "send", "braking_speed"]
 
 _TIME_EPS_S = 1e-9  # times closer than this count as equal (hold timers on a 10 ms grid of floats)
-_MARGIN_EPS = 1e-12  # a margin left this small (rad, m) is the threshold itself, reached up to rounding
 _COND_SINGULAR = 1e6  # cond(J) above this: the joint rates are meaningless, the arm is held
 _FAULT_STOP_REASONS = ("WATCHDOG", "LINK", "LIMIT", "WORKSPACE", "SINGULARITY", "ERROR")
+_F64 = np.dtype(np.float64)
+_isfinite = math.isfinite
+_new, _set = object.__new__, object.__setattr__
+# what the C stage reports (core/limits.h): one bit per limit that acted
+_L_SPEED, _L_ANGULAR, _L_WALL_X = _core.LIMITS_SPEED, _core.LIMITS_ANGULAR_SPEED, _core.LIMITS_WALL_X
+_L_SINGULAR, _L_JOINT_0, _L_WRIST = _core.LIMITS_SINGULAR, _core.LIMITS_JOINT_0, _core.LIMITS_WRIST
 
 
 class State(enum.Enum):
@@ -127,17 +137,44 @@ class SupervisorStatus:
 
 def _all_finite(x) -> bool:
     """np.all(np.isfinite(x)) for a small vector, without the ufunc overhead."""
-    if type(x) is np.ndarray and x.dtype == np.float64:
-        return all(map(math.isfinite, x.ravel().tolist()))
+    if type(x) is np.ndarray and x.dtype is _F64:
+        for e in x.ravel().tolist():
+            if not _isfinite(e):
+                return False
+        return True
     return bool(np.all(np.isfinite(np.asarray(x, dtype=float))))
 
 
+def _frozen(cls, fields: dict):
+    """``cls(**fields)`` for one of this module's frozen dataclasses, fields naming every field, without the
+    generated __init__ and its object.__setattr__ per field: the per-step path builds three of these each step."""
+    obj = _new(cls)
+    _set(obj, "__dict__", fields)
+    return obj
+
+
 def braking_speed(distance_m: float, decel_m_s2: float, reaction_time_s: float) -> float:
-    """Largest speed that stops within distance_m: v·t_r + v²/(2a) = d, v = 2d/(t_r + √(t_r² + 2d/a)); 0 if d ≤ 0."""
-    if distance_m <= 0.0:
-        return 0.0
-    # the root of v²/(2a) + v·t_r − d = 0, written without the cancellation of a·(−t_r + √(t_r² + 2d/a))
-    return 2.0 * distance_m / (reaction_time_s + math.sqrt(reaction_time_s ** 2 + 2.0 * distance_m / decel_m_s2))
+    """Largest speed that stops within distance_m: v·t_r + v²/(2a) = d, v = 2d/(t_r + √(t_r² + 2d/a)); 0 if d ≤ 0.
+
+    The C core's ``imu_limits_braking_speed`` (core/src/limits.c), the function the workspace limit uses; a distance
+    that is not finite (a broken pose) also gives 0.
+    """
+    return _core.limits_braking_speed(distance_m, decel_m_s2, reaction_time_s)
+
+
+def _limits_settings(cfg: TeleopConfig, model: kin.C3Model) -> dict:
+    """The fields of the C stage's ImuLimitsSettings, from the config and the arm's joint limits."""
+    return dict(speed_limit_m_s=cfg.speed_limit_m_s, angular_speed_limit_rad_s=cfg.angular_speed_limit_rad_s,
+                workspace_min_m=tuple(cfg.workspace_min_m), workspace_max_m=tuple(cfg.workspace_max_m),
+                brake_decel_m_s2=cfg.brake_decel_m_s2, reaction_time_s=cfg.reaction_time_s, horizon_s=cfg.horizon_s,
+                joint_margin_rad=cfg.joint_margin_rad, wrist_singularity_rad=cfg.wrist_singularity_rad,
+                elbow_singularity_rad=cfg.elbow_singularity_rad, shoulder_singularity_m=cfg.shoulder_singularity_m,
+                joint_min_rad=tuple(model.joint_min_rad), joint_max_rad=tuple(model.joint_max_rad))
+
+
+def _clamp_intervention(what: str, n: float, limit: float, unit_scale: float, unit: str, scale: float):
+    return Intervention(Code.SPEED_CLAMP, f"{what} {n * unit_scale:.0f} {unit} clamped to {limit * unit_scale:.0f} "
+                        f"{unit}", scale)
 
 
 @dataclass(frozen=True)
@@ -162,6 +199,10 @@ class Supervisor:
         self._stop_reason_seen = "NONE"
         self._health_now: tuple[str, ...] = ()
         self._kin_cache: tuple[bytes, _Kinematics] | None = None
+        # the C limit stage, for (config, model); the q whose kinematic terms it holds
+        self._limits: _core.Limits | None = None
+        self._limits_for: tuple[TeleopConfig, kin.C3Model] | None = None
+        self._limits_q: tuple[bytes, _Kinematics] | None = None
 
     # ---- operator requests, acted on at the next step --------------------------------------------------------
 
@@ -189,16 +230,21 @@ class Supervisor:
         """One supervision step at host time t_s. Call it every 10–20 ms, also when no sample arrived."""
         if inputs.robot is not None and inputs.robot_t_s is None:
             raise ValueError("SupervisorInputs.robot_t_s is required with robot (the host time it was received)")
-        requests, self._requests = self._requests, set()
+        requests = self._requests
+        if requests:
+            self._requests = set()
         v_in = inputs.v_m_s
-        if not (type(v_in) is np.ndarray and v_in.shape == (3,) and v_in.dtype == np.float64):
+        if not (type(v_in) is np.ndarray and v_in.shape == (3,) and v_in.dtype is _F64):
             v_in = np.asarray(v_in, dtype=float).reshape(3)
         if "estop" in requests:  # always honoured, in every state; STOP even if idle (it costs nothing)
             self.state, self.latched = State.ESTOP, "emergency stop"
             return Command(CommandKind.STOP), self._status([Intervention(Code.ESTOP, "emergency stop requested")],
                                                            v_in)
-        faults = self._health(inputs, t_s, v_in)
-        self._health_now = tuple(f.reason for f in faults)
+        v_list = v_in.tolist()
+        faults = self._health(inputs, t_s, v_list)
+        self._health_now = tuple([f.reason for f in faults]) if faults else ()
+        if self.state is State.ENGAGED and not faults and not requests:  # the per-sample case, as decided below
+            return self._limit(inputs, v_in, v_list)
         if self.state in (State.FAULT, State.ESTOP):
             iv = [Intervention(Code.REFUSED, f"not engaging: {self.latched} is latched; reset() first")] \
                 if "engage" in requests else []
@@ -215,19 +261,20 @@ class Supervisor:
         if self.state is State.ARMING:
             return self._arm(inputs, t_s, faults, v_in)
         if self.state is State.ENGAGED:
-            return self._limit(inputs, v_in)
+            return self._limit(inputs, v_in, v_list)
         return Command(CommandKind.NONE), self._status([], v_in)
 
     def _status(self, iv, v_in, v_out=None, w_out=None, engaged_now=False, hold_s=0.0) -> SupervisorStatus:
-        code = max((i.code for i in iv), default=Code.OK)
-        return SupervisorStatus(self.state, code, tuple(iv), engaged_now, v_in,
-                                np.zeros(3) if v_out is None else v_out, w_out, self.latched, hold_s,
-                                self._health_now)
+        return _frozen(SupervisorStatus, {
+            "state": self.state, "code": max([i.code for i in iv]) if iv else Code.OK,
+            "interventions": tuple(iv) if iv else (), "engaged_now": engaged_now, "v_in_m_s": v_in,
+            "v_out_m_s": np.zeros(3) if v_out is None else v_out, "omega_out_rad_s": w_out, "latched": self.latched,
+            "hold_s": hold_s, "health": self._health_now, "law": None})
 
     # ---- health: the watchdogs ---------------------------------------------------------------------------------
 
-    def _health(self, inp: SupervisorInputs, t_s: float, v_in: np.ndarray) -> list[Intervention]:
-        """Every fault condition present now, most important first."""
+    def _health(self, inp: SupervisorInputs, t_s: float, v: list[float]) -> list[Intervention]:
+        """Every fault condition present now, most important first; v is the law's velocity as floats."""
         cfg, out = self.config, []
         if inp.sample_t_s is None:
             out.append(Intervention(Code.STALE_INPUT, "no IMU sample yet"))
@@ -235,31 +282,34 @@ class Supervisor:
             gap_ms, limit_ms = (t_s - inp.sample_t_s) * 1e3, cfg.stale_timeout_s * 1e3
             out.append(Intervention(Code.STALE_INPUT, f"IMU stream stale: no sample for {gap_ms:.0f} ms "
                                     f"(limit {limit_ms:.0f} ms)"))
-        out += self._filter_health(inp)
+        std = inp.attitude_std_rad
+        if not (inp.filter_ok and (std is None or std <= cfg.max_attitude_std_rad) and inp.q_wxyz is not None
+                and _all_finite(inp.q_wxyz)):
+            out.append(self._filter_fault(inp))
         if not inp.link_ok:
             out.append(Intervention(Code.LINK_LOST, "controller link lost"))
-        out += self._robot_health(inp, t_s)
-        if not _all_finite(v_in) or (inp.omega_rad_s is not None and not _all_finite(inp.omega_rad_s)):
+        self._robot_health(inp, t_s, out)
+        if not (_isfinite(v[0]) and _isfinite(v[1]) and _isfinite(v[2])) or (
+                inp.omega_rad_s is not None and not _all_finite(inp.omega_rad_s)):
             out.append(Intervention(Code.BAD_COMMAND, "the control law produced a non-finite velocity"))
         return out
 
-    def _filter_health(self, inp: SupervisorInputs) -> list[Intervention]:
+    def _filter_fault(self, inp: SupervisorInputs) -> Intervention:
+        """The filter's fault, once _health found one."""
         if not inp.filter_ok:
-            return [Intervention(Code.FILTER_DIVERGED, "attitude filter reports divergence")]
+            return Intervention(Code.FILTER_DIVERGED, "attitude filter reports divergence")
         if inp.attitude_std_rad is not None and not inp.attitude_std_rad <= self.config.max_attitude_std_rad:
-            return [Intervention(Code.FILTER_DIVERGED, f"attitude uncertainty {math.degrees(inp.attitude_std_rad):.1f}°"
-                                 f" above {math.degrees(self.config.max_attitude_std_rad):.1f}°")]
+            return Intervention(Code.FILTER_DIVERGED, f"attitude uncertainty {math.degrees(inp.attitude_std_rad):.1f}°"
+                                f" above {math.degrees(self.config.max_attitude_std_rad):.1f}°")
         if inp.q_wxyz is None:
-            return [Intervention(Code.FILTER_DIVERGED, "no attitude yet")]
-        if not _all_finite(inp.q_wxyz):
-            return [Intervention(Code.FILTER_DIVERGED, "attitude is not finite (filter diverged)")]
-        return []
+            return Intervention(Code.FILTER_DIVERGED, "no attitude yet")
+        return Intervention(Code.FILTER_DIVERGED, "attitude is not finite (filter diverged)")
 
-    def _robot_health(self, inp: SupervisorInputs, t_s: float) -> list[Intervention]:
+    def _robot_health(self, inp: SupervisorInputs, t_s: float, out: list[Intervention]) -> None:
         r = inp.robot
         if r is None:
-            return [Intervention(Code.ROBOT_STATE_STALE, "no robot state yet")]
-        out = []
+            out.append(Intervention(Code.ROBOT_STATE_STALE, "no robot state yet"))
+            return
         if t_s - inp.robot_t_s > self.config.robot_state_timeout_s + _TIME_EPS_S:
             out.append(Intervention(Code.ROBOT_STATE_STALE, f"robot state {(t_s - inp.robot_t_s) * 1e3:.0f} ms old "
                                     f"(limit {self.config.robot_state_timeout_s * 1e3:.0f} ms)"))
@@ -270,7 +320,6 @@ class Supervisor:
               and r.stop_reason in _FAULT_STOP_REASONS):
             out.append(Intervention(Code.CONTROLLER_FAULT, f"the controller stopped the arm (reason {r.stop_reason})"))
         self._stop_reason_seen = r.stop_reason
-        return out
 
     # ---- arming ------------------------------------------------------------------------------------------------
 
@@ -305,130 +354,107 @@ class Supervisor:
 
     # ---- limits ------------------------------------------------------------------------------------------------
 
-    def _limit(self, inp: SupervisorInputs, v_in: np.ndarray) -> tuple[Command, SupervisorStatus]:
-        """Speed clamp, then the workspace box per component, then one factor for joints and singularities."""
-        iv: list[Intervention] = []
-        v = self._clamp(v_in, self.config.speed_limit_m_s, "speed", 1e3, "mm/s", iv)
-        w = None
-        if inp.omega_rad_s is not None:
-            w = self._clamp(np.asarray(inp.omega_rad_s, float).reshape(3), self.config.angular_speed_limit_rad_s,
-                            "angular speed", 180.0 / math.pi, "°/s", iv)
-        v = self._workspace(v, inp.robot.tcp_pose[:3, 3], iv)
-        s = self._joint_scale(np.asarray(inp.robot.q_rad, float), v, np.zeros(3) if w is None else w, iv)
-        v = v * s
-        w = None if w is None else w * s
-        return Command(CommandKind.VEL, v, w), self._status(iv, v_in, v, w)
+    def _limit(self, inp: SupervisorInputs, v_in: np.ndarray, v: list[float]) -> tuple[Command, SupervisorStatus]:
+        """Speed clamp, then the workspace box per component, then one factor for joints and singularities: the C
+        core's limit stage (core/src/limits.c). The reasons are written here, only for the limits that acted."""
+        w_in = inp.omega_rad_s
+        if w_in is not None and not (type(w_in) is np.ndarray and w_in.shape == (3,) and w_in.dtype is _F64):
+            w_in = np.asarray(w_in, dtype=float).reshape(3)
+        w = None if w_in is None else w_in.tolist()
+        if not (v[0] or v[1] or v[2] or (w is not None and (w[0] or w[1] or w[2]))):
+            # no motion asked: no limit can act, and the stage would return the input (signed zeros included)
+            v_out, w_out = v_in.copy(), None if w_in is None else w_in.copy()
+            return _frozen(Command, {"kind": CommandKind.VEL, "v_m_s": v_out, "omega_rad_s": w_out}), \
+                self._status((), v_in, v_out, w_out)
+        robot = inp.robot
+        limits = self._limits_at(np.asarray(robot.q_rad, dtype=float))
+        pose = robot.tcp_pose if type(robot.tcp_pose) is np.ndarray else np.asarray(robot.tcp_pose, dtype=float)
+        acted, vx, vy, vz, wx, wy, wz = limits.apply(v, w, pose[:3, 3].tolist())
+        v_out = np.array((vx, vy, vz))
+        w_out = None if w is None else np.array((wx, wy, wz))
+        iv = self._interventions(acted, limits.report()) if acted else ()
+        return _frozen(Command, {"kind": CommandKind.VEL, "v_m_s": v_out, "omega_rad_s": w_out}), \
+            self._status(iv, v_in, v_out, w_out)
 
-    @staticmethod
-    def _clamp(v, limit, what, unit_scale, unit, iv) -> np.ndarray:
-        n = math.sqrt(float(v.dot(v)))  # np.linalg.norm's own computation for a real vector, without its overhead
-        if n <= limit:
-            return v.copy()
-        iv.append(Intervention(Code.SPEED_CLAMP, f"{what} {n * unit_scale:.0f} {unit} clamped to "
-                               f"{limit * unit_scale:.0f} {unit}", limit / n))
-        return v * (limit / n)
+    def _limits_at(self, q: np.ndarray) -> _core.Limits:
+        """The C stage for the current config and model, holding the kinematic terms at q."""
+        if self._limits_for is None or self._limits_for[0] is not self.config or self._limits_for[1] is not self.model:
+            self._limits = _core.Limits(_limits_settings(self.config, self.model))
+            self._limits_for, self._limits_q = (self.config, self.model), None
+        key = q.tobytes()
+        if self._limits_q is None or key != self._limits_q[0]:
+            kc = self._kinematics_at(q)
+            m = kc.measures
+            self._limits.set_kinematics(q.tolist(), None if kc.jac_inv is None else kc.jac_inv.ravel().tolist(),
+                                        [m.wrist, m.elbow, m.shoulder_m], kc.measure_grads.ravel().tolist())
+            self._limits_q = (key, kc)
+        return self._limits
 
-    def _workspace(self, v: np.ndarray, p: np.ndarray, iv) -> np.ndarray:
-        """Each component toward a wall at most the speed that stops AT the wall: v·t_r + v²/(2a) = distance."""
-        # plain floats: the same IEEE operations as on the arrays' elements, without numpy's per-element overhead
-        cfg, out, p = self.config, v.tolist(), np.asarray(p, dtype=float).tolist()
-        lo, hi = [float(x) for x in cfg.workspace_min_m], [float(x) for x in cfg.workspace_max_m]
-        if not any(out):
-            return np.array(out)
+    def _interventions(self, acted: int, r: dict) -> list[Intervention]:
+        """The interventions of the limits that acted, in the stage's order: speed, angular speed, the walls x, y, z,
+        then the singular hold, or the joint limits and the singularities."""
+        cfg, iv = self.config, []
+        if acted & _L_SPEED:
+            iv.append(_clamp_intervention("speed", r["speed_m_s"], cfg.speed_limit_m_s, 1e3, "mm/s",
+                                          r["speed_scale"]))
+        if acted & _L_ANGULAR:
+            iv.append(_clamp_intervention("angular speed", r["angular_speed_rad_s"], cfg.angular_speed_limit_rad_s,
+                                          180.0 / math.pi, "°/s", r["angular_scale"]))
         for i, axis in enumerate("xyz"):
-            if out[i] == 0.0:
-                continue
-            toward_max = out[i] > 0.0
-            d = float(hi[i] - p[i]) if toward_max else float(p[i] - lo[i])
-            vmax = braking_speed(d, cfg.brake_decel_m_s2, cfg.reaction_time_s)
-            if abs(out[i]) <= vmax:
-                continue
-            wall = f"{axis} {'max' if toward_max else 'min'} {(hi[i] if toward_max else lo[i]) * 1e3:.0f} mm"
-            code = Code.WORKSPACE_HALT if vmax == 0.0 else Code.WORKSPACE_SLOWDOWN
-            iv.append(Intervention(code, f"workspace wall {wall} {max(d, 0.0) * 1e3:.1f} mm away: v{axis} "
-                                   f"{out[i] * 1e3:+.0f} → {math.copysign(vmax, out[i]) * 1e3:+.0f} mm/s",
-                                   vmax / abs(out[i])))
-            out[i] = math.copysign(vmax, out[i])
-        return np.array(out)
-
-    def _joint_scale(self, q: np.ndarray, v: np.ndarray, w: np.ndarray, iv) -> float:
-        """One factor for the twist so that no joint limit or singularity is approached faster than its margin
-        allows: a measure m closing at rate ṁ < 0 may take no less than horizon_s to reach its threshold m₀,
-        s = min(1, (m − m₀)/(−ṁ·T_h)), 0 once m ≤ m₀. Joint rates q̇ = J⁻¹·[v; ω]."""
-        twist = np.concatenate([v, w])
-        if not np.any(twist):
-            return 1.0
-        kc = self._kinematics_at(q)
-        if kc.jac_inv is None:
+            if acted & (_L_WALL_X << i):
+                iv.append(self._wall_intervention(i, axis, r))
+        kc = self._limits_q[1]  # the terms the stage holds
+        if acted & _L_SINGULAR:
             iv.append(Intervention(Code.SINGULARITY_HALT, f"at a singularity (cond J = {kc.cond:.1e}): held", 0.0))
-            return 0.0
-        qdot = kc.jac_inv @ twist
-        scale = self._joint_limit_scale(q, qdot, iv)
-        for code_slow, code_halt, m, m0, mdot, describe in self._measures(q, qdot):
-            if mdot >= 0.0:
-                continue
-            gap = m - m0 if m - m0 > _MARGIN_EPS else 0.0  # at the threshold up to rounding: reached
-            s = min(1.0, gap / (-mdot * self.config.horizon_s))
-            if s < 1.0:
-                iv.append(Intervention(code_halt if s == 0.0 else code_slow, f"{describe()}: speed × {s:.2f}", s))
-                scale = min(scale, s)
-        return scale
-
-    def _measures(self, q: np.ndarray, qdot: np.ndarray):
-        """(slow code, halt code, measure m, threshold m₀, rate ṁ, reason text) of each joint limit and singularity."""
-        cfg = self.config
-        kc = self._kinematics_at(q)
-        now = kc.measures
-        # ṁ = ∇m · q̇, the gradients by forward differences (cached per robot state: see _kinematics_at)
-        wrist_dot, elbow_dot, shoulder_dot = kc.measure_grads @ qdot
-        for name, joint, m, mdot, limit_rad in (("wrist", "J5 {:.1f}° from 0°", now.wrist, wrist_dot,
-                                                 cfg.wrist_singularity_rad),
-                                                ("elbow", "J3 {:.1f}° from 90°", now.elbow, elbow_dot,
-                                                 cfg.elbow_singularity_rad)):
-            # the measures are |sin J5| and |cos J3|; the reason shows the angle from the singular pose
-            yield (Code.SINGULARITY_SLOWDOWN, Code.SINGULARITY_HALT, m, math.sin(limit_rad), float(mdot),
-                   lambda name=name, joint=joint, m=m, limit_rad=limit_rad:
-                   f"{name} singularity: {joint.format(math.degrees(math.asin(min(m, 1.0))))} "
-                   f"(stop at {math.degrees(limit_rad):.1f}°)")
-        m0 = cfg.shoulder_singularity_m
-        yield (Code.SINGULARITY_SLOWDOWN, Code.SINGULARITY_HALT, now.shoulder_m, m0, float(shoulder_dot),
-               lambda: f"shoulder singularity: wrist centre {now.shoulder_m * 1e3:.0f} mm from the J1 axis "
-                       f"(stop at {m0 * 1e3:.0f} mm)")
-
-    def _joint_limit_scale(self, q: np.ndarray, qdot: np.ndarray, iv) -> float:
-        """The joint-limit part of _joint_scale, for all twelve limits at once: margin m = q_max − q (closing at
-        −q̇) and q − q_min (closing at q̇); s = min(1, (m − m₀)/(−ṁ·T_h)) where ṁ < 0."""
-        model, cfg = self.model, self.config
-        # plain floats, element by element: the same IEEE operations as the vectorised form
-        qs, qd = q.tolist(), qdot.tolist()
-        q_max, q_min = [float(x) for x in model.q_max], [float(x) for x in model.q_min]
-        m = [q_max[i] - qs[i] for i in range(6)] + [qs[i] - q_min[i] for i in range(6)]
-        mdot = [-x for x in qd] + qd
-        if not any(x < 0.0 for x in mdot):
-            return 1.0
-        margin, horizon = cfg.joint_margin_rad, cfg.horizon_s
-        s = [1.0] * 12
         for k in range(12):
-            if mdot[k] < 0.0:
-                gap = m[k] - margin if m[k] - margin > _MARGIN_EPS else 0.0
-                s[k] = min(1.0, gap / (-mdot[k] * horizon))
-        for k in (k for k in range(12) if s[k] < 1.0):  # the reasons, only for the limits that act
-            i, limit = k % 6, (model.q_max if k < 6 else model.q_min)[k % 6]
-            code = Code.JOINT_LIMIT_HALT if s[k] == 0.0 else Code.JOINT_LIMIT_SLOWDOWN
-            iv.append(Intervention(code, f"J{i + 1} {math.degrees(m[k]):.1f}° from its {math.degrees(limit):+.0f}° "
-                                   f"limit (stop at {math.degrees(cfg.joint_margin_rad):.1f}°), closing at "
-                                   f"{math.degrees(-mdot[k]):.1f}°/s: speed × {s[k]:.2f}", float(s[k])))
-        return float(min(s))
+            if acted & (_L_JOINT_0 << k):
+                iv.append(self._joint_intervention(k, r))
+        for j in range(3):
+            if acted & (_L_WRIST << j):
+                s = r["measure_scale"][j]
+                code = Code.SINGULARITY_HALT if s == 0.0 else Code.SINGULARITY_SLOWDOWN
+                iv.append(Intervention(code, f"{self._describe_measure(j, kc.measures)}: speed × {s:.2f}", s))
+        return iv
+
+    def _wall_intervention(self, i: int, axis: str, r: dict) -> Intervention:
+        c, d, vmax = r["wall_speed_in_m_s"][i], r["wall_distance_m"][i], r["wall_speed_max_m_s"][i]
+        toward_max = c > 0.0
+        bound = float((self.config.workspace_max_m if toward_max else self.config.workspace_min_m)[i])
+        wall = f"{axis} {'max' if toward_max else 'min'} {bound * 1e3:.0f} mm"
+        code = Code.WORKSPACE_HALT if vmax == 0.0 else Code.WORKSPACE_SLOWDOWN
+        return Intervention(code, f"workspace wall {wall} {max(d, 0.0) * 1e3:.1f} mm away: v{axis} "
+                            f"{c * 1e3:+.0f} → {math.copysign(vmax, c) * 1e3:+.0f} mm/s", r["wall_scale"][i])
+
+    def _joint_intervention(self, k: int, r: dict) -> Intervention:
+        """Limit k: q_max of joint k (k < 6), q_min of joint k − 6."""
+        i, limit = k % 6, (self.model.q_max if k < 6 else self.model.q_min)[k % 6]
+        s, margin, closing = r["joint_scale"][k], r["joint_margin_rad"][k], r["joint_closing_rad_s"][k]
+        code = Code.JOINT_LIMIT_HALT if s == 0.0 else Code.JOINT_LIMIT_SLOWDOWN
+        return Intervention(code, f"J{i + 1} {math.degrees(margin):.1f}° from its {math.degrees(limit):+.0f}° "
+                            f"limit (stop at {math.degrees(self.config.joint_margin_rad):.1f}°), closing at "
+                            f"{math.degrees(closing):.1f}°/s: speed × {s:.2f}", s)
+
+    def _describe_measure(self, j: int, now: kin.SingularityMeasures) -> str:
+        """Singularity j (wrist, elbow, shoulder); the wrist and elbow show the angle from the singular pose."""
+        cfg = self.config
+        if j == 2:
+            return (f"shoulder singularity: wrist centre {now.shoulder_m * 1e3:.0f} mm from the J1 axis "
+                    f"(stop at {cfg.shoulder_singularity_m * 1e3:.0f} mm)")
+        name, joint, m, limit_rad = (("wrist", "J5 {:.1f}° from 0°", now.wrist, cfg.wrist_singularity_rad) if j == 0
+                                     else ("elbow", "J3 {:.1f}° from 90°", now.elbow, cfg.elbow_singularity_rad))
+        # the measures are |sin J5| and |cos J3|
+        return (f"{name} singularity: {joint.format(math.degrees(math.asin(min(m, 1.0))))} "
+                f"(stop at {math.degrees(limit_rad):.1f}°)")
 
     def prime(self, robot: RobotStatus) -> None:
         """Compute the kinematic terms of a new robot state now (when it arrives), not in the next per-sample step."""
-        self._kinematics_at(np.asarray(robot.q_rad, float))
+        self._limits_at(np.asarray(robot.q_rad, float))
 
     def _kinematics_at(self, q: np.ndarray) -> "_Kinematics":
         """Jacobian inverse, singularity measures and their gradients at q, computed once per robot state.
 
         The robot's state changes at the status rate (20–100 Hz) while the supervisor steps per sample, and these
-        are the expensive part of a step; the per-step work is then two small matrix products.
+        are the expensive part of a step; the C stage then does two small matrix products per step.
         """
         key = q.tobytes()
         if self._kin_cache is not None and self._kin_cache[0] == key:
@@ -461,6 +487,7 @@ class Teleop:
         self.supervisor = Supervisor(self.config, model)
         self._last_sample_t_s: float | None = None
         self._v, self._w = np.zeros(3), np.zeros(3)
+        self._at_rest = True  # _v and _w are the zeros set while the law is not engaged
 
     @property
     def state(self) -> State:
@@ -486,24 +513,26 @@ class Teleop:
              attitude_std_rad: float | None = None, link_ok: bool = True, robot: RobotStatus | None = None,
              robot_t_s: float | None = None) -> tuple[Command, SupervisorStatus]:
         """Run the law on a new sample (a sample_t_s not seen before), then the supervisor; send the Command."""
-        q_ok = q_wxyz is not None and _all_finite(q_wxyz)
-        new_sample = sample_t_s is not None and sample_t_s != self._last_sample_t_s
-        if self.law.engaged and new_sample and q_ok:
-            dt = 0.0 if self._last_sample_t_s is None else max(0.0, sample_t_s - self._last_sample_t_s)
-            self._v, self._w = self.law.step_twist(q_wxyz, dt)
-        if new_sample:
+        law = self.law
+        if sample_t_s is not None and sample_t_s != self._last_sample_t_s:  # a new sample
+            if law.engaged and q_wxyz is not None and _all_finite(q_wxyz):
+                dt = 0.0 if self._last_sample_t_s is None else max(0.0, sample_t_s - self._last_sample_t_s)
+                self._v, self._w = law.step_twist(q_wxyz, dt)
+                self._at_rest = False
             self._last_sample_t_s = sample_t_s
-        orientation = self.law.mode == "continuous" and self.config.orientation_control
-        inputs = SupervisorInputs(self._v, self._w if orientation else None, q_wxyz, sample_t_s, filter_ok,
-                                  attitude_std_rad, link_ok, robot, robot_t_s)
+        orientation = law.mode == "continuous" and self.config.orientation_control
+        inputs = _frozen(SupervisorInputs, {
+            "v_m_s": self._v, "omega_rad_s": self._w if orientation else None, "q_wxyz": q_wxyz,
+            "sample_t_s": sample_t_s, "filter_ok": filter_ok, "attitude_std_rad": attitude_std_rad,
+            "link_ok": link_ok, "robot": robot, "robot_t_s": robot_t_s})
         command, status = self.supervisor.step(inputs, t_s)
         if status.engaged_now:
-            self.law.engage(q_wxyz)
-        elif self.supervisor.state is not State.ENGAGED and self.law.engaged:
-            self.law.disengage()
-        if not self.law.engaged:
-            self._v, self._w = np.zeros(3), np.zeros(3)
-        object.__setattr__(status, "law", self.law.last)  # a fresh status of this step: no copy (replace) needed
+            law.engage(q_wxyz)
+        elif self.supervisor.state is not State.ENGAGED and law.engaged:
+            law.disengage()
+        if not law.engaged and not self._at_rest:
+            self._v, self._w, self._at_rest = np.zeros(3), np.zeros(3), True
+        _set(status, "law", law.last)  # a fresh status of this step: no copy (replace) needed
         return command, status
 
 
