@@ -331,11 +331,12 @@ class Supervisor:
             iv = [Intervention(Code.WAITING, f"waiting: {f.reason}") for f in faults]
             return Command(CommandKind.NONE), self._status(iv, v_in)
         roll, pitch, yaw = law_angles(inp.q_wxyz, 0.0)
-        level = bool(within_deadbands([roll, pitch, 0.0], self.config))
-        if self._hold_start_s is not None and not (
-                level and within_deadbands([roll, pitch, wrap_angle(yaw - self._hold_yaw_rad)], self.config)):
+        # held: roll and pitch within their deadbands and the yaw within its own of the yaw at the start of the hold
+        # (which implies level: roll, pitch and a yaw of 0, as the deadbands are ≥ 0)
+        if self._hold_start_s is not None and not within_deadbands(
+                [roll, pitch, wrap_angle(yaw - self._hold_yaw_rad)], self.config):
             self._hold_start_s = None
-        if self._hold_start_s is None and level:
+        if self._hold_start_s is None and within_deadbands([roll, pitch, 0.0], self.config):
             self._hold_start_s, self._hold_yaw_rad = t_s, float(yaw)
         if self._hold_start_s is None:
             iv = [Intervention(Code.WAITING, f"hold the device level: roll {math.degrees(roll):+.1f}°, "
