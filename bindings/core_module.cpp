@@ -21,6 +21,7 @@ void register_ekf6(nanobind::module_ &m);
 void register_ahrs(nanobind::module_ &m);
 void register_law(nanobind::module_ &m);
 void register_cal(nanobind::module_ &m);
+void register_limits(nanobind::module_ &m);
 
 namespace {
 
@@ -151,4 +152,5 @@ NB_MODULE(_core, m) {
     register_ahrs(m);
     register_law(m);
     register_cal(m);
+    register_limits(m);
 }
