@@ -2,8 +2,10 @@
 
 Runs the teleoperation half of `imuarm demo` (part 3) lock-step — a SimCell, the scripted square-and-lift
 operator, a TeleopSession through the real DeviceLink and RobotClient code (as imuarm.teleop.demo_run does) —
-and prints p50/p99 of ``session.stats.latency_us`` (the number the demo reports; target p99 ≤ 100 µs), then a
-per-stage breakdown: each stage timed in its own run (wrapping adds its own overhead, so the timed run's
+and prints p50/p99 of the per-sample latency (target p99 ≤ 100 µs) twice, as the demo does: for the host alone (the
+same loop re-run on the session's taped inputs — bytes, clock values, robot states — sending the same commands:
+demo_run.rerun_host) and for the lock-step run itself, where the simulator runs between two samples in the same
+process and evicts the host's code and data from the caches. Then a per-stage breakdown: each stage timed in its own run (wrapping adds its own overhead, so the timed run's
 session latency is reported separately from the clean one).
 
     .venv/bin/python bench/teleop_latency.py [--seed 1] [--repeat 1] [--calibration truth|nominal] [--no-stages]
@@ -102,9 +104,11 @@ def main() -> int:
     args = p.parse_args()
     for r in range(args.repeat):
         res, _ = run(args.seed, False, args.calibration)
-        p50, p99 = res.latency_us
-        print(f"session latency (clean run {r + 1}): p50 {p50:6.1f} µs   p99 {p99:6.1f} µs   "
-              f"({res.samples} samples, {res.commands} commands, path rms {res.path_rms_m * 1e3:.2f} mm, "
+        (p50, p99), (h50, h99) = res.latency_us, res.host_latency_us
+        print(f"run {r + 1}: the host alone (re-run on the taped inputs, same commands): p50 {h50:6.1f} µs   "
+              f"p99 {h99:6.1f} µs   (target p99 ≤ 100 µs)")
+        print(f"       in the lock-step run, beside the simulator:               p50 {p50:6.1f} µs   p99 {p99:6.1f} µs"
+              f"   ({res.samples} samples, {res.commands} commands, path rms {res.path_rms_m * 1e3:.2f} mm, "
               f"interventions {res.interventions})")
     if args.no_stages:
         return 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -69,4 +70,36 @@ def test_a_handheld_rolled_by_30_degrees_drives_x_at_a_third_of_the_maximum_spee
     v = session.status.v_out_m_s
     # the attitude is the filter's on the device's true calibration: within a degree of 30°
     assert v[0] == pytest.approx(0.25 * 30.0 / 90.0, abs=0.25 / 90.0) and v[1] == 0.0 and v[2] == 0.0
-    assert session.status.law.axis == "roll"
+    assert session.status.law.axis == "roll" and session.status.state is State.ENGAGED
+
+
+def _taped_roll_session():
+    from imuarm.teleop.demo_run import _Tape
+    cell = SimCell.create(seed=3)
+    cal = truth_calibration(cell)
+    cell, session = _session(cal, [1.0, 0.0, 0.0, 0.0], cell)
+    cell.world.take_in_hand(ScriptedMotion([Hold(1.0), Rotate((0, 1, 0), math.radians(-20.0), math.radians(60.0),
+                                                                ramp_s=0.2), Hold(5.0)], t0_s=cell.world.now()))
+    tape = _Tape(session)
+    _run(cell, session, 2.0)
+    tape.stop()
+    return cell, session, cal, tape
+
+
+def test_the_host_loop_re_run_on_its_taped_inputs_sends_the_same_commands():
+    from imuarm.teleop.demo_run import rerun_host
+    cell, live, cal, tape = _taped_roll_session()
+    sent = [e for e in tape.events if e[0] in ("vel", "stop")]
+    assert len(sent) > 40 and any(np.any(e[1][0] != 0.0) for e in sent)  # moving commands are on the tape
+    rerun = rerun_host(tape, cal, live.teleop.config, "seed", cell.arm.model)
+    assert rerun.stats.samples == live.stats.samples and rerun.stats.commands == live.stats.commands
+    assert np.array_equal(rerun.status.v_out_m_s, live.status.v_out_m_s)
+
+
+def test_a_re_run_with_another_calibration_is_caught_diverging():
+    # the check that makes the re-run a measurement of the same work: any difference in a command is an error
+    from imuarm.teleop.demo_run import rerun_host
+    cell, live, cal, tape = _taped_roll_session()
+    other = cal.replace(acc=dataclasses.replace(cal.acc, bias=cal.acc.bias + 0.05))  # 5 mg: a few tenths of a degree
+    with pytest.raises(AssertionError, match="re-run"):
+        rerun_host(tape, other, live.teleop.config, "seed", cell.arm.model)

@@ -138,11 +138,16 @@ def _teleop_summary(r: TeleopResult, wall_s: float) -> dict:
               f"{d[2]:+6.0f} mm")
     print(f"  path: RMS distance between the drawn and the intended path {r.path_rms_m * 1e3:.1f} mm, end point off by "
           f"{r.final_error_m * 1e3:.1f} mm")
-    print(f"  host per sample (decode → calibrate → filter → law → supervisor → command): "
-          f"p50 {r.latency_us[0]:.0f} µs, p99 {r.latency_us[1]:.0f} µs")
+    print("  host per sample (decode → calibrate → filter → law → supervisor → command):")
+    if r.host_latency_us is not None:
+        print(f"    the host alone (the loop re-run on the session's inputs, same commands) "
+              f"p50 {r.host_latency_us[0]:.0f} µs, p99 {r.host_latency_us[1]:.0f} µs   (target p99 ≤ 100 µs)")
+    print(f"    in the run itself, the simulator sharing the process  p50 {r.latency_us[0]:.0f} µs, "
+          f"p99 {r.latency_us[1]:.0f} µs")
     acts = {k: v for k, v in r.interventions.items() if k not in ("WAITING", "ENGAGE")}
     print(f"  engaged {r.engaged_at_s:.2f} s after taking the handheld in hand; supervisor interventions: "
           + (", ".join(f"{k} ×{v}" for k, v in sorted(acts.items())) or "none"))
     return {"legs": [(n, i.tolist(), d.tolist()) for n, i, d in r.legs], "path_rms_mm": r.path_rms_m * 1e3,
             "final_error_mm": r.final_error_m * 1e3, "latency_us_p50_p99": list(r.latency_us),
+            "host_alone_latency_us_p50_p99": None if r.host_latency_us is None else list(r.host_latency_us),
             "interventions": r.interventions, "engaged_at_s": r.engaged_at_s, "wall_s": wall_s}

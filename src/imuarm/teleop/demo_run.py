@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from imuarm.calibration.model import Calibration
+from imuarm.device import DeviceLink
 from imuarm.record import Recorder
 from imuarm.sim.cell import SimCell
 from imuarm.teleop.config import TeleopConfig
@@ -19,6 +20,7 @@ from imuarm.teleop.laws import velocity_commands
 from imuarm.teleop.operator import square_and_lift
 from imuarm.teleop.session import TeleopSession
 from imuarm.teleop.supervisor import State
+from imuarm.transport.base import EndOfStream
 
 
 # The teleoperation start pose: the flange pointing down at (−70, 300, 300) mm, away from limits and singularities.
@@ -30,7 +32,8 @@ class TeleopResult:
     legs: list            # per leg: name, intended displacement (m, 3), drawn displacement (m, 3)
     path_rms_m: float     # RMS of the distances drawn → intended path and intended → drawn path, over the session
     final_error_m: float
-    latency_us: tuple     # p50, p99 of the host's per-sample processing
+    latency_us: tuple     # p50, p99 of the host's per-sample processing in the run, beside the simulator
+    host_latency_us: tuple | None  # p50, p99 of the same processing re-run alone on the recorded inputs
     interventions: dict
     engaged_at_s: float | None
     samples: int
@@ -64,11 +67,14 @@ def run_teleop(cell: SimCell, calibration: Calibration, recording_path, config: 
         session = TeleopSession(link, robot, calibration, config, mode, model=cell.arm.model)
         session.setup_robot(box_lo, box_hi)
         session.teleop.engage()
+        tape = _Tape(session)
         log = _drive(session, cell, motion.t_end_s)
+        tape.stop()
         link.stop_stream()
     robot.stop()
     robot.wait(5.0)
-    result = _compare(log, legs, motion, config, mode, session, p0)
+    rerun = rerun_host(tape, calibration, config, mode, cell.arm.model)
+    result = _compare(log, legs, motion, config, mode, session, p0, rerun.stats.latency_percentiles())
     if result.engaged_at_s is not None:
         result.engaged_at_s -= t0  # from the moment the operator took the handheld
     return result
@@ -87,7 +93,7 @@ def _drive(session: TeleopSession, cell: SimCell, t_end_s: float) -> dict:
     return {"t": np.array(t), "q": np.array(q_true), "tcp": np.array(tcp), "engaged_at": engaged_at}
 
 
-def _compare(log: dict, legs, motion, config, mode, session, p0) -> TeleopResult:
+def _compare(log: dict, legs, motion, config, mode, session, p0, host_latency) -> TeleopResult:
     t, tcp = log["t"], log["tcp"]
     engaged = log["engaged_at"] if log["engaged_at"] is not None else t[-1]
     after = t >= engaged
@@ -106,5 +112,111 @@ def _compare(log: dict, legs, motion, config, mode, session, p0) -> TeleopResult
         rows.append((leg.name, intended[i1] - intended[i0], drawn[i1] - drawn[i0]))
     p50, p99 = session.stats.latency_percentiles()
     return TeleopResult(rows, float(np.sqrt(np.mean(dist ** 2))), float(np.linalg.norm(drawn[-1] - intended[-1])),
-                        (p50, p99), dict(session.stats.interventions), log["engaged_at"], session.stats.samples,
-                        session.stats.commands)
+                        (p50, p99), host_latency, dict(session.stats.interventions), log["engaged_at"],
+                        session.stats.samples, session.stats.commands)
+
+
+# ---------------------------------------------------------------------------------- the host alone, re-run
+
+
+class _Tape:
+    """Records what a live session's ticks receive from outside — every read and clock value of the device
+    transport, every robot state and its arrival time (or what they raised) — and every command sent, in order.
+
+    ``rerun_host`` feeds the same values, in the same order, to a fresh session: its ticks then take exactly the
+    live path and must send exactly the same commands. What it measures is the host's processing alone, without
+    the lock-step simulator running between two samples in the same process (whose memory traffic evicts the
+    host's code and data from the CPU caches; in a deployment the host waits for the next sample in the kernel).
+    """
+
+    def __init__(self, session: TeleopSession) -> None:
+        self.events: list = []  # (kind, value, raised)
+        self._inside = False    # a taped call's own inner calls (RobotClient.vel → lines.now) are not the session's
+        transport, robot = session.link.transport, session.robot
+        self._taped = [(transport, "read", "read"), (transport, "now", "now"), (robot, "status", "status"),
+                       (robot.lines, "now", "robot_now"), (robot, "vel", "vel"), (robot, "stop", "stop")]
+        for obj, name, kind in self._taped:
+            setattr(obj, name, self._recording(kind, getattr(obj, name)))
+
+    def _recording(self, kind: str, fn):
+        def wrapper(*args):
+            if self._inside:
+                return fn(*args)
+            self._inside = True
+            try:
+                value = fn(*args)
+            except Exception as exc:  # ConnectionLost, EndOfStream, ...: the re-run raises it at the same call
+                self.events.append((kind, args, exc))
+                raise
+            finally:
+                self._inside = False
+            self.events.append((kind, args if kind in ("vel", "stop") else value, None))
+            return value
+        return wrapper
+
+    def stop(self) -> None:
+        for obj, name, _kind in self._taped:
+            delattr(obj, name)  # the instance attribute goes: the class's method is back
+
+
+class _TapePlayer:
+    """The outside world of a re-run, both faces in one: the device transport (read, now, write) and the robot
+    (status, vel, stop, lines.now). Hands back the taped values in order; checks each command against the tape."""
+
+    def __init__(self, events: list) -> None:
+        self._events, self._i = events, 0
+        self.lines = _PlayerLines(self)
+
+    def _next(self, kind: str, args=()):
+        if self._i >= len(self._events):
+            raise EndOfStream("end of the tape")
+        got, value, raised = self._events[self._i]
+        if got != kind:
+            raise AssertionError(f"re-run diverged at event {self._i}: the live session called {got}, this one {kind}")
+        self._i += 1
+        if kind in ("vel", "stop") and not (len(value) == len(args) and all(
+                np.array_equal(a, b) for a, b in zip(value, args))):
+            raise AssertionError(f"re-run sent {kind.upper()} {args} where the live session sent {value}")
+        if raised is not None:
+            raise raised
+        return value
+
+    def read(self, timeout_s: float) -> bytes:
+        return self._next("read")
+
+    def now(self) -> float:
+        return self._next("now")
+
+    def write(self, data: bytes) -> None:  # the re-run sends the device no commands
+        pass
+
+    def status(self):
+        return self._next("status")
+
+    def vel(self, *args) -> None:
+        self._next("vel", args)
+
+    def stop(self, *args) -> None:
+        self._next("stop", args)
+
+
+class _PlayerLines:
+    def __init__(self, player: _TapePlayer) -> None:
+        self._player = player
+
+    def now(self) -> float:
+        return self._player._next("robot_now")
+
+
+def rerun_host(tape: _Tape, calibration: Calibration, config: TeleopConfig, mode: str, model) -> TeleopSession:
+    """A fresh session fed the tape of a live one until the tape ends; returns it (its stats hold the latency).
+    Raises AssertionError if it calls out or sends a command differently at any point (the loop is deterministic)."""
+    player = _TapePlayer(tape.events)
+    session = TeleopSession(DeviceLink(player), player, calibration, config, mode, model=model)
+    session.teleop.engage()
+    try:
+        while True:
+            session.tick(0.005)
+    except EndOfStream:
+        pass
+    return session

@@ -23,12 +23,13 @@ from imuarm import _core
 from imuarm import kinematics as kin
 from imuarm.robot import RobotStatus
 from imuarm.teleop.config import TeleopConfig
-from imuarm.teleop.laws import ControlLaw, LawOutput, law_angles, within_deadbands, wrap_angle
+from imuarm.teleop.laws import ControlLaw, LawOutput, law_angles
 
 __all__ = ["State", "Code", "CommandKind", "Command", "Intervention", "SupervisorInputs", "SupervisorStatus",
            "Supervisor", "Teleop", "send", "braking_speed"]
 
 _TIME_EPS_S = 1e-9  # times closer than this count as equal (hold timers on a 10 ms grid of floats)
+_TWO_PI = 2.0 * math.pi
 _COND_SINGULAR = 1e6  # cond(J) above this: the joint rates are meaningless, the arm is held
 _FAULT_STOP_REASONS = ("WATCHDOG", "LINK", "LIMIT", "WORKSPACE", "SINGULARITY", "ERROR")
 _F64 = np.dtype(np.float64)
@@ -330,14 +331,17 @@ class Supervisor:
             self._hold_start_s = None
             iv = [Intervention(Code.WAITING, f"waiting: {f.reason}") for f in faults]
             return Command(CommandKind.NONE), self._status(iv, v_in)
-        roll, pitch, yaw = law_angles(inp.q_wxyz, 0.0)
-        # held: roll and pitch within their deadbands and the yaw within its own of the yaw at the start of the hold
-        # (which implies level: roll, pitch and a yaw of 0, as the deadbands are ≥ 0)
-        if self._hold_start_s is not None and not within_deadbands(
-                [roll, pitch, wrap_angle(yaw - self._hold_yaw_rad)], self.config):
+        cfg = self.config
+        roll, pitch, yaw = law_angles(inp.q_wxyz, 0.0).tolist()
+        # level: roll and pitch within their deadbands (within_deadbands on plain floats: the same comparisons)
+        level = abs(roll) <= cfg.deadband_roll_rad and abs(pitch) <= cfg.deadband_pitch_rad
+        # held: level, and the yaw within its deadband of the yaw at the start of the hold (wrap_angle's
+        # (a + π) mod 2π − π: Python's float % is numpy's np.mod, the sign of the divisor)
+        if self._hold_start_s is not None and not (
+                level and abs((yaw - self._hold_yaw_rad + math.pi) % _TWO_PI - math.pi) <= cfg.deadband_yaw_rad):
             self._hold_start_s = None
-        if self._hold_start_s is None and within_deadbands([roll, pitch, 0.0], self.config):
-            self._hold_start_s, self._hold_yaw_rad = t_s, float(yaw)
+        if self._hold_start_s is None and level:
+            self._hold_start_s, self._hold_yaw_rad = t_s, yaw
         if self._hold_start_s is None:
             iv = [Intervention(Code.WAITING, f"hold the device level: roll {math.degrees(roll):+.1f}°, "
                                f"pitch {math.degrees(pitch):+.1f}° (deadbands "
