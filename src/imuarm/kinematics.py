@@ -26,6 +26,7 @@ __all__ = [
     "ConfigFlags",
     "IkSolution",
     "SingularityMeasures",
+    "singularity_distances",
     "fk",
     "fk_all",
     "jacobian",
@@ -312,17 +313,24 @@ class SingularityMeasures:
     manipulability: float  # sqrt(det(J Jᵀ)) of ``jacobian`` (units mix m and rad; compare like with like)
 
 
-def singularity_measures(q: ArrayLike, model: C3Model | None = None) -> SingularityMeasures:
-    """Wrist, elbow and shoulder singularity measures and the manipulability at q."""
+def singularity_distances(q: ArrayLike, model: C3Model | None = None) -> tuple[float, float, float]:
+    """(wrist, elbow, shoulder_m) of ``singularity_measures`` without the manipulability (which needs the Jacobian):
+    what the supervisor differentiates, at a fraction of the cost."""
     m = _model(model)
     q = _joint_array(q)
-    jac = jacobian(q, m)
-    return SingularityMeasures(
-        wrist=abs(math.sin(q[4])),
-        elbow=abs(math.cos(q[2])),
-        shoulder_m=abs(float(_reach_along_arm(q, m))),
-        manipulability=math.sqrt(max(float(np.linalg.det(jac @ jac.T)), 0.0)),
-    )
+    return abs(math.sin(q[4])), abs(math.cos(q[2])), abs(float(_reach_along_arm(q, m)))
+
+
+def singularity_measures(q: ArrayLike, model: C3Model | None = None,
+                         jac: np.ndarray | None = None) -> SingularityMeasures:
+    """Wrist, elbow and shoulder singularity measures and the manipulability at q (jac: ``jacobian(q, model)``
+    when the caller has it already)."""
+    m = _model(model)
+    q = _joint_array(q)
+    jac = jacobian(q, m) if jac is None else jac
+    wrist, elbow, shoulder_m = singularity_distances(q, m)
+    return SingularityMeasures(wrist=wrist, elbow=elbow, shoulder_m=shoulder_m,
+                               manipulability=math.sqrt(max(float(np.linalg.det(jac @ jac.T)), 0.0)))
 
 
 # ------------------------------------------------------------------------------------------------------ joint limits

@@ -467,13 +467,12 @@ class Supervisor:
         jac = kin.jacobian(q, self.model)
         cond = float(np.linalg.cond(jac))
         jac_inv = np.linalg.inv(jac) if cond < _COND_SINGULAR else None
-        now = kin.singularity_measures(q, self.model)
-        h = 1e-7
+        now = kin.singularity_measures(q, self.model, jac)
+        h, base = 1e-7, (now.wrist, now.elbow, now.shoulder_m)
         grads = np.empty((3, 6))
-        for j in range(6):
-            ahead = kin.singularity_measures(q + h * np.eye(6)[j], self.model)
-            grads[:, j] = ((ahead.wrist - now.wrist) / h, (ahead.elbow - now.elbow) / h,
-                           (ahead.shoulder_m - now.shoulder_m) / h)
+        for j in range(6):  # forward differences of the three distances (not the manipulability: no Jacobians)
+            ahead = kin.singularity_distances(q + h * np.eye(6)[j], self.model)
+            grads[:, j] = [(ahead[i] - base[i]) / h for i in range(3)]
         result = _Kinematics(jac_inv, cond, now, grads)
         self._kin_cache = (key, result)
         return result
