@@ -5,8 +5,8 @@ operator, a TeleopSession through the real DeviceLink and RobotClient code (as i
 and prints p50/p99 of the per-sample latency (target p99 ≤ 100 µs) twice, as the demo does: for the host alone (the
 same loop re-run on the session's taped inputs — bytes, clock values, robot states — sending the same commands:
 demo_run.rerun_host) and for the lock-step run itself, where the simulator runs between two samples in the same
-process and evicts the host's code and data from the caches. Then a per-stage breakdown: each stage timed in its own run (wrapping adds its own overhead, so the timed run's
-session latency is reported separately from the clean one).
+process and evicts the host's code and data from the caches. Then a per-stage breakdown of the host alone, in a
+run of its own (the timers add their own overhead, so that run's latency is printed apart from the clean ones).
 
     .venv/bin/python bench/teleop_latency.py [--seed 1] [--repeat 1] [--calibration truth|nominal] [--no-stages]
 """
@@ -83,15 +83,22 @@ def run(seed: int, staged: bool, which: str) -> tuple[np.ndarray, dict]:
     _STAGES.clear()
     cell = demo_cell._cell(seed)  # as `imuarm demo`: base tilt, the handheld on the flange plate
     cal = _calibration(cell, which)
-    orig = demo_run.TeleopSession
-    if staged:
+    orig_rerun = demo_run.rerun_host
+
+    def staged_rerun(*args):  # the breakdown is of the host alone: only the re-run's session is wrapped
         demo_run.TeleopSession = _StagedSession
+        try:
+            return orig_rerun(*args)
+        finally:
+            demo_run.TeleopSession = TeleopSession
+    if staged:
+        demo_run.rerun_host = staged_rerun
     gc.collect()
     try:
         with tempfile.TemporaryDirectory() as d:
             res = demo_run.run_teleop(cell, cal, Path(d) / "teleop.mcap")
     finally:
-        demo_run.TeleopSession = orig
+        demo_run.rerun_host = orig_rerun
     return res, {k: np.asarray(v) for k, v in _STAGES.items()}
 
 
@@ -113,8 +120,9 @@ def main() -> int:
     if args.no_stages:
         return 0
     res, stages = run(args.seed, True, args.calibration)
-    p50, p99 = res.latency_us
-    print(f"\nper-stage (timed run; its session latency p50 {p50:.1f} µs, p99 {p99:.1f} µs, timer overhead included)")
+    h50, h99 = res.host_latency_us
+    print(f"\nper stage, the host alone (a timed re-run: its latency p50 {h50:.1f} µs, p99 {h99:.1f} µs, timers "
+          f"included)")
     print(f"  {'stage':40s} {'calls':>7s} {'p50 µs':>8s} {'p99 µs':>8s} {'mean µs':>8s}")
     for name, a in stages.items():
         if len(a):
