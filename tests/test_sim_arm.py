@@ -358,6 +358,104 @@ def test_stop_during_a_cp_blend_stays_within_the_stopping_distance():
     assert v > 0.08 and distance <= v * v / (2 * 1.0) + 1e-6
 
 
+STREAM_T_SEG_S = 0.1     # the controller twin's velocity segment (imuarm.sim.controller.T_SEG_S)
+STREAM_TICK_S = 0.005    # ... and its task period
+
+
+def stream_segments(arm: ArmSim, v_m_s: np.ndarray, until_s: float, decel_m_s2: float = 2.5) -> None:
+    """Velocity streaming as ControllerProgram._stream_step does it, in lock-step: every tick, when a segment is due,
+    `Move (target + v·T_seg) CP` at SPEED |v|, 2.5 m/s², decel_m_s2."""
+    t = arm.state.t_s
+    while t < until_s - 1e-12:
+        if arm.segment_due(t, lead_s=STREAM_TICK_S):
+            arm.set_cartesian_speed(float(np.linalg.norm(v_m_s)), 2.5, decel_m_s2)
+            target = arm.commanded_target()
+            target[:3, 3] += v_m_s * STREAM_T_SEG_S
+            arm.move_linear(target, cp=True)
+        t = min(t + STREAM_TICK_S, until_s)
+        arm.advance(t)
+
+
+def braking_track(arm: ArmSim, t_stop: float, dt_s: float = 0.0005):
+    """Run a stopped arm to rest; TCP positions and speeds from t_stop to rest every dt_s (from the history)."""
+    run_until_rest(arm, step_s=0.001)
+    grid = np.append(np.arange(t_stop, arm.state.t_s, dt_s), arm.state.t_s)
+    states = [arm.state_at(t) for t in grid]
+    speed = np.array([np.linalg.norm(s.tcp_vel_m_s) for s in states])
+    return grid, np.array([s.tcp_pose[:3, 3] for s in states]), speed
+
+
+# 200 mm/s segments: one line cruises in [0.62, 0.65], decelerates alone (the junction dip) until 0.66, and blends
+# with the next until 0.73; the stop lands in each, and at seeded times within the blend
+STOP_TIMES_S = [0.64, 0.655, 0.662, 0.69, 0.725] + \
+    (0.66 + np.random.default_rng(5).uniform(0.0, 0.07, 3)).round(4).tolist()
+
+
+@pytest.mark.parametrize("t_stop", STOP_TIMES_S)
+def test_a_stop_in_a_streamed_cp_blend_brakes_the_path_as_one_motion_at_the_set_deceleration(t_stop):
+    arm = ArmSim(q0_rad=READY, history_s=10.0)
+    stream_segments(arm, np.array([0.2, 0.0, 0.0]), t_stop)
+    before = arm.state
+    arm.stop("CMD")
+    t, p, speed = braking_track(arm, t_stop)
+    assert arm.state.fault is None
+    assert np.all(np.diff(p[:, 0]) >= -1e-9)                        # never back along the path
+    assert np.abs(p[:, 1:] - before.tcp_pose[1:3, 3]).max() < 1e-6  # on the straight path
+    assert np.all(np.diff(speed) <= 1e-6)                           # the speed only falls ...
+    assert np.max(-np.diff(speed) / np.diff(t)) <= 2.5 * 1.001      # ... at most at the set deceleration
+    v0 = float(np.linalg.norm(before.tcp_vel_m_s))
+    # one motion decelerating at 2.5 m/s²: rest after v0/decel, v0²/(2·decel) further on
+    assert t[-1] - t_stop == pytest.approx(v0 / 2.5, abs=1.5e-3)
+    assert p[-1, 0] - p[0, 0] == pytest.approx(v0 * v0 / (2 * 2.5), abs=2e-6)
+    assert np.allclose(arm.commanded_target(), arm.state.tcp_pose, atol=1e-9)
+
+
+def test_a_stop_in_a_corner_blend_brakes_within_the_corner_at_the_set_deceleration():
+    arm = ArmSim(q0_rad=READY, history_s=10.0)
+    arm.set_cartesian_speed(0.2, 2.5, 2.5)
+    start = arm.commanded_target()
+    arm.move_linear(shifted(start, 0.03), cp=True)
+    arm.move_linear(shifted(start, 0.03, -0.03), cp=True)           # a 90° corner, blended
+    t_stop = 0.19                                                   # inside the blend: both lines move
+    arm.advance(t_stop)
+    before = arm.state
+    assert before.tcp_vel_m_s[0] > 0.02 and before.tcp_vel_m_s[1] < -0.02
+    arm.stop("CMD")
+    t, p, speed = braking_track(arm, t_stop)
+    assert arm.state.fault is None
+    assert np.all(np.diff(speed) <= 1e-6)
+    assert np.max(-np.diff(speed) / np.diff(t)) <= 2.5 * 1.001
+    assert np.all(np.diff(p[:, 0]) >= -1e-9) and np.all(np.diff(p[:, 1]) <= 1e-9)   # no step back on either axis
+    assert p[:, 0].max() <= start[0, 3] + 0.03 + 1e-9               # not past the corner's x
+    assert np.allclose(arm.commanded_target(), arm.state.tcp_pose, atol=1e-9)
+
+
+def test_a_second_stop_while_stopping_keeps_what_the_lines_travelled():
+    arm = ArmSim(q0_rad=READY, history_s=10.0)
+    stream_segments(arm, np.array([0.2, 0.0, 0.0]), 0.675)           # in a blend of two segments
+    arm.stop("CMD")
+    arm.advance(0.695)
+    x_before = arm.state.tcp_pose[0, 3]
+    arm.stop("CMD")
+    t, p, speed = braking_track(arm, 0.695)
+    assert np.all(np.diff(p[:, 0]) >= -1e-9) and p[0, 0] == pytest.approx(x_before, abs=1e-12)
+    assert np.max(-np.diff(speed) / np.diff(t)) <= 2.5 * 1.001
+    assert np.allclose(arm.commanded_target(), arm.state.tcp_pose, atol=1e-9)
+
+
+def test_the_tcp_decelerates_from_the_instant_of_the_stop():
+    arm = ArmSim(q0_rad=READY, history_s=10.0)
+    arm.set_cartesian_speed(0.2, 1.0, 0.8)
+    arm.move_linear(shifted(arm.commanded_target(), 0.15))
+    arm.advance(0.5)                                                # cruising
+    arm.stop("CMD")
+    run_until_rest(arm, step_s=0.001)
+    # half a millisecond in: 0.8 m/s² × 0.5 ms slower, 0.8 m/s² × (0.5 ms)²/2 shorter than at the cruise speed
+    flange = arm.flange_motion().state(0.5005)
+    assert flange.vel_earth_m_s[0] == pytest.approx(0.2 - 0.8 * 0.0005, abs=1e-7)
+    assert flange.acc_earth_m_s2[0] == pytest.approx(-0.8, abs=1e-3)
+
+
 def test_halt_sets_the_velocity_to_zero_at_once():
     arm = ArmSim(q0_rad=READY)
     arm.go_joints(READY + np.array([20.0, 0.0, 0.0, 0.0, 0.0, 0.0]) * DEG)

@@ -70,6 +70,7 @@ _BATCH_STEPS = 1000             # grid steps evaluated in one batch
 _MIN_KNOT_GAP_S = 1e-6          # history knots closer than this replace each other
 _JUMP_FACTOR = 1.5              # an IK step larger than this × max speed × Δt is a jump through a singularity
 _TINY = 1e-12
+_CORNER_S = 1e-9             # a time this close to a profile's corner is at the corner (roundings)
 
 
 _ASCII = {" °": " deg", "°": " deg", "²": "^2", "…": "..", "≥": ">=", "≤": "<=", "×": "x", "−": "-", "→": "->", "ṡ": "ds/dt",
@@ -151,28 +152,39 @@ class _Profile:
                         self.accel_rel_s, self.s_end)
 
     def at(self, t_s: ArrayLike, left: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(s, ds/dt, d²s/dt²) at the times t_s (array); `left`: d²s/dt² just before t_s where it jumps."""
+        """(s, ds/dt, d²s/dt²) at the times t_s (array); `left`: d²s/dt² just before t_s where it jumps.
+
+        A time within _CORNER_S of a corner is at the corner: corners computed in two ways (one profile's end, another
+        one's t0_s + τ) differ by roundings, and the side of a jump must not depend on them.
+        """
         tau = np.asarray(t_s, dtype=float) - self.t0_s
-        i = np.searchsorted(self.tau_s, tau, side="left" if left else "right") - 1
+        e = -_CORNER_S if left else _CORNER_S
+        i = np.searchsorted(self.tau_s, tau + e, side="left" if left else "right") - 1
         i = np.clip(i, 0, len(self.tau_s) - 1)
         h = np.clip(tau, 0.0, None) - self.tau_s[i]
         # s = s0 + v0·h + ½·a·h²,  ṡ = v0 + a·h,  s̈ = a
         s = self.s0[i] + self.v0[i] * h + 0.5 * self.acc[i] * h * h
         v = self.v0[i] + self.acc[i] * h
         a = self.acc[i] + 0.0 * h
-        before, after = (tau <= 0.0, tau > self.duration_s) if left else (tau < 0.0, tau >= self.duration_s)
+        before, after = (tau + e <= 0.0, tau + e > self.duration_s) if left else \
+            (tau + e < 0.0, tau + e >= self.duration_s)
         s = np.where(before, self.s0[0], np.where(after, self.s_end, s))
         rest = before | after
         return s, np.where(rest, 0.0, v), np.where(rest, 0.0, a)
 
-    def stopped(self, t_s: float, decel: float) -> _Profile:
-        """This profile cut at t_s: from its (s, ṡ) there, ṡ falls at `decel` to rest (s_end = s + ṡ²/(2·decel))."""
+    def stopped(self, t_s: float, decel: float, hold_s: float = 0.0) -> _Profile:
+        """This profile cut at t_s: from its (s, ṡ) there, ṡ is held for hold_s, then falls at `decel` to rest
+        (s_end = s + ṡ·hold_s + ṡ²/(2·decel))."""
         s, v, _ = (float(x[0]) for x in self.at(np.array([t_s])))
         if v <= 0.0:
             return _Profile(t_s, np.zeros(1), np.array([s]), np.zeros(1), np.zeros(1), 0.0, 0.0, 0.0, s)
-        dur = v / decel
-        return _Profile(t_s, np.zeros(1), np.array([s]), np.array([v]), np.array([-decel]), dur, 0.0, 0.0,
-                        s + v * v / (2.0 * decel))
+        dur, hold_s = v / decel, max(float(hold_s), 0.0)
+        s_brake = s + v * hold_s
+        if hold_s <= _MIN_KNOT_GAP_S:
+            return _Profile(t_s, np.zeros(1), np.array([s]), np.array([v]), np.array([-decel]), dur, 0.0, 0.0,
+                            s + v * v / (2.0 * decel))
+        return _Profile(t_s, np.array([0.0, hold_s]), np.array([s, s_brake]), np.array([v, v]),
+                        np.array([0.0, -decel]), hold_s + dur, hold_s, 0.0, s_brake + v * v / (2.0 * decel))
 
 
 def _trapezoid(v: float, a: float, d: float) -> _Profile:
@@ -388,6 +400,11 @@ class _History:
                 self._compact()
             self._t[self._n], self._x[self._n] = t[k], (q[k], qd[k], qdd[k], qdd_left[k])
             self._n += 1
+
+    def set_last_acceleration(self, t_s: float, qdd: np.ndarray) -> None:
+        """q̈ just after the newest knot, if it is at t_s (a change of plan at that instant)."""
+        if self._n and abs(self._t[self._n - 1] - t_s) < _MIN_KNOT_GAP_S:
+            self._x[self._n - 1, 2] = qdd
 
     def _compact(self) -> None:
         """Drop knots older than keep_s (keeping one before), growing the buffer if the window needs it."""
@@ -654,21 +671,62 @@ class ArmSim:
         return t_next <= float(t_s) + lead_s + _TINY
 
     def stop(self, reason: str = "CMD") -> None:
-        """Decelerate to rest along the current path at each motion's deceleration; drop the queued motion."""
+        """Decelerate to rest along the current path as one motion; drop the queued motion.
+
+        In a CP blend the older line keeps braking at its deceleration while the newer one holds its path speed ṡ,
+        then brakes in turn (``_brake_in_turn``): the superposed path decelerates at one line's deceleration, never
+        at the sum, and every line that has started keeps its place in the sum, so the path cannot jump back.
+        """
         self.last_stop_reason = reason
         t = self._t
-        running = [m for m in self._motions if m.profile.t0_s <= t + _TINY < m.profile.t_end_s]
-        for m in running:
-            m.profile, m.t_take_s = m.profile.stopped(t, m.decel), t
-        self._motions = running
+        started = [m for m in self._motions if m.profile.t0_s <= t + _TINY]
+        running = [m for m in started if m.profile.t_end_s > t + _TINY]
+        self._motions = started if running else []
         self._stopping = bool(running)
         if not running:
             self._cmd_q, self._cmd_pose = self._q.copy(), kin.fk(self._q, self.model)
-        elif running[0].is_linear:
-            self._cmd_pose = _chain_end_pose(running)
+            return
+        self._brake_in_turn(running, t)
+        if started[0].is_linear:
+            self._cmd_pose = _chain_end_pose(started)
         else:
-            self._cmd_q = running[0].joints(np.array([running[0].profile.t_end_s]))[0][0]
+            self._cmd_q = started[0].joints(np.array([started[0].profile.t_end_s]))[0][0]
             self._cmd_pose = kin.fk(self._cmd_q, self.model)
+        self._restart_knot(started)
+
+    @staticmethod
+    def _brake_in_turn(running: list, t_s: float) -> None:
+        """Cut the running motions' profiles at t_s, oldest first: each holds ṡ until the older ones are at rest,
+        then falls at its own deceleration; a hold is shortened so that no motion passes its planned end s_end.
+
+        A newer line of a blend is still in its ramp when the older one ends (``_schedule``), so its held ṡ is below
+        the plan's and the shortening is only a guard. With ṡ_k held, the TCP decelerates at d_k·|Δp_k| of the one
+        braking line (rotation likewise), and, the lines of a blend turning by at most 90°, its speed falls.
+        """
+        t_rest = t_s
+        for m in running:
+            s, v, _ = (float(x[0]) for x in m.profile.at(np.array([t_s])))
+            # s + ṡ·hold + ṡ²/(2d) ≤ s_end
+            room = (m.profile.s_end - s - v * v / (2.0 * m.decel)) / v if v > 0.0 else 0.0
+            m.profile = m.profile.stopped(t_s, m.decel, min(t_rest - t_s, max(room, 0.0)))
+            m.t_take_s = t_s
+            t_rest = max(t_rest, m.profile.t_end_s)
+
+    def _restart_knot(self, motions: list) -> None:
+        """The knot at now keeps q̈ from before a change of plan; from now on q̈ is the new plan's (the history's
+        quintic to the next knot needs it, or the acceleration of the first millisecond of a stop is wrong)."""
+        t = np.array([self._t])
+        if motions[0].is_linear:
+            frames = kin.fk_all(self._q[None], self.model)
+            _, _, xi_dot = _chain_motion(motions, t)
+            _, bias_a, _, bias_alpha = _point_motion(frames, self._qd[None], np.zeros((1, 6)), frames[:, 7, :3, 3])
+            # q̈ = J⁻¹(ξ̇ − J̇q̇)
+            qdd = _solve(_jacobian_from_frames(frames), xi_dot[:, 0] - np.hstack([bias_a, bias_alpha]))[0]
+        else:
+            qdd = motions[0].joints(t)[2][0]
+        if np.all(np.isfinite(qdd)):
+            self._qdd = qdd
+            self._history.set_last_acceleration(self._t, qdd)
 
     def halt(self) -> None:
         """Immediate stop (motors off): the velocity goes to zero at once, the queue is dropped."""
