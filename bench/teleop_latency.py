@@ -102,6 +102,22 @@ def run(seed: int, staged: bool, which: str) -> tuple[np.ndarray, dict]:
     return res, {k: np.asarray(v) for k, v in _STAGES.items()}
 
 
+def machine_reference_us(samples: int = 2617) -> float:
+    """p50 of a fixed pure-Python loop (~37 µs when the development machine runs at its usual speed): the virtual
+    machine's speed changes by up to 2× from minute to minute, and this tells which speed a run had."""
+    def work() -> float:
+        s = 0.0
+        for i in range(700):
+            s += i * 0.5
+        return s
+    times = []
+    for _ in range(samples):
+        t0 = time.perf_counter()
+        work()
+        times.append((time.perf_counter() - t0) * 1e6)
+    return float(np.percentile(times, 50))
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seed", type=int, default=1)
@@ -110,10 +126,11 @@ def main() -> int:
     p.add_argument("--no-stages", action="store_true")
     args = p.parse_args()
     for r in range(args.repeat):
+        ref_us = machine_reference_us()
         res, _ = run(args.seed, False, args.calibration)
         (p50, p99), (h50, h99) = res.latency_us, res.host_latency_us
-        print(f"run {r + 1}: the host alone (re-run on the taped inputs, same commands): p50 {h50:6.1f} µs   "
-              f"p99 {h99:6.1f} µs   (target p99 ≤ 100 µs)")
+        print(f"run {r + 1} (machine reference {ref_us:.0f} µs, usual 37): the host alone (re-run on the taped "
+              f"inputs, same commands): p50 {h50:6.1f} µs   p99 {h99:6.1f} µs   (target p99 ≤ 100 µs)")
         print(f"       in the lock-step run, beside the simulator:               p50 {p50:6.1f} µs   p99 {p99:6.1f} µs"
               f"   ({res.samples} samples, {res.commands} commands, path rms {res.path_rms_m * 1e3:.2f} mm, "
               f"interventions {res.interventions})")

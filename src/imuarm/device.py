@@ -5,7 +5,7 @@ from __future__ import annotations
 import collections
 import time
 from dataclasses import asdict, dataclass
-from typing import Callable, Iterator
+from typing import Callable, Iterator, NamedTuple
 
 from imuarm import _core
 from imuarm.protocol import frame as fr
@@ -55,9 +55,10 @@ class LinkStats:
         return asdict(self)
 
 
-@dataclass(frozen=True)
-class DeviceSample:
-    """One sample as the host received it: raw counts plus sequence number and both timestamps."""
+class DeviceSample(NamedTuple):
+    """One sample as the host received it: raw counts plus sequence number and both timestamps.
+
+    A NamedTuple (immutable, made in a fraction of a frozen dataclass's time: one per sample on the hot path)."""
 
     seq: int
     t_dev_s: float   # device clock, unwrapped, seconds

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import time
 from pathlib import Path
@@ -69,8 +68,7 @@ class Recorder:
             self._t0_host = t_host_s
         log_ns = self._t0_wall_ns + int(round((t_host_s - self._t0_host) * 1e9))
         if kind == "sample":
-            # vars(): the fields in order, as asdict gives them for this flat record (asdict's deep copy is slow)
-            self._add(TOPIC_SAMPLE, self._ch_sample, log_ns, json.dumps(vars(data)).encode())
+            self._add(TOPIC_SAMPLE, self._ch_sample, log_ns, json.dumps(data._asdict()).encode())
         else:
             topic, ch = (TOPIC_RX, self._ch_rx) if kind == "rx" else (TOPIC_TX, self._ch_tx)
             self._add(topic, ch, log_ns, bytes(data))
@@ -183,5 +181,5 @@ def open_replay(path: str | Path) -> DeviceLink:
 def same_samples(a: list[DeviceSample], b: list[DeviceSample], host_tol_s: float = 1e-6) -> bool:
     """Equal samples, host times allowed to differ by the rounding of a recording's nanosecond log times."""
     return len(a) == len(b) and all(
-        x == dataclasses.replace(y, t_host_s=x.t_host_s) and abs(x.t_host_s - y.t_host_s) <= host_tol_s
+        x == y._replace(t_host_s=x.t_host_s) and abs(x.t_host_s - y.t_host_s) <= host_tol_s
         for x, y in zip(a, b))
