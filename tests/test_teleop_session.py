@@ -18,7 +18,7 @@ from imuarm.teleop.session import TeleopSession
 from imuarm.teleop.supervisor import State
 
 
-def _session(calibration: Calibration, q_wxyz, cell: SimCell | None = None) -> tuple[SimCell, TeleopSession]:
+def _session(calibration: Calibration, q_wxyz, cell: SimCell | None = None, tape=None) -> tuple[SimCell, TeleopSession]:
     cell = cell if cell is not None else SimCell.create(seed=2)
     robot, link = cell.robot(), cell.device_link()
     robot.motor(True)
@@ -26,12 +26,17 @@ def _session(calibration: Calibration, q_wxyz, cell: SimCell | None = None) -> t
     robot.wait(30.0)
     p0 = cell.arm.state.tcp_pose[:3, 3]
     cell.world.take_in_hand(StaticMotion(q_wxyz))
+    if tape is not None:
+        tape = tape(link)
     link.identify()
     link.start_stream()
     cfg = TeleopConfig(workspace_min_m=tuple(p0 - 0.2), workspace_max_m=tuple(p0 + 0.2))
     session = TeleopSession(link, robot, calibration, cfg, "seed", model=cell.arm.model)
     session.setup_robot(p0 - 0.22, p0 + 0.22)
     session.teleop.engage()
+    if tape is not None:
+        tape.attach_robot(robot)
+        session.tape = tape
     return cell, session
 
 
@@ -77,10 +82,10 @@ def _taped_roll_session():
     from imuarm.teleop.demo_run import _Tape
     cell = SimCell.create(seed=3)
     cal = truth_calibration(cell)
-    cell, session = _session(cal, [1.0, 0.0, 0.0, 0.0], cell)
+    cell, session = _session(cal, [1.0, 0.0, 0.0, 0.0], cell, tape=_Tape)
+    tape = session.tape
     cell.world.take_in_hand(ScriptedMotion([Hold(1.0), Rotate((0, 1, 0), math.radians(-20.0), math.radians(60.0),
                                                                 ramp_s=0.2), Hold(5.0)], t0_s=cell.world.now()))
-    tape = _Tape(session)
     _run(cell, session, 2.0)
     tape.stop()
     return cell, session, cal, tape

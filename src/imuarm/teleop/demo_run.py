@@ -48,7 +48,9 @@ def run_teleop(cell: SimCell, calibration: Calibration, recording_path, config: 
     to run it in real time (the cell's own thread then moves the world).
     """
     world = cell.world
-    link = link if link is not None else cell.device_link()
+    # a fresh DeviceLink (also over a transport used before): its receive state is then empty, as the re-run's is
+    link = cell.device_link() if link is None else DeviceLink(link.transport, timeout_s=link.timeout_s,
+                                                              retries=link.retries, late_after_s=link.late_after_s)
     robot = robot if robot is not None else cell.robot()
     robot.motor(True)
     robot.go_joints(START_Q_RAD)  # flange down, 300 mm out and 300 mm up: room for the square and the lift
@@ -62,12 +64,13 @@ def run_teleop(cell: SimCell, calibration: Calibration, recording_path, config: 
     world.take_in_hand(motion, anchor=False)
     with Recorder(recording_path, source="simulator (lock-step), teleoperation") as rec:
         rec.attach(link)
+        tape = _Tape(link)  # from the link's first byte: the re-run starts from the same state
         link.identify()
         link.start_stream()
         session = TeleopSession(link, robot, calibration, config, mode, model=cell.arm.model)
         session.setup_robot(box_lo, box_hi)
         session.teleop.engage()
-        tape = _Tape(session)
+        tape.attach_robot(robot)  # from here on, the robot's answers too (setup_robot's are not the loop's)
         log = _drive(session, cell, motion.t_end_s)
         tape.stop()
         link.stop_stream()
@@ -129,14 +132,24 @@ class _Tape:
     host's code and data from the CPU caches; in a deployment the host waits for the next sample in the kernel).
     """
 
-    def __init__(self, session: TeleopSession) -> None:
+    def __init__(self, link: DeviceLink) -> None:
+        """Tape a fresh link's transport, before its first command (identify, start_stream)."""
         self.events: list = []  # (kind, value, raised)
         self._inside = False    # a taped call's own inner calls (RobotClient.vel → lines.now) are not the session's
-        transport, robot = session.link.transport, session.robot
-        self._taped = [(transport, "read", "read"), (transport, "now", "now"), (robot, "status", "status"),
-                       (robot.lines, "now", "robot_now"), (robot, "vel", "vel"), (robot, "stop", "stop")]
-        for obj, name, kind in self._taped:
-            setattr(obj, name, self._recording(kind, getattr(obj, name)))
+        self._taped: list = []
+        self.link_settings = {"timeout_s": link.timeout_s, "retries": link.retries, "late_after_s": link.late_after_s}
+        self._tape(link.transport, "read", "read")
+        self._tape(link.transport, "now", "now")
+
+    def attach_robot(self, robot) -> None:
+        """Tape the robot's answers from now on (what a re-run's session asks of the robot)."""
+        for obj, name, kind in ((robot, "status", "status"), (robot.lines, "now", "robot_now"), (robot, "vel", "vel"),
+                                (robot, "stop", "stop")):
+            self._tape(obj, name, kind)
+
+    def _tape(self, obj, name: str, kind: str) -> None:
+        setattr(obj, name, self._recording(kind, getattr(obj, name)))
+        self._taped.append((obj, name))
 
     def _recording(self, kind: str, fn):
         def wrapper(*args):
@@ -155,7 +168,7 @@ class _Tape:
         return wrapper
 
     def stop(self) -> None:
-        for obj, name, _kind in self._taped:
+        for obj, name in self._taped:
             delattr(obj, name)  # the instance attribute goes: the class's method is back
 
 
@@ -212,7 +225,10 @@ def rerun_host(tape: _Tape, calibration: Calibration, config: TeleopConfig, mode
     """A fresh session fed the tape of a live one until the tape ends; returns it (its stats hold the latency).
     Raises AssertionError if it calls out or sends a command differently at any point (the loop is deterministic)."""
     player = _TapePlayer(tape.events)
-    session = TeleopSession(DeviceLink(player), player, calibration, config, mode, model=model)
+    link = DeviceLink(player, **tape.link_settings)
+    link.identify()  # as the live run did, on the same bytes (the device's answers are on the tape)
+    link.start_stream()
+    session = TeleopSession(link, player, calibration, config, mode, model=model)
     session.teleop.engage()
     try:
         while True:
