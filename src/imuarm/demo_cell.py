@@ -93,9 +93,10 @@ def _realtime(cell: SimCell, out_dir: Path, speed: float) -> dict:
                               report_dir=out_dir / "calibration_plots")
         calib = _calibration_summary(cal, cell, time.perf_counter() - t0, out_dir, walks.means())
         t1 = time.perf_counter()
-        tele = run_teleop(cell, cal, out_dir / "teleop.mcap", link=link, robot=robot)
+        tele = run_teleop(cell, cal, out_dir / "teleop.mcap", link=link, robot=robot, rerun_now=False)
         link.close()
         robot.close()
+    tele.rerun()  # the host alone, now that the real-time cell's thread has stopped
     return {"calibration": calib, "teleop": _teleop_summary(tele, time.perf_counter() - t1)}
 
 

@@ -8,6 +8,7 @@ true orientation, integrated), the per-sample host latency, and the supervisor's
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -38,14 +39,17 @@ class TeleopResult:
     engaged_at_s: float | None
     samples: int
     commands: int
+    rerun: Callable[[], tuple] | None = None  # () → host_latency_us: the re-run, for a caller that defers it
 
 
 def run_teleop(cell: SimCell, calibration: Calibration, recording_path, config: TeleopConfig | None = None,
-               mode: str = "seed", link=None, robot=None) -> TeleopResult:
+               mode: str = "seed", link=None, robot=None, rerun_now: bool = True) -> TeleopResult:
     """The scripted square and lift; returns the comparison with the intended path.
 
     Lock-step by default; pass a DeviceLink and a RobotClient on the real endpoints of a running `cell.serve()`
-    to run it in real time (the cell's own thread then moves the world).
+    to run it in real time (the cell's own thread then moves the world). The host-alone re-run follows at once,
+    or, with rerun_now=False, when the caller calls ``result.rerun()`` (after stopping a real-time cell, whose
+    thread would otherwise share the process with it).
     """
     world = cell.world
     # a fresh DeviceLink (also over a transport used before): its receive state is then empty, as the re-run's is
@@ -76,8 +80,14 @@ def run_teleop(cell: SimCell, calibration: Calibration, recording_path, config: 
         link.stop_stream()
     robot.stop()
     robot.wait(5.0)
-    rerun = rerun_host(tape, calibration, config, mode, cell.arm.model)
-    result = _compare(log, legs, motion, config, mode, session, p0, rerun.stats.latency_percentiles())
+    def rerun() -> tuple:
+        result.host_latency_us = rerun_host(tape, calibration, config, mode, cell.arm.model).stats.latency_percentiles()
+        return result.host_latency_us
+
+    result = _compare(log, legs, motion, config, mode, session, p0, None)
+    result.rerun = rerun
+    if rerun_now:
+        rerun()
     if result.engaged_at_s is not None:
         result.engaged_at_s -= t0  # from the moment the operator took the handheld
     return result
