@@ -183,6 +183,16 @@ def test_an_old_robot_state_stops_the_arm():
     assert cmd.kind is CommandKind.STOP and st.code is Code.ROBOT_STATE_STALE
 
 
+def test_a_robot_state_that_is_not_finite_stops_the_arm_instead_of_crashing_the_loop():
+    # a garbled STATUS ("nan" parses as a float): the limits cannot be checked, so it is a fault, not an exception
+    sup, _ = engaged_supervisor()
+    bad = robot_at(np.array([0.1, float("nan"), 0.2, 0.0, 0.3, 0.0]))
+    sup.prime(bad)  # what the host does when a state arrives: must not raise either
+    cmd, st = sup.step(inputs(0.51, v=(0.1, 0.0, 0.0), robot=bad), 0.51)
+    assert cmd.kind is CommandKind.STOP and st.state is State.FAULT and st.code is Code.ROBOT_STATE_STALE
+    assert "not finite" in st.latched
+
+
 def test_a_normal_command_stop_of_the_controller_is_not_a_fault():
     sup, _ = engaged_supervisor()
     cmd, st = sup.step(inputs(0.51, robot=robot_at(stop_reason="CMD")), 0.51)  # VEL 0 ended the stream
@@ -531,13 +541,15 @@ def test_the_c_limit_stage_equals_the_python_reference_on_random_inputs(cfg):
     assert seen == _LIMIT_CODES  # every limit acted, slowing and halting, somewhere in the sample
 
 
-def test_a_tcp_position_that_is_not_finite_halts_every_component_that_moves():
+def test_a_tcp_position_that_is_not_finite_is_a_latched_fault():
+    # (the C limit stage would also halt every moving component on it: core/test/test_limits.c; the health check
+    # comes first and stops the arm)
     sup, _ = engaged_supervisor()
     pose = kin.fk(Q_HOME)
     pose[0, 3] = np.nan
     robot = RobotStatus("STREAMING", Q_HOME, pose, np.zeros(3), "LOW", 0, "NONE")
     cmd, st = sup.step(inputs(0.51, v=(0.1, 0.0, 0.0), robot=robot), 0.51)
-    assert np.all(cmd.v_m_s == 0.0) and st.code is Code.WORKSPACE_HALT and "x max" in st.reasons[0]
+    assert cmd.kind is CommandKind.STOP and st.state is State.FAULT and st.code is Code.ROBOT_STATE_STALE
 
 
 def test_a_config_replaced_on_a_running_supervisor_applies_to_its_limits():

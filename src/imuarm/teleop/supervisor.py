@@ -198,6 +198,8 @@ class Supervisor:
         self._hold_start_s: float | None = None
         self._hold_yaw_rad = 0.0
         self._stop_reason_seen = "NONE"
+        self._checked_state: RobotStatus | None = None  # the robot state _state_finite is of (checked once each)
+        self._state_finite = True
         self._health_now: tuple[str, ...] = ()
         self._kin_cache: tuple[bytes, _Kinematics] | None = None
         # the C limit stage, for (config, model); the q whose kinematic terms it holds
@@ -310,6 +312,13 @@ class Supervisor:
         r = inp.robot
         if r is None:
             out.append(Intervention(Code.ROBOT_STATE_STALE, "no robot state yet"))
+            return
+        if r is not self._checked_state:  # once per robot state, not per step: is it numbers at all?
+            self._checked_state = r
+            self._state_finite = _all_finite(r.q_rad) and _all_finite(r.tcp_pose)
+        if not self._state_finite:
+            out.append(Intervention(Code.ROBOT_STATE_STALE, "robot state is not finite (joints or TCP pose): the "
+                                    "limits cannot be checked"))
             return
         if t_s - inp.robot_t_s > self.config.robot_state_timeout_s + _TIME_EPS_S:
             out.append(Intervention(Code.ROBOT_STATE_STALE, f"robot state {(t_s - inp.robot_t_s) * 1e3:.0f} ms old "
@@ -452,8 +461,11 @@ class Supervisor:
                 f"(stop at {math.degrees(limit_rad):.1f}°)")
 
     def prime(self, robot: RobotStatus) -> None:
-        """Compute the kinematic terms of a new robot state now (when it arrives), not in the next per-sample step."""
-        self._limits_at(np.asarray(robot.q_rad, float))
+        """Compute the kinematic terms of a new robot state now (when it arrives), not in the next per-sample step.
+        A state that is not finite is left to the next step's health check (it faults there)."""
+        q = np.asarray(robot.q_rad, float)
+        if _all_finite(q):
+            self._limits_at(q)
 
     def _kinematics_at(self, q: np.ndarray) -> "_Kinematics":
         """Jacobian inverse, singularity measures and their gradients at q, computed once per robot state.
