@@ -1,6 +1,7 @@
 /* The test harness of check.h: counts tests, prints failures with file and line. */
 #include "check.h"
 
+#include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 
@@ -84,4 +85,15 @@ int check_int(const char *file, int line, const char *what, long long got, long 
         return 0;
     }
     return 1;
+}
+
+int check_near(const char *file, int line, const char *what, double got, double want, double tol)
+{
+    char msg[240];
+    if (fabs(got - want) <= tol) {
+        return 1;
+    }
+    snprintf(msg, sizeof msg, "%s is %.17g, expected %.17g (tolerance %.3g)", what, got, want, tol);
+    check_fail(file, line, msg);
+    return 0;
 }

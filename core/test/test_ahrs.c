@@ -22,14 +22,6 @@
 /* The earth's field in ENU [uT]: 49 uT, dip 66 deg (central Europe / Sydney-like magnitude). */
 static const double MAG_EARTH[3] = {0.0, 20.0, -45.0};
 
-static int check_near(const char *file, int line, const char *what, double got, double want, double tol) {
-    char msg[240];
-    if (fabs(got - want) <= tol) return 1;
-    snprintf(msg, sizeof msg, "%s is %.10g, expected %.10g (tolerance %.3g)", what, got, want, tol);
-    check_fail(file, line, msg);
-    return 0;
-}
-#define CHECK_NEAR(got, want, tol) check_near(__FILE__, __LINE__, #got, (double)(got), (double)(want), (tol))
 
 /* ------------------------------------------------------------------------------------------------------------
  * A small simulator, written independently of the filter: truth q (body -> ENU), ideal sensors plus noise.

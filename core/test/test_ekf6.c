@@ -13,18 +13,6 @@
 /* The earth's field in ENU for the tests [uT]: north (+y) and down. */
 static const imu_real MAG_EARTH[3] = {0.0, 20.0, -40.0};
 
-/** Check |got - want| <= tol and print both otherwise. */
-static int check_near(const char *file, int line, const char *what, double got, double want, double tol)
-{
-    char msg[240];
-    if (fabs(got - want) <= tol) {
-        return 1;
-    }
-    snprintf(msg, sizeof msg, "%s is %.17g, expected %.17g (tolerance %.3g)", what, got, want, tol);
-    check_fail(file, line, msg);
-    return 0;
-}
-#define CHECK_NEAR(got, want, tol) check_near(__FILE__, __LINE__, #got, (double)(got), (double)(want), (tol))
 
 /** Body->earth rotation matrix R = Rz(yaw) Ry(pitch) Rx(roll), written out independently of the filter. */
 static void rotation_zyx(const imu_real e[3], double r[3][3])

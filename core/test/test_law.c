@@ -11,14 +11,6 @@
 #define VMAX 0.25 /* default max_speed_m_s */
 #define DT 0.01
 
-static int check_near(const char *file, int line, const char *what, double got, double want, double tol) {
-    char msg[240];
-    if (fabs(got - want) <= tol) return 1;
-    snprintf(msg, sizeof msg, "%s is %.17g, expected %.17g (tolerance %.3g)", what, got, want, tol);
-    check_fail(file, line, msg);
-    return 0;
-}
-#define CHECK_NEAR(got, want, tol) check_near(__FILE__, __LINE__, #got, (double)(got), (double)(want), (tol))
 
 /* Compare a velocity with (x, y, z) to tol; exact zeros must be exact. */
 static int check_vec(const char *file, int line, const double v[3], double x, double y, double z, double tol) {

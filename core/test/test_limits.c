@@ -9,18 +9,6 @@
 #define PI 3.14159265358979323846
 #define DEG (PI / 180.0)
 
-/** Check |got - want| <= tol and print both otherwise. */
-static int check_near(const char *file, int line, const char *what, double got, double want, double tol)
-{
-    char msg[240];
-    if (fabs(got - want) <= tol) {
-        return 1;
-    }
-    snprintf(msg, sizeof msg, "%s is %.17g, expected %.17g (tolerance %.3g)", what, got, want, tol);
-    check_fail(file, line, msg);
-    return 0;
-}
-#define CHECK_NEAR(got, want, tol) check_near(__FILE__, __LINE__, #got, (double)(got), (double)(want), (tol))
 
 static const double ZERO3[3] = {0.0, 0.0, 0.0};
 
