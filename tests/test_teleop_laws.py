@@ -15,7 +15,8 @@ from imuarm import _core
 from imuarm.attitude.broad import default_data_dir, load_trial
 from imuarm.attitude.quaternion import euler_to_quaternion
 from imuarm.teleop.config import TeleopConfig, parameter_table
-from imuarm.teleop.laws import ControlLaw, LawOutput, law_angles, velocity_commands, within_deadbands, wrap_angle
+from imuarm.teleop.laws import (ControlLaw, LawOutput, _core_settings, law_angles, velocity_commands, within_deadbands,
+                                 wrap_angle)
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 BROAD = default_data_dir()
@@ -49,7 +50,6 @@ def test_seed_speed_is_proportional_to_the_angle_so_it_steps_at_the_deadband_edg
 
 
 def test_seed_deadband_edge_itself_is_no_motion():
-    law = engaged(deadband_roll_rad=math.radians(30.0))
     a = law_angles(q_of(30.0), 0.0)[0]
     law2 = engaged(deadband_roll_rad=float(a))  # exactly the angle the law will see
     assert np.all(law2.step(q_of(30.0), DT) == 0.0)
@@ -295,14 +295,7 @@ def test_engage_disengage_and_select_are_reflected_in_the_attributes():
 def test_the_c_defaults_are_the_configs_defaults():
     # imu_law_settings_default (core/src/law.c) duplicates TeleopConfig's law defaults for C users: keep them equal
     c = TeleopConfig()
-    assert _core.law_default_settings() == {
-        "mode": c.mode, "axis": (0, 1, 2), "sign": (1.0, 1.0, 1.0),
-        "deadband_rad": (c.deadband_roll_rad, c.deadband_pitch_rad, c.deadband_yaw_rad),
-        "full_speed_angle_rad": c.full_speed_angle_rad, "max_speed_m_s": c.max_speed_m_s,
-        "tie_hysteresis_rad": c.tie_hysteresis_rad, "curve_exponent": c.curve_exponent,
-        "accel_limit_m_s2": c.accel_limit_m_s2, "orientation_control": c.orientation_control,
-        "max_angular_speed_rad_s": c.max_angular_speed_rad_s,
-        "angular_accel_limit_rad_s2": c.angular_accel_limit_rad_s2}
+    assert _core.law_default_settings() == _core_settings(c, c.mode)
 
 
 def test_the_core_refuses_bad_settings_and_unknown_keys():

@@ -171,9 +171,8 @@ class DeviceLink:
             return
         self._count_frame(seq)
         t_dev = self._seqr.unwrap_s(t_us)
-        if isinstance(msg, m.Sample):  # not reached: an intact SAMPLE takes the path above
-            self._on_sample(seq, msg.acc, msg.gyr, msg.mag, msg.temp, msg.flags, t_dev, t_host)
-        elif isinstance(msg, m.Ack):
+        # (a SAMPLE that decodes is one of the right version and length: it took the path above)
+        if isinstance(msg, m.Ack):
             self._acks[(msg.cmd_type, msg.cmd_seq)] = (msg, t_dev)
         elif isinstance(msg, m.Attitude):
             self.attitudes.append((t_dev, t_host, msg))
