@@ -596,3 +596,23 @@ def test_teleop_hands_the_supervisor_complete_inputs():
     assert seen[-1].v_m_s is not seen[-2].v_m_s  # the law's fresh output of each new sample
     with pytest.raises(dataclasses.FrozenInstanceError):
         seen[-1].link_ok = False
+
+
+def test_a_model_replaced_on_a_running_supervisor_applies_to_its_joint_limits():
+    # a tool 0.1 m off the flange axis changes the joint rates of a twist with a rotation (a translation alone
+    # moves every point of the tool alike): the slowdown must be the new model's, as a supervisor built with that
+    # model gives it (a kinematics cache keyed on q alone would keep the old model's)
+    q = Q_HOME.copy()
+    q[0] = math.radians(160.0)
+    v = 0.1 * np.array([-math.cos(q[0]), -math.sin(q[0]), 0.0])
+    w = np.array([0.0, 0.0, 0.3])
+    tooled = kin.C3Model().with_tool(np.array([[1, 0, 0, 0.1], [0, 1, 0, 0], [0, 0, 1, 0.05], [0, 0, 0, 1.0]]))
+    sup, _ = engaged_supervisor(robot=robot_at(q))
+    before, _ = sup.step(inputs(0.51, v=v, omega_rad_s=w, robot=robot_at(q)), 0.51)
+    sup.model = tooled
+    cmd, _ = sup.step(inputs(0.52, v=v, omega_rad_s=w, robot=robot_at(q)), 0.52)
+    fresh = Supervisor(model=tooled)
+    fresh.state = State.ENGAGED
+    want, _ = fresh.step(inputs(0.52, v=v, omega_rad_s=w, robot=robot_at(q)), 0.52)
+    assert not np.allclose(before.v_m_s, want.v_m_s)  # the tool does change the answer
+    np.testing.assert_array_equal(cmd.v_m_s, want.v_m_s)

@@ -201,7 +201,6 @@ class Supervisor:
         self._checked_state: RobotStatus | None = None  # the robot state _state_finite is of (checked once each)
         self._state_finite = True
         self._health_now: tuple[str, ...] = ()
-        self._kin_cache: tuple[bytes, _Kinematics] | None = None
         # the C limit stage, for (config, model); the q whose kinematic terms it holds
         self._limits: _core.Limits | None = None
         self._limits_for: tuple[TeleopConfig, kin.C3Model] | None = None
@@ -468,14 +467,12 @@ class Supervisor:
             self._limits_at(q)
 
     def _kinematics_at(self, q: np.ndarray) -> "_Kinematics":
-        """Jacobian inverse, singularity measures and their gradients at q, computed once per robot state.
+        """Jacobian inverse, singularity measures and their gradients at q, for the current model.
 
         The robot's state changes at the status rate (20–100 Hz) while the supervisor steps per sample, and these
-        are the expensive part of a step; the C stage then does two small matrix products per step.
+        are the expensive part of a step: _limits_at computes them once per state (and per config and model); the
+        C stage then does two small matrix products per step.
         """
-        key = q.tobytes()
-        if self._kin_cache is not None and self._kin_cache[0] == key:
-            return self._kin_cache[1]
         jac = kin.jacobian(q, self.model)
         cond = float(np.linalg.cond(jac))
         jac_inv = np.linalg.inv(jac) if cond < _COND_SINGULAR else None
@@ -485,9 +482,7 @@ class Supervisor:
         for j in range(6):  # forward differences of the three distances (not the manipulability: no Jacobians)
             ahead = kin.singularity_distances(q + h * np.eye(6)[j], self.model)
             grads[:, j] = [(ahead[i] - base[i]) / h for i in range(3)]
-        result = _Kinematics(jac_inv, cond, now, grads)
-        self._kin_cache = (key, result)
-        return result
+        return _Kinematics(jac_inv, cond, now, grads)
 
 
 # ------------------------------------------------------------------------------------------------- host wiring
