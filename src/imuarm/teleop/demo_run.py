@@ -210,7 +210,7 @@ class _TapePlayer:
     def now(self) -> float:
         return self._next("now")
 
-    def write(self, data: bytes) -> None:  # the re-run sends the device no commands
+    def write(self, data: bytes) -> None:  # identify, start_stream: the device's answers are on the tape already
         pass
 
     def status(self):
