@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -60,6 +61,10 @@ def test_fault_file_errors_name_the_fault_and_field(tmp_path):
         load_faults(bad)
 
 
+_SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+@pytest.mark.skipif(not (_SHARED / "broad").is_dir(), reason="BROAD data not available")
 def test_attitude_on_a_broad_trial_writes_unit_quaternions_and_reports_the_error(tmp_path, capsys):
     import numpy as np
     from pathlib import Path
@@ -105,6 +110,7 @@ def test_teleop_runs_against_imuarm_sim_and_engages_the_level_handheld(tmp_path)
     assert len(read_samples(rec)) > 100
 
 
+@pytest.mark.skipif(not (_SHARED / "imucal").is_dir(), reason="shared/data/imucal not present")
 def test_calibrate_tumble_calibrates_the_imucal_session(tmp_path, capsys):
     from pathlib import Path
 

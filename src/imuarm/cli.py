@@ -147,7 +147,9 @@ def cmd_attitude(args) -> int:
     import numpy as np
 
     from imuarm.attitude import estimate
+    from imuarm.attitude.batch import _method
     from imuarm.attitude.broad import errors_deg, load_trial
+    _method(args.method)  # a misspelt method fails before the input is read (ValueError naming the known ones)
     if args.input.endswith(".mat"):
         trial = load_trial(args.input)
         t = np.arange(len(trial.gyr)) / trial.rate_hz
