@@ -1,10 +1,10 @@
 """Teleoperation host latency: per-sample processing (decode → calibrate → filter → law → supervisor → command).
 
 Runs the teleoperation half of `imuarm demo` (part 3) lock-step — a SimCell, the scripted square-and-lift
-operator, a TeleopSession through the real DeviceLink and RobotClient code (as imuarm.teleop.demo_run does) —
+operator, a TeleopSession through the real DeviceLink and RobotClient code (as imuarm.demo.teleop does) —
 and prints p50/p99 of the per-sample latency (target p99 ≤ 100 µs) twice, as the demo does: for the host alone (the
 same loop re-run on the session's taped inputs — bytes, clock values, robot states — sending the same commands:
-demo_run.rerun_host) and for the lock-step run itself, where the simulator runs between two samples in the same
+imuarm.demo.tape.rerun_host) and for the lock-step run itself, where the simulator runs between two samples in the same
 process and evicts the host's code and data from the caches. Then a per-stage breakdown of the host alone, in a
 run of its own (the timers add their own overhead, so that run's latency is printed apart from the clean ones).
 
@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 
 from imuarm.calibration.model import Calibration
-from imuarm import demo_cell
+from imuarm.demo.cell import make_cell, truth_calibration
+from imuarm.demo.teleop import run_teleop
 from imuarm.sim.cell import SimCell
-from imuarm.teleop import demo_run
 from imuarm.teleop.session import TeleopSession
 
 _STAGES = {}  # name → list of µs
@@ -76,29 +76,18 @@ def _calibration(cell: SimCell, which: str) -> Calibration:
     mount), which is what the demo's full calibration finds to a few ppm: the demo's cost and path."""
     if which == "nominal":
         return Calibration.nominal(mag_part=cell.device.mag_part.name)
-    return demo_cell.truth_calibration(cell)
+    return truth_calibration(cell)
 
 
 def run(seed: int, staged: bool, which: str) -> tuple[np.ndarray, dict]:
     _STAGES.clear()
-    cell = demo_cell._cell(seed)  # as `imuarm demo`: base tilt, the handheld on the flange plate
+    cell = make_cell(seed)  # as `imuarm demo`: base tilt, the handheld on the flange plate
     cal = _calibration(cell, which)
-    orig_rerun = demo_run.rerun_host
-
-    def staged_rerun(*args):  # the breakdown is of the host alone: only the re-run's session is wrapped
-        demo_run.TeleopSession = _StagedSession
-        try:
-            return orig_rerun(*args)
-        finally:
-            demo_run.TeleopSession = TeleopSession
-    if staged:
-        demo_run.rerun_host = staged_rerun
     gc.collect()
-    try:
-        with tempfile.TemporaryDirectory() as d:
-            res = demo_run.run_teleop(cell, cal, Path(d) / "teleop.mcap")
-    finally:
-        demo_run.rerun_host = orig_rerun
+    with tempfile.TemporaryDirectory() as d:
+        res = run_teleop(cell, cal, Path(d) / "teleop.mcap", rerun_now=False)
+    # the breakdown is of the host alone: only the re-run's session is wrapped in timers
+    res.rerun(_StagedSession if staged else TeleopSession)
     return res, {k: np.asarray(v) for k, v in _STAGES.items()}
 
 

@@ -41,7 +41,7 @@ from imuarm.sim.cell import SimCell
 from imuarm.sim.faults import Fault
 from imuarm.sim.motion import Hold, Rotate, ScriptedMotion
 from imuarm.teleop import Code, State, TeleopConfig
-from imuarm.teleop.demo_run import START_Q_RAD
+from imuarm.demo.teleop import START_Q_RAD
 from imuarm.teleop.session import TeleopSession
 
 TICK_POLL_S = 0.005      # the host loop's poll per tick (as the demo runs it)

@@ -24,7 +24,7 @@ import pytest
 from imuarm import _core
 from imuarm.calibration import export
 from imuarm.calibration.model import Calibration, MagCal, SensorCal, nominal_counts_to_si
-from imuarm.sim import chips
+from imuarm import chips
 
 Z3, Z33 = np.zeros(3), np.zeros((3, 3))
 RX90 = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # v_mount = (v0, -v2, v1)

@@ -16,7 +16,7 @@ from imuarm.calibration import export
 from imuarm.calibration.model import (Calibration, CalibrationFileError, MagCal, NoiseModel, SensorCal, dumps, load,
                                       loads, nominal_counts_to_si, save, to_dict)
 from imuarm.protocol.frame import crc16
-from imuarm.sim import chips
+from imuarm import chips
 from imuarm.sim.imu_model import DeviceModel, ImuSimulator, zyx_matrix
 from imuarm.sim.motion import StaticMotion
 

@@ -18,7 +18,7 @@ from imuarm.calibration.noise import (BIAS_INSTABILITY_FACTOR, allan_curve, alla
                                       noise_from_arrays, noise_from_recording, save_noise, static_covariance)
 from imuarm.device import DeviceLink
 from imuarm.record import Recorder
-from imuarm.sim import chips
+from imuarm import chips
 from imuarm.sim.handheld import make_handheld
 from imuarm.sim.imu_model import DeviceModel
 from imuarm.sim.link import SimLink

@@ -17,7 +17,7 @@ from imuarm.calibration.plans import DEG, Plan, Static, sweep_block, with_joint
 from imuarm.calibration.routine import run_plan
 from imuarm.calibration.solve_seed import SeedSettings, seed_numbers
 from imuarm.record import Recorder
-from imuarm.sim import chips
+from imuarm import chips
 from imuarm.sim.cell import SimCell, flange_mount
 from imuarm.sim.imu_model import DeviceModel
 

@@ -14,7 +14,7 @@ import pytest
 from imuarm.calibration import model as cm
 from imuarm.calibration import tumble as tb
 from imuarm.calibration.tables import read_table
-from imuarm.sim import chips
+from imuarm import chips
 from imuarm.sim.imu_model import DeviceModel, ImuSimulator
 from imuarm.sim.motion import Hold, Rotate, ScriptedMotion
 

@@ -25,7 +25,7 @@ from imuarm import _core
 from imuarm.device import CommandRejected, DeviceLink
 from imuarm.protocol import frame as fr
 from imuarm.protocol import messages as m
-from imuarm.sim import chips
+from imuarm import chips
 
 REPO = Path(__file__).resolve().parents[1]
 FW_DIR = REPO / "firmware"
@@ -163,7 +163,7 @@ def stream_both(link: DeviceLink, count: int, rate_hz: int = 100):
 
 
 def nominal_si(s, mag_part: str, mag_gain: int):
-    """The firmware's nominal conversion (the same data-sheet constants as imuarm.sim.chips)."""
+    """The firmware's nominal conversion (the same data-sheet constants as imuarm.chips)."""
     return ([chips.acc_counts_to_m_s2(c) for c in s.acc], [chips.gyr_counts_to_rad_s(c) for c in s.gyr],
             [chips.mag_counts_to_ut(c, mag_part, mag_gain) for c in s.mag])
 

@@ -10,7 +10,7 @@ import numpy as np
 from imuarm import kinematics as kin
 from imuarm.device import DeviceLink
 from imuarm.robot import RobotClient
-from imuarm.sim import chips
+from imuarm import chips
 from imuarm.sim.cell import SimCell, flange_mount
 from imuarm.sim.imu_model import DeviceModel
 

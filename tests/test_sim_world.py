@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from imuarm import kinematics as kin
 from imuarm.device import DeviceLink
-from imuarm.sim import chips
+from imuarm import chips
 from imuarm.sim.arm import ArmSim
 from imuarm.sim.handheld import make_handheld
 from imuarm.sim.imu_model import DeviceModel

@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 
 from imuarm.calibration.model import Calibration
-from imuarm.demo_cell import truth_calibration
+from imuarm.demo.cell import truth_calibration
+from imuarm.demo.tape import Tape, rerun_host
+from imuarm.demo.teleop import START_Q_RAD
 from imuarm.sim.cell import SimCell
 from imuarm.sim.motion import Hold, Rotate, ScriptedMotion, StaticMotion
 from imuarm.teleop.config import TeleopConfig
-from imuarm.teleop.demo_run import START_Q_RAD
 from imuarm.teleop.session import TeleopSession
 from imuarm.teleop.supervisor import State
 
@@ -79,10 +80,9 @@ def test_a_handheld_rolled_by_30_degrees_drives_x_at_a_third_of_the_maximum_spee
 
 
 def _taped_roll_session():
-    from imuarm.teleop.demo_run import _Tape
     cell = SimCell.create(seed=3)
     cal = truth_calibration(cell)
-    cell, session = _session(cal, [1.0, 0.0, 0.0, 0.0], cell, tape=_Tape)
+    cell, session = _session(cal, [1.0, 0.0, 0.0, 0.0], cell, tape=Tape)
     tape = session.tape
     cell.world.take_in_hand(ScriptedMotion([Hold(1.0), Rotate((0, 1, 0), math.radians(-20.0), math.radians(60.0),
                                                                 ramp_s=0.2), Hold(5.0)], t0_s=cell.world.now()))
@@ -92,7 +92,6 @@ def _taped_roll_session():
 
 
 def test_the_host_loop_re_run_on_its_taped_inputs_sends_the_same_commands():
-    from imuarm.teleop.demo_run import rerun_host
     cell, live, cal, tape = _taped_roll_session()
     sent = [e for e in tape.events if e[0] in ("vel", "stop")]
     assert len(sent) > 40 and any(np.any(e[1][0] != 0.0) for e in sent)  # moving commands are on the tape
@@ -103,7 +102,6 @@ def test_the_host_loop_re_run_on_its_taped_inputs_sends_the_same_commands():
 
 def test_a_re_run_with_another_calibration_is_caught_diverging():
     # the check that makes the re-run a measurement of the same work: any difference in a command is an error
-    from imuarm.teleop.demo_run import rerun_host
     cell, live, cal, tape = _taped_roll_session()
     other = cal.replace(acc=dataclasses.replace(cal.acc, bias=cal.acc.bias + 0.05))  # 5 mg: a few tenths of a degree
     with pytest.raises(AssertionError, match="re-run"):

@@ -6,7 +6,7 @@
 
 #include "imuarm/frame.h"
 
-/* HMC58x3 gains, LSB/Ga, CRB code 0..7 (data sheets; the same tables as imuarm.sim.chips). */
+/* HMC58x3 gains, LSB/Ga, CRB code 0..7 (data sheets; the same tables as imuarm.chips). */
 static const double gain_5843[8] = {1620.0, 1300.0, 970.0, 780.0, 530.0, 460.0, 390.0, 280.0};
 static const double gain_5883l[8] = {1370.0, 1090.0, 820.0, 660.0, 440.0, 390.0, 330.0, 230.0};
 

@@ -11,7 +11,7 @@
 extern "C" {
 #endif
 
-/* Nominal scales, written as the same expressions as imuarm.sim.chips so that both sides hold the same doubles. */
+/* Nominal scales, written as the same expressions as imuarm.chips so that both sides hold the same doubles. */
 #define IMU_ACC_M_S2_PER_LSB (9.80665 / 256.0)                        /* ADXL345 full resolution */
 #define IMU_GYR_RAD_S_PER_LSB (3.141592653589793 / 180.0 / 14.375)    /* ITG-3200, FS_SEL = 3 */
 #define IMU_UT_PER_GAUSS 100.0

@@ -6,7 +6,7 @@
  *   12..15 acc: four readings, force on            16   mag: read 2 (the bias field); gyro: temperature
  *   17     restore the configuration, send the ACK
  * The settling times (4 output periods after a change) follow the ADXL345 data sheet's self-test advice.
- * Pass limits are those of the virtual handheld (imuarm.sim.chips): ADXL345 Table 1 at 2.5 V, HMC5883L
+ * Pass limits are those of the virtual handheld (imuarm.chips): ADXL345 Table 1 at 2.5 V, HMC5883L
  * 243..575 LSB at gain 5, and a die temperature of -30..85 degC for the ITG-3200, which has no self-test.
  */
 #include <string.h>

@@ -121,7 +121,7 @@ def _recording_si(path: str, calibration_path: str | None):
     import numpy as np
 
     from imuarm.record import read_metadata, read_samples
-    from imuarm.sim import chips
+    from imuarm import chips
     samples = read_samples(path)
     if len(samples) < 2:
         raise ValueError(f"{path}: fewer than 2 samples")

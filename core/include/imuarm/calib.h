@@ -14,7 +14,7 @@ extern "C" {
  * with the same operations in the same order, so the two agree to the rounding of the 3x3 products (numpy's
  * BLAS may fuse and reorder those; this code never does: -ffp-contract=off). */
 
-/* ITG-3200 TEMP_OUT: T = 35 degC + (raw + 13200) / 280 (PS-ITG-3200A, imuarm.sim.chips.temp_counts_to_c). */
+/* ITG-3200 TEMP_OUT: T = 35 degC + (raw + 13200) / 280 (PS-ITG-3200A, imuarm.chips.temp_counts_to_c). */
 #define IMU_CAL_TEMP_REFERENCE_C 35.0
 #define IMU_CAL_TEMP_OFFSET_LSB (-13200.0) /* TEMP_OUT at IMU_CAL_TEMP_REFERENCE_C */
 #define IMU_CAL_TEMP_LSB_PER_C 280.0

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from imuarm.sim import chips
+from imuarm import chips
 
 FORMAT_VERSION = 1
 FORMAT_NAME = "imuarm-calibration"
@@ -368,7 +368,7 @@ class NoiseModel:
 
 
 def nominal_counts_to_si(mag_part: str | None = "HMC5883L", mag_gain_code: int | None = 1) -> dict:
-    """The data sheets' count→SI scales (imuarm.sim.chips) in the calibration file's layout."""
+    """The data sheets' count→SI scales (imuarm.chips) in the calibration file's layout."""
     out = {"acc_m_s2_per_lsb": float(chips.acc_counts_to_m_s2(1.0)),
            "gyr_rad_s_per_lsb": float(chips.gyr_counts_to_rad_s(1.0)),
            "mag_ut_per_lsb": None, "mag_part": mag_part, "mag_gain_code": mag_gain_code}

@@ -24,7 +24,7 @@ from imuarm import kinematics as kin
 from imuarm.calibration.plans import Static, Sweep
 from imuarm.calibration.session import CalibrationError, Session
 from imuarm.protocol.messages import SampleFlag
-from imuarm.sim import chips
+from imuarm import chips
 
 __all__ = ["CalibrationError", "ClockFit", "Window", "Segmentation", "SegmentSettings", "segment_session",
            "align_clocks", "coarse_clock_offset", "nominal_si", "dlpf_delay_s", "flange_rates",

@@ -31,7 +31,7 @@ from imuarm.calibration.noise import YAW_VARIANCE_DEFAULT_RAD2, noise_from_array
 from imuarm.calibration.segment import Segmentation, nominal_si
 from imuarm.calibration.session import CalibrationError, Session
 from imuarm.protocol.messages import SampleFlag
-from imuarm.sim import chips
+from imuarm import chips
 
 E_Z = np.array([0.0, 0.0, 1.0])
 

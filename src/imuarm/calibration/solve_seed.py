@@ -27,7 +27,7 @@ from imuarm.calibration.noise import YAW_VARIANCE_DEFAULT_RAD2, noise_from_array
 from imuarm.calibration.plans import AXES
 from imuarm.calibration.segment import Segmentation, nominal_si
 from imuarm.calibration.session import CalibrationError, Session
-from imuarm.sim import chips
+from imuarm import chips
 
 
 @dataclass(frozen=True)

@@ -12,12 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
-from imuarm.sim import chips
+from imuarm import chips
 
 ACC_UNITS = {"m/s^2": 1.0, "g": chips.STANDARD_GRAVITY_M_S2, "counts": None}
 GYR_UNITS = {"rad/s": 1.0, "deg/s": math.pi / 180.0, "counts": None}
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
-# Nominal scales for "counts" when no scale is given: the Sensor Stick's chips (imuarm.sim.chips).
+# Nominal scales for "counts" when no scale is given: the Sensor Stick's chips (imuarm.chips).
 DEFAULT_COUNT_SCALE = {"acc": chips.acc_counts_to_m_s2(1.0), "gyr": chips.gyr_counts_to_rad_s(1.0)}
 _ALIASES = {
     "acc": (("acc_x", "acc_y", "acc_z"), ("ax", "ay", "az"), ("accx", "accy", "accz"),

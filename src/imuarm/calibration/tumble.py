@@ -24,7 +24,7 @@ from imuarm.attitude import quaternion as quat
 from imuarm.calibration import model as cm
 from imuarm.calibration.model import Calibration, SensorCal
 from imuarm.calibration.tables import ImuTable, read_table
-from imuarm.sim import chips
+from imuarm import chips
 
 GRAVITY_DEFAULT_M_S2 = chips.STANDARD_GRAVITY_M_S2
 STATIC_WINDOW_S = 1.0

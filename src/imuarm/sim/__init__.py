@@ -1,6 +1,8 @@
-"""The simulator: the Sensor Stick's error model (true motion → raw counts) and motion sources (docs/simulator.md)."""
+"""The simulator: the Sensor Stick's error model (true motion → raw counts) and motion sources (docs/simulator.md).
 
-from imuarm.sim.chips import acc_counts_to_m_s2, gyr_counts_to_rad_s, mag_counts_to_ut, temp_counts_to_c
+The chips' data-sheet facts are not simulation: they live in `imuarm.chips`.
+"""
+
 from imuarm.sim.imu_model import (
     FLAG_ACC_SATURATED,
     FLAG_GYR_SATURATED,
@@ -32,7 +34,6 @@ from imuarm.sim.motion import (
 )
 
 __all__ = [
-    "acc_counts_to_m_s2", "gyr_counts_to_rad_s", "mag_counts_to_ut", "temp_counts_to_c",
     "FLAG_ACC_SATURATED", "FLAG_GYR_SATURATED", "FLAG_MAG_OVERFLOW",
     "AccelModel", "AccTruth", "ClockModel", "DeviceModel", "EnvironmentModel", "GyroModel", "GyroTruth",
     "ImuSimulator", "MagModel", "MagTruth", "MountingModel", "RawCounts", "TemperatureModel",

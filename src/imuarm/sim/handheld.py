@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 from imuarm.protocol import frame as fr
 from imuarm.protocol import messages as m
-from imuarm.sim import chips
+from imuarm import chips
 from imuarm.sim.faults import LinkFaults
 from imuarm.sim.imu_model import ClockModel
 

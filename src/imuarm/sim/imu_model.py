@@ -19,7 +19,7 @@ import numpy as np
 import yaml
 
 from imuarm.protocol.messages import SampleFlag
-from imuarm.sim import chips
+from imuarm import chips
 from imuarm.sim.motion import MotionState, quat_to_matrix
 
 FORMAT_VERSION = 1

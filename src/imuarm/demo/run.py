@@ -23,7 +23,7 @@ import numpy as np
 
 from imuarm.device import DeviceLink
 from imuarm.record import Recorder, open_replay, same_samples
-from imuarm.sim import chips
+from imuarm import chips
 from imuarm.sim.faults import Fault, LinkFaults
 from imuarm.sim.handheld import make_handheld
 from imuarm.sim.motion import Hold, Rotate, ScriptedMotion, Translate
@@ -105,7 +105,7 @@ def run_link_part(out_dir: Path, seed: int = 1, realtime: bool = False, seconds:
 
 def run_demo(out_dir: Path, seed: int = 1, realtime: bool = False, seconds: float = 10.0, speed: float = 1.0) -> int:
     """All three parts; prints the summary and writes recordings, calibration, plots and summary.json to out_dir."""
-    from imuarm.demo_cell import run_cell_parts
+    from imuarm.demo.cell import run_cell_parts
     out_dir.mkdir(parents=True, exist_ok=True)
     summary = {"link": run_link_part(out_dir, seed, realtime, seconds)}
     summary.update(run_cell_parts(out_dir, seed, realtime, speed))

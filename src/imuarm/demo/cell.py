@@ -10,7 +10,7 @@ import numpy as np
 from imuarm.calibration.cli import run_calibration
 from imuarm.calibration.model import Calibration, SensorCal
 from imuarm.sim.cell import SimCell, flange_mount
-from imuarm.teleop.demo_run import TeleopResult, run_teleop
+from imuarm.demo.teleop import TeleopResult, run_teleop
 
 # The issue's targets for the full method (docs/calibration.md): what the summary checks the errors against.
 TARGETS = {"acc_scale_ppm": 100.0, "acc_bias_mg": 1.0, "acc_misalignment_deg": 0.01, "gyr_scale_ppm": 200.0,
@@ -59,7 +59,8 @@ def calibration_errors(cal: Calibration, cell: SimCell, walks: tuple[np.ndarray,
     return out
 
 
-def _cell(seed: int) -> SimCell:
+def make_cell(seed: int) -> SimCell:
+    """The demo's cell: the arm's base slightly tilted, the handheld on the flange plate."""
     cell = SimCell.create(seed=seed, base_tilt_rad=BASE_TILT_RAD)
     cell.world.mount_on_flange(flange_mount())
     return cell
@@ -67,7 +68,7 @@ def _cell(seed: int) -> SimCell:
 
 def run_cell_parts(out_dir: Path, seed: int, realtime: bool, speed: float) -> dict:
     """Calibrate on the flange with the full plan, then teleoperate; print and return both summaries."""
-    cell = _cell(seed)
+    cell = make_cell(seed)
     t0 = time.perf_counter()
     if realtime:
         return _realtime(cell, out_dir, speed)

@@ -15,13 +15,13 @@ import numpy as np
 from imuarm.calibration.model import Calibration
 from imuarm.device import DeviceLink
 from imuarm.record import Recorder
+from imuarm.demo.operator import square_and_lift
+from imuarm.demo.tape import Tape, rerun_host
 from imuarm.sim.cell import SimCell
 from imuarm.teleop.config import TeleopConfig
 from imuarm.teleop.laws import velocity_commands
-from imuarm.teleop.operator import square_and_lift
 from imuarm.teleop.session import TeleopSession
 from imuarm.teleop.supervisor import State
-from imuarm.transport.base import EndOfStream
 
 
 # The teleoperation start pose: the flange pointing down at (−70, 300, 300) mm, away from limits and singularities.
@@ -39,7 +39,7 @@ class TeleopResult:
     engaged_at_s: float | None
     samples: int
     commands: int
-    rerun: Callable[[], tuple] | None = None  # () → host_latency_us: the re-run, for a caller that defers it
+    rerun: Callable[..., tuple] | None = None  # (session_cls=TeleopSession) → host_latency_us: the re-run, deferred
 
 
 def run_teleop(cell: SimCell, calibration: Calibration, recording_path, config: TeleopConfig | None = None,
@@ -49,7 +49,7 @@ def run_teleop(cell: SimCell, calibration: Calibration, recording_path, config: 
     Lock-step by default; pass a DeviceLink and a RobotClient on the real endpoints of a running `cell.serve()`
     to run it in real time (the cell's own thread then moves the world). The host-alone re-run follows at once,
     or, with rerun_now=False, when the caller calls ``result.rerun()`` (after stopping a real-time cell, whose
-    thread would otherwise share the process with it).
+    thread would otherwise share the process with it; a benchmark may pass its own TeleopSession subclass).
     """
     world = cell.world
     # a fresh DeviceLink (also over a transport used before): its receive state is then empty, as the re-run's is
@@ -68,7 +68,7 @@ def run_teleop(cell: SimCell, calibration: Calibration, recording_path, config: 
     world.take_in_hand(motion, anchor=False)
     with Recorder(recording_path, source="simulator (lock-step), teleoperation") as rec:
         rec.attach(link)
-        tape = _Tape(link)  # from the link's first byte: the re-run starts from the same state
+        tape = Tape(link)  # from the link's first byte: the re-run starts from the same state
         link.identify()
         link.start_stream()
         session = TeleopSession(link, robot, calibration, config, mode, model=cell.arm.model)
@@ -80,8 +80,9 @@ def run_teleop(cell: SimCell, calibration: Calibration, recording_path, config: 
         link.stop_stream()
     robot.stop()
     robot.wait(5.0)
-    def rerun() -> tuple:
-        result.host_latency_us = rerun_host(tape, calibration, config, mode, cell.arm.model).stats.latency_percentiles()
+    def rerun(session_cls: type[TeleopSession] = TeleopSession) -> tuple:
+        session = rerun_host(tape, calibration, config, mode, cell.arm.model, session_cls)
+        result.host_latency_us = session.stats.latency_percentiles()
         return result.host_latency_us
 
     result = _compare(log, legs, motion, config, mode, session, p0, None)
@@ -127,122 +128,3 @@ def _compare(log: dict, legs, motion, config, mode, session, p0, host_latency) -
     return TeleopResult(rows, float(np.sqrt(np.mean(dist ** 2))), float(np.linalg.norm(drawn[-1] - intended[-1])),
                         (p50, p99), host_latency, dict(session.stats.interventions), log["engaged_at"],
                         session.stats.samples, session.stats.commands)
-
-
-# ---------------------------------------------------------------------------------- the host alone, re-run
-
-
-class _Tape:
-    """Records what a live session's ticks receive from outside — every read and clock value of the device
-    transport, every robot state and its arrival time (or what they raised) — and every command sent, in order.
-
-    ``rerun_host`` feeds the same values, in the same order, to a fresh session: its ticks then take exactly the
-    live path and must send exactly the same commands. What it measures is the host's processing alone, without
-    the lock-step simulator running between two samples in the same process (whose memory traffic evicts the
-    host's code and data from the CPU caches; in a deployment the host waits for the next sample in the kernel).
-    """
-
-    def __init__(self, link: DeviceLink) -> None:
-        """Tape a fresh link's transport, before its first command (identify, start_stream)."""
-        self.events: list = []  # (kind, value, raised)
-        self._inside = False    # a taped call's own inner calls (RobotClient.vel → lines.now) are not the session's
-        self._taped: list = []
-        self.link_settings = {"timeout_s": link.timeout_s, "retries": link.retries, "late_after_s": link.late_after_s}
-        self._tape(link.transport, "read", "read")
-        self._tape(link.transport, "now", "now")
-
-    def attach_robot(self, robot) -> None:
-        """Tape the robot's answers from now on (what a re-run's session asks of the robot)."""
-        for obj, name, kind in ((robot, "status", "status"), (robot.lines, "now", "robot_now"), (robot, "vel", "vel"),
-                                (robot, "stop", "stop")):
-            self._tape(obj, name, kind)
-
-    def _tape(self, obj, name: str, kind: str) -> None:
-        setattr(obj, name, self._recording(kind, getattr(obj, name)))
-        self._taped.append((obj, name))
-
-    def _recording(self, kind: str, fn):
-        def wrapper(*args):
-            if self._inside:
-                return fn(*args)
-            self._inside = True
-            try:
-                value = fn(*args)
-            except Exception as exc:  # ConnectionLost, EndOfStream, ...: the re-run raises it at the same call
-                self.events.append((kind, args, exc))
-                raise
-            finally:
-                self._inside = False
-            self.events.append((kind, args if kind in ("vel", "stop") else value, None))
-            return value
-        return wrapper
-
-    def stop(self) -> None:
-        for obj, name in self._taped:
-            delattr(obj, name)  # the instance attribute goes: the class's method is back
-
-
-class _TapePlayer:
-    """The outside world of a re-run, both faces in one: the device transport (read, now, write) and the robot
-    (status, vel, stop, lines.now). Hands back the taped values in order; checks each command against the tape."""
-
-    def __init__(self, events: list) -> None:
-        self._events, self._i = events, 0
-        self.lines = _PlayerLines(self)
-
-    def _next(self, kind: str, args=()):
-        if self._i >= len(self._events):
-            raise EndOfStream("end of the tape")
-        got, value, raised = self._events[self._i]
-        if got != kind:
-            raise AssertionError(f"re-run diverged at event {self._i}: the live session called {got}, this one {kind}")
-        self._i += 1
-        if kind in ("vel", "stop") and not (len(value) == len(args) and all(
-                np.array_equal(a, b) for a, b in zip(value, args))):
-            raise AssertionError(f"re-run sent {kind.upper()} {args} where the live session sent {value}")
-        if raised is not None:
-            raise raised
-        return value
-
-    def read(self, timeout_s: float) -> bytes:
-        return self._next("read")
-
-    def now(self) -> float:
-        return self._next("now")
-
-    def write(self, data: bytes) -> None:  # identify, start_stream: the device's answers are on the tape already
-        pass
-
-    def status(self):
-        return self._next("status")
-
-    def vel(self, *args) -> None:
-        self._next("vel", args)
-
-    def stop(self, *args) -> None:
-        self._next("stop", args)
-
-
-class _PlayerLines:
-    def __init__(self, player: _TapePlayer) -> None:
-        self._player = player
-
-    def now(self) -> float:
-        return self._player._next("robot_now")
-
-
-def rerun_host(tape: _Tape, calibration: Calibration, config: TeleopConfig, mode: str, model) -> TeleopSession:
-    """A fresh session fed the tape of a live one until the tape ends; returns it (its stats hold the latency).
-    Raises AssertionError if it calls out or sends a command differently at any point (the loop is deterministic)."""
-    player = _TapePlayer(tape.events)
-    link = DeviceLink(player, **tape.link_settings)
-    link.identify()  # as the live run did, on the same bytes (the device's answers are on the tape)
-    link.start_stream()
-    session = TeleopSession(link, player, calibration, config, mode, model=model)
-    session.teleop.engage()
-    try:
-        while True:
-            session.tick(0.005)
-    except EndOfStream:
-        pass
-    return session
