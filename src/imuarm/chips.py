@@ -57,6 +57,7 @@ HMC_SELF_TEST_GAIN = 5
 HMC_SELF_TEST_FIELD_GA = (1.16, 1.16, 1.08)
 HMC_SELF_TEST_LIMITS_LSB = (243, 575)
 HMC_OVERFLOW = -4096
+HMC_PART_CODES = {1: "HMC5843", 2: "HMC5883L"}  # IDENTIFY_INFO.mag_part (docs/device-protocol.md, MagPart)
 
 
 def hmc_gain_lsb_per_ga(part, gain):
@@ -75,6 +76,21 @@ def hmc_rate_hz(part, rate):
     if not isinstance(rate, numbers.Integral) or isinstance(rate, bool) or not 0 <= rate <= 6:
         raise ValueError(f"rate: HMC CRA data-output-rate code must be an integer 0..6, got {rate!r}")
     return HMC_RATE_HZ[part][int(rate)]
+
+
+def mag_part_and_gain(device):
+    """(part name, CRB gain code) from a device's IDENTIFY metadata: a mapping with "mag_part" (1 = HMC5843,
+    2 = HMC5883L) and "mag_gain" (0..7), as numbers or as text (a recording's metadata holds text). What the
+    metadata leaves out is the Sensor Stick's default: HMC5883L at gain code 1."""
+    try:
+        code, gain = int(device.get("mag_part", 2)), int(device.get("mag_gain", 1))
+    except (TypeError, ValueError):
+        raise ValueError(f"device metadata: mag_part and mag_gain must be integers, got mag_part="
+                         f"{str(device.get('mag_part'))[:40]}, mag_gain={str(device.get('mag_gain'))[:40]}") from None
+    if code not in HMC_PART_CODES:
+        raise ValueError(f"device metadata: mag_part must be 1 (HMC5843) or 2 (HMC5883L), got {code}")
+    hmc_gain_lsb_per_ga(HMC_PART_CODES[code], gain)  # checks the gain code's range
+    return HMC_PART_CODES[code], gain
 
 
 def acc_counts_to_m_s2(counts):

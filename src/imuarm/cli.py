@@ -135,8 +135,7 @@ def _recording_si(path: str, calibration_path: str | None):
         a, g, mg = calmodel.load(calibration_path).apply_counts(acc, gyr, mag)
         return t, g, a, mg
     device = read_metadata(path).get("imuarm.device", {})
-    part = "HMC5843" if device.get("mag_part") == "1" else "HMC5883L"
-    gain = int(device.get("mag_gain", "1"))
+    part, gain = chips.mag_part_and_gain(device)
     print("attitude: no --calibration given: using the datasheet scales (uncalibrated)", file=sys.stderr)
     return (t, chips.gyr_counts_to_rad_s(gyr), chips.acc_counts_to_m_s2(acc),
             chips.mag_counts_to_ut(mag, part, gain))

@@ -16,6 +16,7 @@ import numpy as np
 import yaml
 from scipy.optimize import nnls
 
+from imuarm import chips
 from imuarm.calibration import model as cm
 from imuarm.calibration.model import Calibration, NoiseModel
 
@@ -235,8 +236,7 @@ def _nominal_for_recording(path) -> Calibration:
     from imuarm.record import read_metadata
 
     dev = read_metadata(path).get("imuarm.device", {})
-    part = "HMC5843" if dev.get("mag_part") == "1" else "HMC5883L"
-    gain = int(dev.get("mag_gain", 1))
+    part, gain = chips.mag_part_and_gain(dev)
     device_id = int(dev["device_id"]) if "device_id" in dev else None
     return Calibration.nominal(device_id=device_id, mag_part=part, mag_gain_code=gain)
 

@@ -124,8 +124,7 @@ class Segmentation:
 def nominal_si(session: Session) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """acc (m/s²), gyro (rad/s), mag (µT) with the data sheets' scales, and the die temperature (°C)."""
     s = session.samples
-    part = "HMC5843" if int(session.device.get("mag_part", 2)) == 1 else "HMC5883L"
-    gain = int(session.device.get("mag_gain", 1))
+    part, gain = chips.mag_part_and_gain(session.device)
     return (chips.acc_counts_to_m_s2(s.acc), chips.gyr_counts_to_rad_s(s.gyr),
             chips.mag_counts_to_ut(s.mag, part, gain), chips.temp_counts_to_c(s.temp))
 

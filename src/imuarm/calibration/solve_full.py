@@ -723,7 +723,7 @@ def _calibration(session, seg, settings, acc, gyr, mag, r_fb, ws_all, warnings, 
         residuals.update(mag_rms_ut=mag.rms_ut, mag_chi2=mag.chi2,
                          mag_declination_from_base_y_deg=math.degrees(mag.decl_rad))
     device_id = session.device.get("device_id")
-    part = "HMC5843" if int(session.device.get("mag_part", 2)) == 1 else "HMC5883L"
+    part, _ = chips.mag_part_and_gain(session.device)
     return Calibration(
         version=cm.FORMAT_VERSION, device_id=None if device_id is None else int(device_id),
         created_utc=cm.utc_now_text(), method="full",

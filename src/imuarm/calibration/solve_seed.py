@@ -103,7 +103,7 @@ def solve_seed(session: Session, seg: Segmentation, settings: SeedSettings = See
         noise = None
         warnings.append("the static data show no noise at all (a noise-free simulated device?): R not estimated")
     device_id = session.device.get("device_id")
-    part = "HMC5843" if int(session.device.get("mag_part", 2)) == 1 else "HMC5883L"
+    part, _ = chips.mag_part_and_gain(session.device)
     return Calibration(
         version=cm.FORMAT_VERSION, device_id=None if device_id is None else int(device_id),
         created_utc=cm.utc_now_text(), method="seed",

@@ -127,7 +127,7 @@ def _summary(info, samples, link, device, replayed, replay, cpu_us, wall_s, real
     return {
         "mode": "real-time over a pseudo-terminal" if realtime else "lock-step simulation",
         "device": {"id": f"{info.device_id:08x}", "firmware": f"{info.fw_major}.{info.fw_minor}.{info.fw_patch}",
-                   "magnetometer": "HMC5883L" if info.mag_part == 2 else "HMC5843", "rate_hz": info.rate_hz},
+                   "magnetometer": chips.HMC_PART_CODES[info.mag_part], "rate_hz": info.rate_hz},
         "samples": len(samples), "span_s": samples[-1].t_dev_s - samples[0].t_dev_s,
         "link": link.stats.as_dict(),
         "injected": {"frames_sent": truth.sent, "dropped": truth.dropped + truth.silenced,
