@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from imuarm import _core
+from imuarm.attitude._arrays import rows3 as _rows3
 
 __all__ = ["Ahrs", "AhrsSettings", "AhrsStatus", "AhrsBatch", "estimate_batch", "estimate_batch_offline"]
 
@@ -89,14 +90,6 @@ def _vec3(value, name: str) -> list[float]:
     if arr.shape != (3,):
         raise ValueError(f"{name}: expected 3 numbers, got shape {arr.shape}")
     return arr.tolist()
-
-
-def _rows3(value, name: str, n: int | None = None) -> np.ndarray:
-    arr = np.ascontiguousarray(value, dtype=float)
-    if arr.ndim != 2 or arr.shape[1] != 3 or (n is not None and arr.shape[0] != n):
-        want = f"({n}, 3)" if n is not None else "(N, 3)"
-        raise ValueError(f"{name}: expected an array of shape {want}, got {arr.shape}")
-    return arr
 
 
 def _rate(rate_hz) -> float:

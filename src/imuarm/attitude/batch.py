@@ -13,6 +13,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
+from imuarm.attitude._arrays import rows3 as _rows3
+
 __all__ = ["METHODS", "estimate"]
 
 METHODS: dict[str, str] = {
@@ -20,14 +22,6 @@ METHODS: dict[str, str] = {
     "ahrs": "imuarm.attitude.ahrs:estimate_batch",  # the improved filter, causal (C core)
     "ahrs_offline": "imuarm.attitude.ahrs:estimate_batch_offline",  # the improved filter, forward-backward
 }
-
-
-def _rows3(value, name: str, n: int | None) -> np.ndarray:
-    arr = np.ascontiguousarray(value, dtype=float)
-    if arr.ndim != 2 or arr.shape[1] != 3 or (n is not None and arr.shape[0] != n):
-        want = f"({n}, 3)" if n is not None else "(N, 3)"
-        raise ValueError(f"{name}: expected an array of shape {want}, got {arr.shape}")
-    return arr
 
 
 def _method(name: str):
