@@ -13,8 +13,9 @@ import pytest
 import yaml
 
 from imuarm.calibration import export
-from imuarm.calibration.model import (Calibration, CalibrationFileError, MagCal, NoiseModel, SensorCal, dumps, load,
-                                      loads, nominal_counts_to_si, save, to_dict)
+from imuarm.calibration.file import dumps, load, loads, save, to_dict
+from imuarm.calibration.model import (Calibration, CalibrationFileError, MagCal, NoiseModel, SensorCal,
+                                      nominal_counts_to_si)
 from imuarm.protocol.frame import crc16
 from imuarm import chips
 from imuarm.sim.imu_model import DeviceModel, ImuSimulator, zyx_matrix

@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from imuarm.calibration import model as cm
+from imuarm.calibration import file as calfile
 from imuarm.calibration import plans
 from imuarm.calibration.cli import solve_recording, solve_session
 from imuarm.calibration.plans import DEG, Plan, Static, sweep_block, with_joint
@@ -180,8 +180,8 @@ def test_the_full_calibration_is_a_valid_file_whose_calibrated_gravity_is_one_g(
     _model, _tilt, sol = full_solution
     cal = sol.calibration
     path = tmp_path / "calib.yaml"
-    cm.save(cal, path)
-    assert cm.load(path) == cal
+    calfile.save(cal, path)
+    assert calfile.load(path) == cal
     assert cal.method == "full" and cal.mounting_rotation is not None and cal.base_tilt_rad is not None
     assert cal.validation == {} or cal.validation["acc_norm_rms_mg"] < 1.0
     st = sol.full.stats

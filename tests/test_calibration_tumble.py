@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from imuarm.calibration import model as cm
+from imuarm.calibration import file as calfile
 from imuarm.calibration import tumble as tb
 from imuarm.calibration.tables import read_table
 from imuarm import chips
@@ -283,7 +283,7 @@ def test_command_line_writes_a_calibration_file_that_loads(tmp_path, capsys):
     out = tmp_path / "cal.yaml"
     assert tb.main([str(IMUCAL_CSV), "--rate-hz", "102.4", "--gyr-unit", "deg/s", "--out", str(out),
                     "--report-dir", str(tmp_path / "report")]) == 0
-    cal = cm.load(out)
+    cal = calfile.load(out)
     assert cal.method == "tumble" and cal.counts_to_si["gyr_rad_s_per_lsb"] == pytest.approx(math.pi / 180)
     assert (tmp_path / "report" / "acc_gravity_norm.png").stat().st_size > 1000
     assert "gyr_turn_angle_deg" in capsys.readouterr().out

@@ -114,12 +114,12 @@ def test_teleop_runs_against_imuarm_sim_and_engages_the_level_handheld(tmp_path)
 def test_calibrate_tumble_calibrates_the_imucal_session(tmp_path, capsys):
     from pathlib import Path
 
-    from imuarm.calibration import model
+    from imuarm.calibration import file as calfile
     session = Path(__file__).resolve().parents[2] / "shared/data/imucal/example_ferraris_session.csv"
     out = tmp_path / "cal.yaml"
     assert cli.main(["calibrate", "--plan", "tumble", "--input", str(session), "--rate-hz", "102.4",
                      "--gyr-unit", "deg/s", "--out", str(out)]) == 0
-    cal = model.load(out)
+    cal = calfile.load(out)
     assert cal.method == "tumble"
     # a vendor-scaled accelerometer: the fit's scales stay within a few % of one
     assert abs(cal.acc.matrix.diagonal() - 1.0).max() < 0.05

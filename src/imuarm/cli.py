@@ -131,8 +131,8 @@ def _recording_si(path: str, calibration_path: str | None):
     mag[[not s.mag_fresh for s in samples]] = np.nan  # a repeated reading is no new measurement
     t = np.array([s.t_dev_s for s in samples])
     if calibration_path:
-        from imuarm.calibration import model as calmodel
-        a, g, mg = calmodel.load(calibration_path).apply_counts(acc, gyr, mag)
+        from imuarm.calibration import file as calfile
+        a, g, mg = calfile.load(calibration_path).apply_counts(acc, gyr, mag)
         return t, g, a, mg
     device = read_metadata(path).get("imuarm.device", {})
     part, gain = chips.mag_part_and_gain(device)
@@ -184,9 +184,9 @@ def cmd_teleop(args) -> int:
 
 def cmd_noise(args) -> int:
     """Noise of a static recording: full covariances, Allan deviation figures, the ekf6 R; writes noise.yaml."""
-    from imuarm.calibration import model as calmodel
+    from imuarm.calibration import file as calfile
     from imuarm.calibration import noise, report
-    cal = calmodel.load(args.calibration) if args.calibration else None
+    cal = calfile.load(args.calibration) if args.calibration else None
     nm, curves = noise.noise_from_recording(args.input, cal)
     noise.save_noise(nm, args.out)
     for w in curves.warnings:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from imuarm.calibration import model as cm
+from imuarm.calibration import file as calfile
 from imuarm.calibration.model import Calibration
 from imuarm.calibration.plans import Plan, get_plan
 from imuarm.calibration.routine import ProgressCallback, print_progress, run_plan
@@ -64,7 +64,7 @@ def run_calibration(robot, link, plan: Plan | str = "full", out_path="calib.yaml
         rec.attach(link)
         session = run_plan(robot, link, plan, recorder=rec, progress=progress)
     sol = solve_session(session, full_settings=full_settings)
-    cm.save(sol.calibration, out_path)
+    calfile.save(sol.calibration, out_path)
     if report_dir is not None:
         report_plots(sol, report_dir)
     return sol.calibration
@@ -134,7 +134,7 @@ def run(args) -> Calibration:
         plan = None if args.plan is None else get_plan(args.plan)
         sol = solve_session(read_session(args.from_recording, plan), full_settings=settings)
         cal = sol.calibration
-        cm.save(cal, args.out)
+        calfile.save(cal, args.out)
         if args.report_dir:
             for path in report_plots(sol, args.report_dir):
                 print(f"wrote {path}")

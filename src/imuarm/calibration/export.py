@@ -24,9 +24,10 @@ import struct
 
 import numpy as np
 
-from imuarm.calibration.model import (FORMAT_VERSION, Calibration, CalibrationFileError, MagCal, NoiseModel,
-                                      SensorCal, _float_text, from_dict, to_dict)
+from imuarm.calibration.file import from_dict, to_dict
+from imuarm.calibration.model import FORMAT_VERSION, Calibration, CalibrationFileError, MagCal, NoiseModel, SensorCal
 from imuarm.protocol.frame import crc16
+from imuarm.yamlio import float_text
 
 BLOB_MAGIC = b"IMCL"
 BLOB_VERSION = 1
@@ -194,9 +195,9 @@ def to_kalibr_yaml(cal_or_noise, rostopic: str = "/imu0") -> str:
         if np.any(np.isnan(arr)):
             raise ValueError(f"noise: {key} is unknown (the static recording was too short to show the random walk's "
                              "+1/2 slope); record a longer static log (an hour or more)")
-        lines.append(f"{key}: {_float_text(float(np.max(arr)))}  # {units[key]}, per axis {np.asarray(arr).tolist()}")
+        lines.append(f"{key}: {float_text(float(np.max(arr)))}  # {units[key]}, per axis {np.asarray(arr).tolist()}")
     lines.append(f"rostopic: {rostopic}")
-    lines.append(f"update_rate: {_float_text(nm.rate_hz)}  # Hz")
+    lines.append(f"update_rate: {float_text(nm.rate_hz)}  # Hz")
     return "\n".join(lines) + "\n"
 
 

@@ -13,10 +13,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 from scipy.optimize import nnls
 
-from imuarm import chips
+from imuarm import chips, yamlio
+from imuarm.calibration import file as calfile
 from imuarm.calibration import model as cm
 from imuarm.calibration.model import Calibration, NoiseModel
 
@@ -287,12 +287,12 @@ NOISE_FORMAT_NAME = "imuarm-noise"
 
 def noise_dumps(nm: NoiseModel, device_id: int | None = None) -> str:
     """A noise file: the calibration file's `noise` section with version, units and device id."""
-    units = {k: v for k, v in cm.UNITS.items() if k.startswith("noise.")}
+    units = {k: v for k, v in calfile.UNITS.items() if k.startswith("noise.")}
     data = {"version": cm.FORMAT_VERSION, "format": NOISE_FORMAT_NAME, "device_id": device_id,
             "created_utc": cm.utc_now_text(), "units": units,
-            "noise": {k: cm._plain(getattr(nm, k)) for k in cm._NOISE_KEYS}}
+            "noise": {k: calfile._plain(getattr(nm, k)) for k in calfile._NOISE_KEYS}}
     lines = ["# imuarm noise file; fields and units: docs/calibration.md \"Noise and Allan deviation\""]
-    cm._emit(data, 0, lines)
+    calfile._emit(data, 0, lines)
     return "\n".join(lines) + "\n"
 
 
@@ -302,17 +302,14 @@ def save_noise(nm: NoiseModel, path, device_id: int | None = None) -> None:
 
 def load_noise(path) -> NoiseModel:
     """Read a noise file (or the noise section of a calibration file)."""
+    data = yamlio.parse(Path(path).read_text(encoding="utf-8"), path, cm.CalibrationFileError)
     try:
-        data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
-    except yaml.YAMLError as exc:
-        raise cm.CalibrationFileError(f"{path}: not valid YAML: {exc}") from None
-    try:
-        if not isinstance(data, dict) or data.get("format") not in (NOISE_FORMAT_NAME, cm.FORMAT_NAME):
-            raise cm.CalibrationFileError(f"format: expected {NOISE_FORMAT_NAME!r} or {cm.FORMAT_NAME!r}")
+        if not isinstance(data, dict) or data.get("format") not in (NOISE_FORMAT_NAME, calfile.FORMAT_NAME):
+            raise cm.CalibrationFileError(f"format: expected {NOISE_FORMAT_NAME!r} or {calfile.FORMAT_NAME!r}")
         if data.get("version") != cm.FORMAT_VERSION:
             raise cm.CalibrationFileError(f"version: {data.get('version')!r} not supported")
         if data.get("noise") is None:
             raise cm.CalibrationFileError("noise: missing (this file has no noise model)")
-        return cm._noise_from_dict(data["noise"], "noise")
+        return calfile._noise_from_dict(data["noise"], "noise")
     except cm.CalibrationFileError as exc:
         raise cm.CalibrationFileError(f"{path}: {exc}") from None

@@ -21,6 +21,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from imuarm.attitude import quaternion as quat
+from imuarm.calibration import file as calfile
 from imuarm.calibration import model as cm
 from imuarm.calibration.model import Calibration, SensorCal
 from imuarm.calibration.tables import ImuTable, read_table
@@ -513,7 +514,7 @@ def run(args) -> tuple[Calibration, TumbleResult | None]:
         cal = result.calibration
     print(report.summary_text(cal))
     if args.out:
-        cm.save(cal, args.out)
+        calfile.save(cal, args.out)
         print(f"wrote {args.out}")
     if args.report_dir and result is not None:
         for path in report.tumble_plots(result, args.report_dir):

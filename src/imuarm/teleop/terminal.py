@@ -12,7 +12,8 @@ import tty
 
 import numpy as np
 
-from imuarm.calibration.model import Calibration, load
+from imuarm.calibration.file import load
+from imuarm.calibration.model import Calibration
 from imuarm.device import DeviceLink
 from imuarm.robot import RobotClient
 from imuarm.teleop.config import TeleopConfig

@@ -1,0 +1,64 @@
+"""YAML as imuarm's files write and read it: exact floats, flow lists, and one message for a text that is not YAML.
+
+Used by the calibration and noise files, the simulated device model and the teleop settings, so that all of them
+write a number the same way (and read back the same bits).
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import re
+
+import yaml
+
+
+def float_text(x) -> str:
+    """The shortest text that reads back to the same float (repr), with a '.' in the mantissa.
+
+    YAML 1.1 readers (PyYAML's safe_load) take "1e-05" for a string; "1.0e-05" is a float to every reader.
+    """
+    text = repr(float(x))
+    if "e" in text and "." not in text.split("e")[0]:
+        mantissa, exponent = text.split("e")
+        text = f"{mantissa}.0e{exponent}"
+    return text
+
+
+def value_text(v, quote_strings: bool = True) -> str:
+    """One value as YAML flow text: null (None, NaN), true/false, integers, exact floats, [lists], strings.
+
+    quote_strings: always in double quotes (the calibration files), or plain where YAML reads a plain word back as
+    the same string, quoted only where it would not (the device model and the teleop settings).
+    """
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "null"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(value_text(x, quote_strings) for x in v) + "]"
+    if isinstance(v, str):
+        text = yaml.safe_dump(v, default_style='"' if quote_strings else None, width=10 ** 6)
+        return text.strip().removesuffix("...").strip()
+    if isinstance(v, numbers.Integral):
+        return str(int(v))
+    return float_text(v)
+
+
+def parse(text: str, source, error: type[Exception] = ValueError, loader=yaml.SafeLoader):
+    """The data of a YAML text; a text that is not YAML raises `error` naming `source` (a path or a name)."""
+    try:
+        return yaml.load(text, Loader=loader)
+    except yaml.YAMLError as exc:
+        raise error(f"{source}: not valid YAML: {exc}") from None
+
+
+class Yaml12FloatLoader(yaml.SafeLoader):
+    """Safe loader that also reads YAML 1.2 floats such as 1e-5 (PyYAML's 1.1 rules would make them strings)."""
+
+
+Yaml12FloatLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
