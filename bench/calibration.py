@@ -37,7 +37,7 @@ from imuarm.calibration.session import read_session
 from imuarm.calibration.solve_full import FullSettings, sensor_frame
 from imuarm.record import Recorder
 from imuarm.sim.cell import SimCell
-from imuarm.sim.imu_model import DeviceModel
+from imuarm.sim.device_model import DeviceModel
 
 G0 = 9.80665
 MG = G0 * 1e-3

@@ -18,7 +18,8 @@ from imuarm.calibration.model import (Calibration, CalibrationFileError, MagCal,
                                       nominal_counts_to_si)
 from imuarm.protocol.frame import crc16
 from imuarm import chips
-from imuarm.sim.imu_model import DeviceModel, ImuSimulator, zyx_matrix
+from imuarm.sim.device_model import DeviceModel, zyx_matrix
+from imuarm.sim.imu_model import ImuSimulator
 from imuarm.sim.motion import StaticMotion
 
 

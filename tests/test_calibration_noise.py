@@ -20,7 +20,7 @@ from imuarm.device import DeviceLink
 from imuarm.record import Recorder
 from imuarm import chips
 from imuarm.sim.handheld import make_handheld
-from imuarm.sim.imu_model import DeviceModel
+from imuarm.sim.device_model import DeviceModel
 from imuarm.sim.link import SimLink
 
 FS = 100.0

@@ -19,7 +19,7 @@ from imuarm.calibration.solve_seed import SeedSettings, seed_numbers
 from imuarm.record import Recorder
 from imuarm import chips
 from imuarm.sim.cell import SimCell, flange_mount
-from imuarm.sim.imu_model import DeviceModel
+from imuarm.sim.device_model import DeviceModel
 
 C_ACC = chips.acc_counts_to_m_s2(1.0)
 C_GYR = chips.gyr_counts_to_rad_s(1.0)

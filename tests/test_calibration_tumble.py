@@ -15,7 +15,8 @@ from imuarm.calibration import file as calfile
 from imuarm.calibration import tumble as tb
 from imuarm.calibration.tables import read_table
 from imuarm import chips
-from imuarm.sim.imu_model import DeviceModel, ImuSimulator
+from imuarm.sim.device_model import DeviceModel
+from imuarm.sim.imu_model import ImuSimulator
 from imuarm.sim.motion import Hold, Rotate, ScriptedMotion
 
 FS = 100.0

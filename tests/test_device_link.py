@@ -11,7 +11,7 @@ from imuarm.protocol import frame as fr
 from imuarm.protocol import messages as m
 from imuarm.sim.faults import Fault, LinkFaults
 from imuarm.sim.handheld import make_handheld
-from imuarm.sim.imu_model import ClockModel
+from imuarm.sim.device_model import ClockModel
 from imuarm.sim.link import SimLink
 from imuarm.sim.pty_device import PtyDevice
 from imuarm.transport import SerialTransport, TransportError, memory_pair

@@ -12,7 +12,7 @@ from imuarm.device import DeviceLink
 from imuarm.robot import RobotClient
 from imuarm import chips
 from imuarm.sim.cell import SimCell, flange_mount
-from imuarm.sim.imu_model import DeviceModel
+from imuarm.sim.device_model import DeviceModel
 
 
 def _sweep_rates(link: DeviceLink, robot: RobotClient, joint: int, rate_deg_s: float, angle_deg: float):

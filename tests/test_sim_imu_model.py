@@ -22,7 +22,7 @@ from imuarm.sim import (
     StaticMotion,
 )
 from imuarm.chips import acc_counts_to_m_s2, gyr_counts_to_rad_s, mag_counts_to_ut, temp_counts_to_c
-from imuarm.sim.imu_model import parameter_table
+from imuarm.sim.device_model import parameter_table
 from imuarm.sim.motion import quat_from_rotvec, quat_to_matrix
 
 REPO = Path(__file__).resolve().parents[1]

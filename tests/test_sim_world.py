@@ -13,7 +13,7 @@ from imuarm.device import DeviceLink
 from imuarm import chips
 from imuarm.sim.arm import ArmSim
 from imuarm.sim.handheld import make_handheld
-from imuarm.sim.imu_model import DeviceModel
+from imuarm.sim.device_model import DeviceModel
 from imuarm.sim.motion import ConstantRateMotion, quat_to_matrix
 from imuarm.sim.world import World, base_to_earth_transform
 

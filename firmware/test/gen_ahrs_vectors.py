@@ -10,7 +10,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from imuarm.sim.imu_model import DeviceModel, ImuSimulator
+from imuarm.sim.device_model import DeviceModel
+from imuarm.sim.imu_model import ImuSimulator
 from imuarm.sim.motion import Hold, Rotate, ScriptedMotion
 
 RATE_HZ = 100

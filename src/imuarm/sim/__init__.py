@@ -1,12 +1,10 @@
-"""The simulator: the Sensor Stick's error model (true motion → raw counts) and motion sources (docs/simulator.md).
+"""The simulator: the Sensor Stick's device model and error model (true motion → raw counts) and motion sources
+(docs/simulator.md).
 
 The chips' data-sheet facts are not simulation: they live in `imuarm.chips`.
 """
 
-from imuarm.sim.imu_model import (
-    FLAG_ACC_SATURATED,
-    FLAG_GYR_SATURATED,
-    FLAG_MAG_OVERFLOW,
+from imuarm.sim.device_model import (
     AccelModel,
     AccTruth,
     ClockModel,
@@ -14,13 +12,12 @@ from imuarm.sim.imu_model import (
     EnvironmentModel,
     GyroModel,
     GyroTruth,
-    ImuSimulator,
     MagModel,
     MagTruth,
     MountingModel,
-    RawCounts,
     TemperatureModel,
 )
+from imuarm.sim.imu_model import FLAG_ACC_SATURATED, FLAG_GYR_SATURATED, FLAG_MAG_OVERFLOW, ImuSimulator, RawCounts
 from imuarm.sim.motion import (
     ConstantRateMotion,
     Hold,

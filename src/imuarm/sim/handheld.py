@@ -9,7 +9,7 @@ from imuarm.protocol import frame as fr
 from imuarm.protocol import messages as m
 from imuarm import chips
 from imuarm.sim.faults import LinkFaults
-from imuarm.sim.imu_model import ClockModel
+from imuarm.sim.device_model import ClockModel
 
 FW_VERSION = (0, 1, 0)
 CALIB_SIZE = 512
@@ -241,7 +241,8 @@ def make_handheld(model_path: str | None = None, seed: int = 0, motion=None, fau
 
     motion defaults to lying still, flat on a table; faults to a perfect link.
     """
-    from imuarm.sim.imu_model import DeviceModel, ImuSimulator
+    from imuarm.sim.device_model import DeviceModel
+    from imuarm.sim.imu_model import ImuSimulator
     from imuarm.sim.motion import StaticMotion
 
     if model is None:
