@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import yaml
+from imuarm import yamlio
 
 __all__ = ["MODES", "AXES", "TeleopConfig", "parameter_table"]
 
@@ -134,10 +134,7 @@ class TeleopConfig:
     def from_yaml(cls, path, base: TeleopConfig | None = None) -> TeleopConfig:
         """Load a YAML file of settings; errors name the file and the setting."""
         text = Path(path).read_text(encoding="utf-8")
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            raise ValueError(f"{path}: not valid YAML: {exc}") from None
+        data = yamlio.parse(text, path)
         try:
             return cls.from_dict(data, base)
         except ValueError as exc:
@@ -152,7 +149,7 @@ class TeleopConfig:
         lines = ["# imuarm teleop settings; units in the key names, table in docs/teleop.md"]
         for f in dataclasses.fields(self):
             value = _to_user(f, getattr(self, f.name))
-            text = yaml.safe_dump(value, default_flow_style=True).strip().removesuffix("...").strip()
+            text = yamlio.value_text(value, quote_strings=False)
             lines.append(f"{f.metadata['yaml']}: {text}  # [{f.metadata['unit']}] {f.metadata['doc']}")
         return "\n".join(lines) + "\n"
 
