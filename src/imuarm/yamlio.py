@@ -53,6 +53,15 @@ def parse(text: str, source, error: type[Exception] = ValueError, loader=yaml.Sa
         raise error(f"{source}: not valid YAML: {exc}") from None
 
 
+def parse_as(text: str, source, build, error: type[Exception] = ValueError, loader=yaml.SafeLoader):
+    """build(data) of a YAML text; a text that is not YAML, and any `error` build raises, name `source` first."""
+    data = parse(text, source, error, loader)
+    try:
+        return build(data)
+    except error as exc:
+        raise error(f"{source}: {exc}") from None
+
+
 class Yaml12FloatLoader(yaml.SafeLoader):
     """Safe loader that also reads YAML 1.2 floats such as 1e-5 (PyYAML's 1.1 rules would make them strings)."""
 

@@ -217,11 +217,7 @@ def dumps(cal: Calibration) -> str:
 
 
 def loads(text: str, source: str = "calibration") -> Calibration:
-    data = yamlio.parse(text, source, CalibrationFileError)
-    try:
-        return from_dict(data)
-    except CalibrationFileError as exc:
-        raise CalibrationFileError(f"{source}: {exc}") from None
+    return yamlio.parse_as(text, source, from_dict, CalibrationFileError)
 
 
 def save(cal: Calibration, path) -> None:

@@ -302,14 +302,14 @@ def save_noise(nm: NoiseModel, path, device_id: int | None = None) -> None:
 
 def load_noise(path) -> NoiseModel:
     """Read a noise file (or the noise section of a calibration file)."""
-    data = yamlio.parse(Path(path).read_text(encoding="utf-8"), path, cm.CalibrationFileError)
-    try:
-        if not isinstance(data, dict) or data.get("format") not in (NOISE_FORMAT_NAME, calfile.FORMAT_NAME):
-            raise cm.CalibrationFileError(f"format: expected {NOISE_FORMAT_NAME!r} or {calfile.FORMAT_NAME!r}")
-        if data.get("version") != cm.FORMAT_VERSION:
-            raise cm.CalibrationFileError(f"version: {data.get('version')!r} not supported")
-        if data.get("noise") is None:
-            raise cm.CalibrationFileError("noise: missing (this file has no noise model)")
-        return calfile._noise_from_dict(data["noise"], "noise")
-    except cm.CalibrationFileError as exc:
-        raise cm.CalibrationFileError(f"{path}: {exc}") from None
+    return yamlio.parse_as(Path(path).read_text(encoding="utf-8"), path, _noise_from_file_data, cm.CalibrationFileError)
+
+
+def _noise_from_file_data(data) -> NoiseModel:
+    if not isinstance(data, dict) or data.get("format") not in (NOISE_FORMAT_NAME, calfile.FORMAT_NAME):
+        raise cm.CalibrationFileError(f"format: expected {NOISE_FORMAT_NAME!r} or {calfile.FORMAT_NAME!r}")
+    if data.get("version") != cm.FORMAT_VERSION:
+        raise cm.CalibrationFileError(f"version: {data.get('version')!r} not supported")
+    if data.get("noise") is None:
+        raise cm.CalibrationFileError("noise: missing (this file has no noise model)")
+    return calfile._noise_from_dict(data["noise"], "noise")

@@ -408,11 +408,7 @@ class DeviceModel:
     def from_yaml(cls, path, base: DeviceModel | None = None) -> DeviceModel:
         """Load and validate a YAML device model; errors name the file and the field."""
         text = Path(path).read_text(encoding="utf-8")
-        data = yamlio.parse(text, path, ValueError, yamlio.Yaml12FloatLoader)
-        try:
-            return cls.from_dict(data, base)
-        except ValueError as exc:
-            raise ValueError(f"{path}: {exc}") from None
+        return yamlio.parse_as(text, path, lambda data: cls.from_dict(data, base), ValueError, yamlio.Yaml12FloatLoader)
 
     def to_yaml(self, path) -> None:
         """Write the model as commented YAML (exact floats, so from_yaml gives back an equal model)."""

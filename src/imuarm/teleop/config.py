@@ -134,11 +134,7 @@ class TeleopConfig:
     def from_yaml(cls, path, base: TeleopConfig | None = None) -> TeleopConfig:
         """Load a YAML file of settings; errors name the file and the setting."""
         text = Path(path).read_text(encoding="utf-8")
-        data = yamlio.parse(text, path)
-        try:
-            return cls.from_dict(data, base)
-        except ValueError as exc:
-            raise ValueError(f"{path}: {exc}") from None
+        return yamlio.parse_as(text, path, lambda data: cls.from_dict(data, base))
 
     def to_dict(self) -> dict:
         """The settings as YAML keys in user units (from_dict(to_dict()) gives back an equal config)."""
