@@ -137,6 +137,13 @@ def test_save_and_load_round_trip_exactly(tmp_path):
     assert np.isnan(back.noise.acc_random_walk[1])
 
 
+
+def test_a_long_residual_name_that_needs_quotes_stays_on_one_line_and_reads_back():
+    # yaml.safe_dump folds a quoted text past 80 characters; a key folded over two lines is not YAML
+    name = "gyr rms over " + "every sweep of the plan " * 4 + "(rad/s)"
+    cal = _full_calibration().replace(residuals={name: 0.25})
+    assert loads(dumps(cal)) == cal
+
 def test_the_file_states_version_units_frame_and_every_uncertainty(tmp_path):
     data = yaml.safe_load(dumps(_full_calibration()))
     assert data["version"] == 1 and data["device_id"] == 0x1A2B0003 and data["created_utc"]

@@ -11,7 +11,6 @@ import datetime
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from imuarm import yamlio
 from imuarm.calibration.model import (FORMAT_VERSION, Calibration, CalibrationFileError, MagCal, NoiseModel,
@@ -195,8 +194,8 @@ def _emit(d: dict, indent: int, lines: list, comments: bool = True):
     pad = "  " * indent
     for k, v in d.items():
         comment = f"  # {_COMMENTS[k]}" if comments and k in _COMMENTS else ""
-        key = k if isinstance(k, str) and k.replace("_", "").replace(".", "").isalnum() else \
-            yaml.safe_dump(k, default_style='"').strip()
+        # one line always: a key yaml would fold over two lines (past 80 characters) makes the file unreadable
+        key = k if isinstance(k, str) and k.replace("_", "").replace(".", "").isalnum() else yamlio.value_text(k)
         if isinstance(v, dict) and v:
             lines.append(f"{pad}{key}:{comment}")
             _emit(v, indent + 1, lines, comments=k in ("acc", "gyr", "mag", "noise"))
