@@ -59,8 +59,8 @@ Function CmdLogGet
         code = NumArg(1, 0, 12)
     EndIf
     n = g_logN
-    first = Int(g_num(0))
-    cnt = Int(g_num(1))
+    first = FloorL(g_num(0))
+    cnt = FloorL(g_num(1))
     If code = 0 And first < n - LOG_CAP Then
         g_errText$ = "entries before " + FmtInt$(n - LOG_CAP) + " are overwritten (the RC180 keeps " + FmtInt$(LOG_CAP) + ")"
         code = E_BAD_FIELD

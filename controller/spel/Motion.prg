@@ -1,6 +1,8 @@
 ' Motion.prg - the motion task (task 2): runs the mailbox's motion, or velocity streaming as Move ... CP segments.
-' Every motion statement ends early when memory bit MB_STOP turns On (Till): STOP, the watchdog and a lost
-' link stop the arm mid-segment by setting it (RequestStop). Targets come from point variables, never Here,
+' Every motion statement ends early when memory bit MB_STOP turns On: STOP, the watchdog and a lost link stop the
+' arm mid-segment by setting it (RequestStop). Go and Move take the condition inline only as Till Sw(n) (SPEL+
+' ref. Go, Move), so ArmStopCondition sets it with the Till statement (ref. Till: MemSw allowed) and every motion
+' statement ends with a bare Till, which uses the current condition. Targets come from point variables, never Here,
 ' which would break the CP blend (SPEL+ ref. Here, "Use with CP").
 #include "imuarm.inc"
 
@@ -73,6 +75,12 @@ Function SettleIdle
     EndIf
 Fend
 
+' The condition every bare Till of this task stops on. Set before each motion, not once: whether Motor On or
+' Reset restores the power-on condition (Till Sw(0) = On, ref. Till) is not documented (README: to verify).
+Function ArmStopCondition
+    Till MemSw(MB_STOP) = On
+Fend
+
 ' Wait until the arm is at rest (InPos), at most 5 s: a stop that never settles must not hang the task.
 Function WaitRest
     Long n
@@ -88,6 +96,7 @@ Fend
 Function RunQueued
     Long kind, blend, i
     Double j(5)
+    Call ArmStopCondition
     kind = g_mbKind
     blend = g_mbCP
     P(PT_TARGET) = P(PT_MBOX)
@@ -100,19 +109,19 @@ Function RunQueued
     EndIf
     If kind = MK_GOJ Then
         Call ApplyJoint(g_speedJ)
-        Go AglToPls(j(0), j(1), j(2), j(3), j(4), j(5)) Till MemSw(MB_STOP) = On
+        Go AglToPls(j(0), j(1), j(2), j(3), j(4), j(5)) Till
     ElseIf kind = MK_SWEEP Then
         Call ApplyJoint(g_mbSpeedPct)
-        Go AglToPls(j(0), j(1), j(2), j(3), j(4), j(5)) Till MemSw(MB_STOP) = On
+        Go AglToPls(j(0), j(1), j(2), j(3), j(4), j(5)) Till
     ElseIf kind = MK_GO Then
         Call ApplyJoint(g_speedJ)
-        Go P(PT_TARGET) Till MemSw(MB_STOP) = On
+        Go P(PT_TARGET) Till
     ElseIf blend <> 0 Then
         Call ApplyCartesian(g_speedS)
-        Move P(PT_TARGET) CP Till MemSw(MB_STOP) = On
+        Move P(PT_TARGET) CP Till
     Else
         Call ApplyCartesian(g_speedS)
-        Move P(PT_TARGET) Till MemSw(MB_STOP) = On
+        Move P(PT_TARGET) Till
     EndIf
 Fend
 
@@ -133,7 +142,7 @@ Fend
 
 Function WholePct(x As Double) As Long
     Long pc
-    pc = Int(x + 0.5)
+    pc = FloorL(x + 0.5)
     If pc < 1 Then
         pc = 1
     ElseIf pc > 100 Then
@@ -147,6 +156,7 @@ Fend
 ' rest at the last good target. Ends when streaming is switched off or MB_STOP is set.
 Function RunStream
     Long code, i
+    Call ArmStopCondition
     P(PT_CMD) = CurPos
     For i = 0 To 5
         g_vPrev(i) = 0
@@ -174,22 +184,23 @@ Function RunStream
     Loop
 Fend
 
-' One segment to P(PT_NEXT): at SpeedS = |v|, or rotation-led (ROT, SpeedR = |w|) when it only turns,
-' because Move refuses an orientation-only change without ROT (SPEL+ ref. Move).
+' One segment to P(PT_NEXT): at SpeedS = |v|, or rotation-led (ROT, SpeedR = |w|) when it turns and |v| is below
+' SpeedS's minimum of 0.1 mm/s: Move refuses an orientation-only change without ROT (SPEL+ ref. Move), and a
+' SpeedS raised to 0.1 would shorten the segment while its turn stays the same (overspeed on the wrist).
 Function MoveSegment
     Double v, w
     v = Sqr(g_vCur(0) * g_vCur(0) + g_vCur(1) * g_vCur(1) + g_vCur(2) * g_vCur(2))
     w = Sqr(g_vCur(3) * g_vCur(3) + g_vCur(4) * g_vCur(4) + g_vCur(5) * g_vCur(5))
-    If v < 0.001 And w > 0 Then
+    If v < 0.1 And w > 0 Then
         If w < 0.1 Then
             w = 0.1
         EndIf
         SpeedR w
         AccelR ROT_ACCEL_DEG_S2, ROT_ACCEL_DEG_S2
-        Move P(PT_NEXT) ROT CP Till MemSw(MB_STOP) = On
+        Move P(PT_NEXT) ROT CP Till
     Else
         Call ApplyCartesian(v)
-        Move P(PT_NEXT) CP Till MemSw(MB_STOP) = On
+        Move P(PT_NEXT) CP Till
     EndIf
 Fend
 
@@ -233,7 +244,7 @@ Fend
 ' Turn P(PT_NEXT)'s orientation by the angle |w| T_seg about the base-frame axis w / |w|:
 '   R = Rz(U) Ry(V) Rx(W) (docs/kinematics.md sec. 4);  R' = Rot(k, a) R  (Rodrigues);  R' -> U, V, W.
 Function TurnNext
-    Double n, kx, ky, kz, a, c, s, t, u, v, w, cu, su, cv, sv, cw, sw
+    Double n, kx, ky, kz, a, c, s, t, u, v, w, cosU, sinU, cosV, sinV, cosW, sinW
     Double r00, r10, r20, r01, r11, r21, r02, r12, r22
     Double n00, n10, n20, n01, n11, n21, n22, h
     n = Sqr(g_vCur(3) * g_vCur(3) + g_vCur(4) * g_vCur(4) + g_vCur(5) * g_vCur(5))
@@ -247,22 +258,22 @@ Function TurnNext
     u = CU(P(PT_NEXT))
     v = CV(P(PT_NEXT))
     w = CW(P(PT_NEXT))
-    cu = Cos(DegToRad(u))
-    su = Sin(DegToRad(u))
-    cv = Cos(DegToRad(v))
-    sv = Sin(DegToRad(v))
-    cw = Cos(DegToRad(w))
-    sw = Sin(DegToRad(w))
+    cosU = Cos(DegToRad(u))
+    sinU = Sin(DegToRad(u))
+    cosV = Cos(DegToRad(v))
+    sinV = Sin(DegToRad(v))
+    cosW = Cos(DegToRad(w))
+    sinW = Sin(DegToRad(w))
     ' R = Rz(U) Ry(V) Rx(W)
-    r00 = cu * cv
-    r10 = su * cv
-    r20 = -sv
-    r01 = cu * sv * sw - su * cw
-    r11 = su * sv * sw + cu * cw
-    r21 = cv * sw
-    r02 = cu * sv * cw + su * sw
-    r12 = su * sv * cw - cu * sw
-    r22 = cv * cw
+    r00 = cosU * cosV
+    r10 = sinU * cosV
+    r20 = -sinV
+    r01 = cosU * sinV * sinW - sinU * cosW
+    r11 = sinU * sinV * sinW + cosU * cosW
+    r21 = cosV * sinW
+    r02 = cosU * sinV * cosW + sinU * sinW
+    r12 = sinU * sinV * cosW - cosU * sinW
+    r22 = cosV * cosW
     ' N = Q R with Q = c I + s [k]x + t k k^T (only the entries the extraction needs)
     n00 = (c + t * kx * kx) * r00 + (t * kx * ky - s * kz) * r10 + (t * kx * kz + s * ky) * r20
     n10 = (t * kx * ky + s * kz) * r00 + (c + t * ky * ky) * r10 + (t * ky * kz - s * kx) * r20

@@ -109,7 +109,9 @@ Function CmdGo
     If code = 0 Then
         Call SetRefPoint
         Call BuildPose(PT_CHECK)
-        Call ApplyFlags(PT_CHECK)
+        code = ApplyFlags(PT_CHECK)
+    EndIf
+    If code = 0 Then
         code = CheckPtpTarget(PT_CHECK)
     EndIf
     If code <> 0 Then
@@ -157,7 +159,7 @@ Fend
 Function CmdSweep
     Long code, i, j
     code = NumArg(0, 1, 6)
-    If code = 0 And g_num(0) <> Int(g_num(0)) Then
+    If code = 0 And g_num(0) <> FloorL(g_num(0)) Then
         g_errText$ = "joint: expected 1..6"
         code = E_BAD_FIELD
     EndIf
@@ -215,7 +217,7 @@ Function SweepPlan(j As Long, rate As Double, span As Double) As Long
     If g_powerHigh = 0 Then
         cap = LOW_SPEEDJ_CAP_PCT
     EndIf
-    pc = Int(pct + 0.5)
+    pc = FloorL(pct + 0.5)
     If pct > cap Then
         g_errText$ = "rate above " + Fmt3$(cap * vmax / 100) + " deg/s of Power " + PowerName$
         SweepPlan = E_SPEED_LIMIT
@@ -465,17 +467,34 @@ Function FlagPart(p$ As String) As Long
 Fend
 
 ' GO's branch. Without a wrist flag LJM picks the wrist and J4/J6 turns of least joint motion from the
-' reference (never Here); LJM keeps the reference's hand and elbow, so given flags are applied after it.
-Function ApplyFlags(pt As Long)
+' reference (never Here); LJM keeps the reference's hand and elbow, so given flags are applied after it. The flags
+' are set with the constant words the Hand, Elbow and Wrist pages give (Righty/Lefty, Above/Below, NoFlip/Flip).
+' LJM of an unreachable target raises an error: answered as E_UNREACHABLE here, because an error reaching the
+' comm task's handler would be taken for a dropped link.
+Function ApplyFlags(pt As Long) As Long
+    OnErr GoTo FlagsErr
+    ApplyFlags = 0
     If g_flagWrist = 0 Then
         P(pt) = LJM(P(pt), P(PT_REF))
+    ElseIf g_flagWrist = 2 Then
+        Wrist P(pt), Flip
     Else
-        Wrist P(pt), g_flagWrist
+        Wrist P(pt), NoFlip
     EndIf
-    If g_flagHand <> 0 Then
-        Hand P(pt), g_flagHand
+    If g_flagHand = 1 Then
+        Hand P(pt), Righty
+    ElseIf g_flagHand = 2 Then
+        Hand P(pt), Lefty
     EndIf
-    If g_flagElbow <> 0 Then
-        Elbow P(pt), g_flagElbow
+    If g_flagElbow = 1 Then
+        Elbow P(pt), Above
+    ElseIf g_flagElbow = 2 Then
+        Elbow P(pt), Below
     EndIf
+    Exit Function
+FlagsErr:
+    g_errText$ = "target out of reach (no inverse kinematics solution with these flags)"
+    ApplyFlags = E_UNREACHABLE
+    EResume FlagsDone
+FlagsDone:
 Fend

@@ -14,8 +14,8 @@ Function Fmt3$(x As Double) As String
     Long ip, fp
     String s$, f$
     a = Abs(x)
-    ip = Int(a)
-    fp = Int((a - ip) * 1000 + 0.5)
+    ip = FloorL(a)
+    fp = FloorL((a - ip) * 1000 + 0.5)
     If fp >= 1000 Then
         ip = ip + 1
         fp = fp - 1000
@@ -33,6 +33,17 @@ Function Fmt3$(x As Double) As String
         s$ = "-" + s$
     EndIf
     Fmt3$ = s$
+Fend
+
+' The largest Long not above x, for |x| < 3.2e8. SPEL+ Int answers an Integer, -32768..32767 (ref. Int, Integer):
+' the controller clock passes 32768 s after 9 h and a LOGGET index passes it after 5.5 min, so x is split into
+' ten-thousands and a remainder, each of which an Integer holds.
+Function FloorL(x As Double) As Long
+    Long hi
+    Double rest
+    hi = Int(x / 10000) ' int16: |x| < 3.2e8 (clock under 10 years; indices, mm, deg far below), so |x / 10000| < 32768
+    rest = x - hi * 10000.0
+    FloorL = hi * 10000 + Int(rest) ' int16: 0 <= rest < 10000 by the line above
 Fend
 
 ' True if s$ is one ASCII digit.
