@@ -321,10 +321,16 @@ def test_here_is_not_used_at_all():
 
 
 def test_every_motion_statement_ends_on_the_stop_bit():
+    # Go and Move document inline only Till Sw(n) = On|Off (SPEL+ ref. Go p353, Move p551): the memory-bit
+    # condition is set by the Till statement (p829) and every motion ends with a bare Till that uses it
     lines = _motion_lines()
     assert lines
-    missing = [ln for _, ln in lines if not ln.rstrip().endswith("Till MemSw(MB_STOP) = On")]
+    missing = [ln for _, ln in lines if not ln.rstrip().endswith(" Till")]
     assert not missing, f"motion statements that STOP, the watchdog and link loss could not end: {missing}"
+    assert [ln.strip() for ln in _body("ArmStopCondition")] == ["Till MemSw(MB_STOP) = On"]
+    for function in ("RunQueued", "RunStream"):
+        body = [ln.strip() for ln in _body(function) if ln.strip() and not re.match(r"(Long|Double) ", ln.strip())]
+        assert body[0] == "Call ArmStopCondition", f"{function} moves before it sets the stop condition"
 
 
 def test_streaming_segments_chain_from_the_commanded_target():
@@ -343,7 +349,9 @@ def test_streaming_segments_are_checked_at_the_spec_s_wrist_limit_before_they_st
 
 def test_the_watchdog_stops_streaming_with_reason_watchdog():
     body = "\n".join(_body("WatchdogTask"))
-    assert "Tmr(CLOCK) - g_tLastVel > g_wdTimeout" in body and "RequestStop(SR_WATCHDOG)" in body
+    assert "Tmr(WD_TIMER) > g_wdTimeout" in body and "RequestStop(SR_WATCHDOG)" in body
+    # the timer is reset by every accepted VEL that streams
+    assert "TmReset WD_TIMER" in [ln.strip() for ln in _body("CmdVel")]
 
 
 def test_a_dropped_link_stops_the_arm_with_reason_link():
@@ -514,18 +522,20 @@ def test_tcp_ports_timers_tasks_and_memory_bits_are_in_the_rc5_ranges():
     ports = {int(p) for p in re.findall(r"#(\d{3})\b", code)} | {int(p) for p in re.findall(r"(?:ChkNet|Lof)\((\d+)\)", code)}
     assert ports == {201, 202}
     assert all(201 <= p <= 208 for p in ports)
-    assert 0 <= _define_number("CLOCK") <= 15
-    assert set(re.findall(r"\bTmr\((\w+)\)", code)) == {"CLOCK"}
+    assert 0 <= _define_number("CLOCK") <= 15 and 0 <= _define_number("WD_TIMER") <= 15
+    assert _define_number("CLOCK") != _define_number("WD_TIMER")
+    assert set(re.findall(r"\bTmr\((\w+)\)", code)) == {"CLOCK", "WD_TIMER"}
     tasks = [_define_number(k) for k in _defines() if k.startswith("TASK_")]
     assert len(tasks) == len(set(tasks)) and all(2 <= t <= 16 for t in tasks)
     assert 0 <= _define_number("MB_STOP") <= 255
 
 
 def test_no_command_newer_than_rc5_is_used():
-    # listed as added in EPSON RC+ 6/7/8 (SPEL+ ref. Appendix C)
+    # listed as added in EPSON RC+ 6/7/8 (SPEL+ ref. Appendix C). The FmtStr statement is in RC+ 5 (B-2 p971);
+    # the FmtStr$ function came with 7.1.0 (C-3 p988)
     newer = ("AbortMotion", "AvoidSingularity", "SingularityAngle", "SingularitySpeed", "SingularityDist",
-             "SpeedFactor", "CP_Offset", "XYLimMode", "AutoLJM", "FmtStr", "GetRobotInsideBox", "PerformMode",
+             "SpeedFactor", "CP_Offset", "XYLimMode", "AutoLJM", "FmtStr$", "GetRobotInsideBox", "PerformMode",
              "SpeedRLimitation", "QPDecelS", "LimitTorque")
     code = "\n".join(ln for _, ln in _code_lines())
-    used = [w for w in newer if re.search(rf"\b{w}\b", code)]
+    used = [w for w in newer if re.search(rf"\b{re.escape(w)}(?![\w$])", code)]
     assert not used

@@ -17,6 +17,9 @@ Global Long g_inRead
 ' a WAIT waiting for the arm to come to rest: its seq ("" = none) and deadline (Tmr seconds)
 Global String g_waitSeq$
 Global Double g_waitDeadline
+' requests read while a WAIT is pending, answered in order after it (HELD_MAX + 1 at most)
+Global String g_held$(15)
+Global Long g_nHeld
 
 ' The command task (task 1): serve one client at a time, re-listen after it leaves.
 Function CommTask
@@ -26,6 +29,7 @@ Function CommTask
     Do
         g_linkErr = 0
         g_waitSeq$ = ""
+        g_nHeld = 0
         OpenNet #201 As Server
         WaitNet #201
         Do
@@ -33,9 +37,22 @@ Function CommTask
                 Exit Do
             EndIf
             If g_waitSeq$ <> "" Then
-                ' WAIT holds the line: later requests are read after its reply, so replies stay in order
+                ' WAIT holds the replies: later requests are read and kept, answered in order after WAIT's
+                ' reply; STOP and MOTOR,OFF among them also act at once (HoldLine), so a WAIT cannot keep the
+                ' host from stopping the arm
                 Call ServiceWait
+                If g_waitSeq$ <> "" And g_nHeld <= HELD_MAX And Lof(201) > 0 Then
+                    g_inRead = 1
+                    Line Input #201, ln$
+                    If g_inRead = 1 And g_linkErr = 0 Then
+                        g_inRead = 0
+                        Call HoldLine(ln$)
+                    EndIf
+                    g_inRead = 0
+                EndIf
                 Wait 0.01
+            ElseIf g_nHeld > 0 Then
+                Call HandleHeld
             ElseIf Lof(201) > 0 Then
                 ' g_inRead tells CommErr that a failure is the line's, and CommErr clears it once it answered
                 g_inRead = 1
@@ -51,6 +68,7 @@ Function CommTask
         Loop
         Call LinkLost
         CloseNet #201
+        Wait 0.1
     Loop
 CommErr:
     If g_inRead <> 0 And ChkNet(201) >= 0 Then
@@ -83,6 +101,36 @@ Function ServiceWait
         g_waitSeq$ = ""
         Call ReplyErr(E_WAIT_TIMEOUT, "the arm did not come to rest in time")
     EndIf
+Fend
+
+' Keep a request read during a WAIT. STOP and MOTOR,OFF act now as well: the arm stops or brakes at once, and
+' the request runs again in its turn (both are harmless at rest), so the effect of every request is as in order.
+Function HoldLine(ln$ As String)
+    g_held$(g_nHeld) = ln$
+    g_nHeld = g_nHeld + 1
+    Do While Right$(ln$, 1) = Chr$(13)
+        ln$ = Left$(ln$, Len(ln$) - 1)
+    Loop
+    Call ScanLine(ln$)
+    If g_word$ = "STOP" And g_nFields = 2 And g_emptyAt < 0 Then
+        If g_state = ST_MOVING Or g_state = ST_STREAMING Then
+            Call RequestStop(SR_CMD)
+        EndIf
+    ElseIf g_word$ = "MOTOR" And g_nFields = 3 And Right$(ln$, 4) = ",OFF" Then
+        Call MotorOffNow
+    EndIf
+Fend
+
+' Answer the oldest kept request (it may be another WAIT, which then keeps the rest).
+Function HandleHeld
+    String ln$
+    Long i
+    ln$ = g_held$(0)
+    For i = 1 To g_nHeld - 1
+        g_held$(i - 1) = g_held$(i)
+    Next i
+    g_nHeld = g_nHeld - 1
+    Call HandleLine(ln$)
 Fend
 
 Function HandleLine(ln$ As String)

@@ -13,6 +13,10 @@ Global Double g_sol(5)
 Global Double g_solPls(5)
 ' scratch pulses of a joint target
 Global Double g_jtPls(5)
+' the controller's joint ranges (JRange, pulses), read once: the program never changes them (no Range/JRange
+' statement), and reading them per streamed segment sat on the CP critical path (review item 6)
+Global Double g_jrMin(5)
+Global Double g_jrMax(5)
 
 ' Measure the pulse scale from two joint poses 10 deg apart on every joint, both away from the J5 = 0
 ' wrist singularity (where a point loses the split between J4 and J6, SPEL+ ref. AglToPls).
@@ -28,6 +32,8 @@ Function InitJointScale
             g_pls0(j - 1) = pa - 90 * g_ppd(j - 1)
         EndIf
         Print "imuarm: J", j, " pulses/deg ", g_ppd(j - 1), " pulses at 0 deg ", g_pls0(j - 1)
+        g_jrMin(j - 1) = JRange(j, 1)
+        g_jrMax(j - 1) = JRange(j, 2)
     Next j
 Fend
 
@@ -125,7 +131,7 @@ Function JointLimitRefusal(ByRef q() As Double, ByRef plsv() As Double) As Long
         If bad = 0 Then
             If q(j - 1) < JointMin(j) Or q(j - 1) > JointMax(j) Then
                 bad = j
-            ElseIf plsv(j - 1) < JRange(j, 1) Or plsv(j - 1) > JRange(j, 2) Then
+            ElseIf plsv(j - 1) < g_jrMin(j - 1) Or plsv(j - 1) > g_jrMax(j - 1) Then
                 bad = j
             EndIf
         EndIf

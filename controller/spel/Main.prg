@@ -1,7 +1,7 @@
 ' Main.prg - imuarm controller program for the Epson RC180 (EPSON RC+ 5.x): shared state, start-up, tasks.
 ' It serves docs/controller-protocol.md; imuarm.sim.controller is its twin. Task layout (README.md):
-'   task 1 main -> CommTask (#201)   task 2 MotionTask   task 3 MonitorTask (#202)
-'   task 4 WatchdogTask              task 5 LoggerTask
+'   task 1 main (starts the others)  task 2 MotionTask   task 3 MonitorTask (#202)
+'   task 4 WatchdogTask              task 5 LoggerTask   task 6 CommTask (#201)
 #include "imuarm.inc"
 
 ' ---- arm state, owned as README.md "Who writes what" says ------------------------------------------------------------
@@ -31,22 +31,29 @@ Global Double g_mbJ(5)
 Global Double g_mbSpeedPct
 
 ' ---- velocity streaming: comm task writes g_vel under the g_velSeq sequence lock (odd = being written) --------------
+' (the time since the last VEL is timer WD_TIMER, reset by each VEL)
 Global Long g_velReq
 Global Long g_velSeq
 ' vx, vy, vz (mm/s), wx, wy, wz (deg/s) in the base frame
 Global Double g_vel(5)
-Global Double g_tLastVel
 
 ' CR LF: replies end with it explicitly, whatever SetNet's terminator
 Global String g_eol$
 
 Function main
     Call InitProgram
+    ' Only the motion task is Normal: it must pause with the safeguard and Pause. The others are NoPause (ref.
+    ' Xqt, Pause): the watchdog and a dropped link must still stop streaming while the arm is paused, and the
+    ' monitor and the command port keep answering.
     Xqt TASK_MOTION, MotionTask
-    Xqt TASK_MONITOR, MonitorTask
-    Xqt TASK_WATCHDOG, WatchdogTask
-    Xqt TASK_LOGGER, LoggerTask
-    Call CommTask
+    Xqt TASK_MONITOR, MonitorTask, NoPause
+    Xqt TASK_WATCHDOG, WatchdogTask, NoPause
+    Xqt TASK_LOGGER, LoggerTask, NoPause
+    Xqt TASK_COMM, CommTask, NoPause
+    ' main has nothing more to do; it stays, so that the program keeps its first task
+    Do
+        Wait 1
+    Loop
 Fend
 
 ' Start-up: the protocol's defaults, Power Low, Tool 0, the clock, and the state the motors are in.

@@ -24,6 +24,7 @@ Function MonitorTask
             Wait 0.01
         Loop
         CloseNet #202
+        Wait 0.1
     Loop
 MonErr:
     ' a send that timed out (slow observer) or a vanished peer: drop the observer, listen again

@@ -317,7 +317,7 @@ Function CmdVel
         Call RequestStop(SR_CMD)
     ElseIf moving = 1 Then
         Call WriteVelocity
-        g_tLastVel = Tmr(CLOCK)
+        TmReset WD_TIMER
         If g_state <> ST_STREAMING Then
             g_stopReason = SR_NONE
             g_state = ST_STREAMING
@@ -370,6 +370,14 @@ Function MotorOnNow As Long
         Reset
         g_ctrlErr = 0
     EndIf
+    If TaskState(TASK_MOTION) = 0 Then
+        Call StartMotionTask
+    EndIf
+    If TaskState(TASK_MOTION) = 0 Then
+        g_errText$ = "the motion task is not running (Xqt failed): restart main"
+        MotorOnNow = E_FAULT
+        Exit Function
+    EndIf
     Motor On
     ' SPEL+ Motor On set Speed*, Accel* to defaults, CP Off and Power Low (ref. Motor); the program follows
     Power Low
@@ -400,11 +408,31 @@ Function MotorOffNow
     MemOff MB_STOP
     g_afterStop = ST_IDLE
     g_state = ST_OFF
-    Xqt TASK_MOTION, MotionTask
+    Call StartMotionTask
     Exit Function
 OffErr:
     ' Quit of a motion task that is not running, or Motor Off with the motors already off: go on
     EResume Next
+Fend
+
+' Start the motion task once the quit one has ended (TaskState 0, ref. TaskState): an Xqt of a task number still
+' in use fails. Bounded to 1 s; MotorOnNow checks again and refuses MOTOR,ON (E_FAULT) if it is still not running.
+Function StartMotionTask
+    Long n
+    OnErr GoTo StartErr
+    n = 0
+    Do While TaskState(TASK_MOTION) <> 0 And n < 100
+        Wait 0.01
+        n = n + 1
+    Loop
+    If TaskState(TASK_MOTION) = 0 Then
+        Xqt TASK_MOTION, MotionTask
+    EndIf
+    Exit Function
+StartErr:
+    ' reported by MotorOnNow, which finds no motion task running
+    EResume StartDone
+StartDone:
 Fend
 
 Function ClearFlags

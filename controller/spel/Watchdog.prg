@@ -5,7 +5,9 @@
 Function WatchdogTask
     Do
         If g_state = ST_STREAMING Then
-            If Tmr(CLOCK) - g_tLastVel > g_wdTimeout Then
+            ' Tmr is "a real number" (ref. Tmr): a timer reset by every VEL stays small, so its resolution is
+            ' the 1 ms of Tmr even if it is a Real of 6 digits (the clock after 3 h would not be)
+            If Tmr(WD_TIMER) > g_wdTimeout Then
                 ' stop at the SPEED deceleration; not an error: a new VEL streams again
                 Call RequestStop(SR_WATCHDOG)
             EndIf

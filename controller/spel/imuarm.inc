@@ -15,6 +15,8 @@
 #define MON_NET_TIMEOUT_S 1
 ' SPEL+ strings hold 255 characters; no valid request is near this
 #define MAX_LINE_CHARS 250
+' requests kept while a WAIT is pending: HELD_MAX + 1 (g_held$ in Comm.prg); beyond that reading pauses
+#define HELD_MAX 15
 
 ' ---- states (spec sec. 4) and stop reasons (spec sec. 2, STATUS) -----------------------------------------------------------
 #define ST_OFF 0
@@ -119,10 +121,13 @@
 #define TASK_MONITOR 3
 #define TASK_WATCHDOG 4
 #define TASK_LOGGER 5
+#define TASK_COMM 6
 ' memory I/O bit: every motion statement ends (Till) when it turns On
 #define MB_STOP 10
 ' Tmr timer 0 is the controller clock of the protocol (TIME, MON, LOG)
 #define CLOCK 0
+' Tmr timer 1: the time since the last VEL (the watchdog)
+#define WD_TIMER 1
 ' mailbox motion kinds
 #define MK_GOJ 1
 #define MK_GO 2
