@@ -109,7 +109,9 @@ Function CmdGo
     If code = 0 Then
         Call SetRefPoint
         Call BuildPose(PT_CHECK)
-        Call ApplyFlags(PT_CHECK)
+        code = ApplyFlags(PT_CHECK)
+    EndIf
+    If code = 0 Then
         code = CheckPtpTarget(PT_CHECK)
     EndIf
     If code <> 0 Then
@@ -157,7 +159,7 @@ Fend
 Function CmdSweep
     Long code, i, j
     code = NumArg(0, 1, 6)
-    If code = 0 And g_num(0) <> Int(g_num(0)) Then
+    If code = 0 And g_num(0) <> FloorL(g_num(0)) Then
         g_errText$ = "joint: expected 1..6"
         code = E_BAD_FIELD
     EndIf
@@ -215,7 +217,7 @@ Function SweepPlan(j As Long, rate As Double, span As Double) As Long
     If g_powerHigh = 0 Then
         cap = LOW_SPEEDJ_CAP_PCT
     EndIf
-    pc = Int(pct + 0.5)
+    pc = FloorL(pct + 0.5)
     If pct > cap Then
         g_errText$ = "rate above " + Fmt3$(cap * vmax / 100) + " deg/s of Power " + PowerName$
         SweepPlan = E_SPEED_LIMIT
@@ -315,7 +317,7 @@ Function CmdVel
         Call RequestStop(SR_CMD)
     ElseIf moving = 1 Then
         Call WriteVelocity
-        g_tLastVel = Tmr(CLOCK)
+        TmReset WD_TIMER
         If g_state <> ST_STREAMING Then
             g_stopReason = SR_NONE
             g_state = ST_STREAMING
@@ -368,6 +370,14 @@ Function MotorOnNow As Long
         Reset
         g_ctrlErr = 0
     EndIf
+    If TaskState(TASK_MOTION) = 0 Then
+        Call StartMotionTask
+    EndIf
+    If TaskState(TASK_MOTION) = 0 Then
+        g_errText$ = "the motion task is not running (Xqt failed): restart main"
+        MotorOnNow = E_FAULT
+        Exit Function
+    EndIf
     Motor On
     ' SPEL+ Motor On set Speed*, Accel* to defaults, CP Off and Power Low (ref. Motor); the program follows
     Power Low
@@ -398,11 +408,31 @@ Function MotorOffNow
     MemOff MB_STOP
     g_afterStop = ST_IDLE
     g_state = ST_OFF
-    Xqt TASK_MOTION, MotionTask
+    Call StartMotionTask
     Exit Function
 OffErr:
     ' Quit of a motion task that is not running, or Motor Off with the motors already off: go on
     EResume Next
+Fend
+
+' Start the motion task once the quit one has ended (TaskState 0, ref. TaskState): an Xqt of a task number still
+' in use fails. Bounded to 1 s; MotorOnNow checks again and refuses MOTOR,ON (E_FAULT) if it is still not running.
+Function StartMotionTask
+    Long n
+    OnErr GoTo StartErr
+    n = 0
+    Do While TaskState(TASK_MOTION) <> 0 And n < 100
+        Wait 0.01
+        n = n + 1
+    Loop
+    If TaskState(TASK_MOTION) = 0 Then
+        Xqt TASK_MOTION, MotionTask
+    EndIf
+    Exit Function
+StartErr:
+    ' reported by MotorOnNow, which finds no motion task running
+    EResume StartDone
+StartDone:
 Fend
 
 Function ClearFlags
@@ -465,17 +495,34 @@ Function FlagPart(p$ As String) As Long
 Fend
 
 ' GO's branch. Without a wrist flag LJM picks the wrist and J4/J6 turns of least joint motion from the
-' reference (never Here); LJM keeps the reference's hand and elbow, so given flags are applied after it.
-Function ApplyFlags(pt As Long)
+' reference (never Here); LJM keeps the reference's hand and elbow, so given flags are applied after it. The flags
+' are set with the constant words the Hand, Elbow and Wrist pages give (Righty/Lefty, Above/Below, NoFlip/Flip).
+' LJM of an unreachable target raises an error: answered as E_UNREACHABLE here, because an error reaching the
+' comm task's handler would be taken for a dropped link.
+Function ApplyFlags(pt As Long) As Long
+    OnErr GoTo FlagsErr
+    ApplyFlags = 0
     If g_flagWrist = 0 Then
         P(pt) = LJM(P(pt), P(PT_REF))
+    ElseIf g_flagWrist = 2 Then
+        Wrist P(pt), Flip
     Else
-        Wrist P(pt), g_flagWrist
+        Wrist P(pt), NoFlip
     EndIf
-    If g_flagHand <> 0 Then
-        Hand P(pt), g_flagHand
+    If g_flagHand = 1 Then
+        Hand P(pt), Righty
+    ElseIf g_flagHand = 2 Then
+        Hand P(pt), Lefty
     EndIf
-    If g_flagElbow <> 0 Then
-        Elbow P(pt), g_flagElbow
+    If g_flagElbow = 1 Then
+        Elbow P(pt), Above
+    ElseIf g_flagElbow = 2 Then
+        Elbow P(pt), Below
     EndIf
+    Exit Function
+FlagsErr:
+    g_errText$ = "target out of reach (no inverse kinematics solution with these flags)"
+    ApplyFlags = E_UNREACHABLE
+    EResume FlagsDone
+FlagsDone:
 Fend
