@@ -11,7 +11,8 @@ from imuarm import _core
 from imuarm.attitude import METHODS, Ekf6, Ekf6Settings, Ekf6Status, estimate
 from imuarm.attitude import quaternion as quat
 from imuarm.attitude.broad import default_data_dir, load_trial
-from imuarm.attitude.reference import Ekf6Reference
+
+from oracles.ekf6 import Ekf6Reference
 
 G = 9.81
 MAG_EARTH = np.array([0.0, 20.0, -40.0])  # ENU, µT: north (+y) and down
@@ -114,7 +115,7 @@ def test_the_c_filter_equals_the_python_reference_through_the_gimbal_clamp():
 
 
 def test_the_c_pieces_equal_the_python_reference_pieces():
-    from imuarm.attitude import reference as py
+    from oracles import ekf6 as py
 
     rng = np.random.default_rng(3)
     for _ in range(20):

@@ -10,13 +10,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import teleop_law_reference as oracle
 from imuarm import _core
 from imuarm.attitude.broad import default_data_dir, load_trial
 from imuarm.attitude.quaternion import euler_to_quaternion
 from imuarm.teleop.config import TeleopConfig, parameter_table
 from imuarm.teleop.laws import (ControlLaw, LawOutput, _core_settings, law_angles, velocity_commands, within_deadbands,
                                  wrap_angle)
+
+from oracles import law as oracle
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 BROAD = default_data_dir()

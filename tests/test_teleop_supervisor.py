@@ -7,7 +7,6 @@ import math
 
 import numpy as np
 import pytest
-from teleop_limits_reference import ReferenceLimits
 
 from imuarm import kinematics as kin
 from imuarm.attitude.quaternion import euler_to_quaternion
@@ -15,6 +14,8 @@ from imuarm.robot import RobotStatus
 from imuarm.teleop.config import TeleopConfig
 from imuarm.teleop.supervisor import (Code, Command, CommandKind, State, Supervisor, SupervisorInputs,
                                       SupervisorStatus, Teleop, braking_speed, send)
+
+from oracles.limits import ReferenceLimits
 
 LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
 TICK = 0.01

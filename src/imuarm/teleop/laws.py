@@ -17,7 +17,7 @@ referenced to gravity (the device held level is zero, whatever its heading); yaw
 
 The laws live in the C core (core/src/law.c, bound as ``imuarm._core.Law`` and ``law_batch``): one source of truth,
 and ``velocity_commands`` runs the same C step in a loop, so batch and streaming agree by construction. This module
-is the Python API: it validates, converts and names things. tests/teleop_law_reference.py is the numpy oracle the
+is the Python API: it validates, converts and names things. tests/oracles/law.py is the numpy oracle the
 tests compare the C laws with.
 """
 
