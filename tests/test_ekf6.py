@@ -1,5 +1,9 @@
 """Tests of the report's EKF (imuarm.attitude.Ekf6 over core/ekf6.c): against the pure-Python twin on real and
-synthetic data, against closed-form truths of synthetic motions, and of the Python API."""
+synthetic data, against closed-form truths of synthetic motions, and of the Python API.
+
+The behaviour tests (closed-form truths, status and rejection rules) take ``impl``: they run on the C filter and on
+its twin (tests/oracles/ekf6.py), as VQF's suite runs every implementation, so a wrong expectation cannot hide
+behind an agreement of the two."""
 
 import math
 from pathlib import Path
@@ -12,11 +16,18 @@ from imuarm.attitude import METHODS, Ekf6, Ekf6Settings, Ekf6Status, estimate
 from imuarm.attitude import quaternion as quat
 from imuarm.attitude.broad import default_data_dir, load_trial
 
-from oracles.ekf6 import Ekf6Reference
+from oracles import ekf6 as oracle
 
 G = 9.81
 MAG_EARTH = np.array([0.0, 20.0, -40.0])  # ENU, µT: north (+y) and down
 BROAD_02 = default_data_dir() / "02_undisturbed_slow_rotation_B.mat"
+IMPLEMENTATIONS = {"core": Ekf6, "oracle": oracle.Ekf6}
+
+
+@pytest.fixture(params=list(IMPLEMENTATIONS))
+def impl(request):
+    """The filter class under test: the C core's (imuarm.attitude.Ekf6) or the twin (oracles.ekf6.Ekf6)."""
+    return IMPLEMENTATIONS[request.param]
 
 
 def sensors(q_true: np.ndarray):
@@ -49,8 +60,8 @@ def steady_gain(q_per_s: float, r: float, dt: float) -> float:
 def run_both(gyr, acc, mag, dt, settings=None):
     c = Ekf6(settings)
     q_c, status = c.run(gyr, acc, mag, dt)
-    ref = Ekf6Reference(settings)
-    q_ref = ref.run(gyr, acc, mag, dt)
+    ref = oracle.Ekf6(settings)
+    q_ref, _ = ref.run(gyr, acc, mag, dt)
     return c, q_c, status, ref, q_ref
 
 
@@ -64,8 +75,8 @@ def test_the_c_filter_equals_the_python_reference_on_a_broad_recording():
     dt = np.full(3000, 1.0 / trial.rate_hz)
     c, q_c, _, ref, q_ref = run_both(trial.gyr[s], trial.acc[s], trial.mag[s], dt)
     assert np.max(np.abs(q_c - q_ref)) < 1e-9
-    assert np.max(np.abs(c.state - ref.get_state())) < 1e-9
-    assert np.max(np.abs(c.covariance - ref.get_covariance())) < 1e-9
+    assert np.max(np.abs(c.state - ref.state)) < 1e-9
+    assert np.max(np.abs(c.covariance - ref.covariance)) < 1e-9
 
 
 def test_the_c_filter_equals_the_python_reference_on_noisy_synthetic_data():
@@ -88,7 +99,7 @@ def test_the_c_filter_equals_the_python_reference_on_noisy_synthetic_data():
     settings = Ekf6Settings(mag_declination_rad=0.05)
     c, q_c, status, ref, q_ref = run_both(gyr, acc, mag, dt, settings)
     assert np.max(np.abs(q_c - q_ref)) < 1e-9
-    assert np.max(np.abs(c.covariance - ref.get_covariance())) < 1e-9
+    assert np.max(np.abs(c.covariance - ref.covariance)) < 1e-9
     assert status[1000] == Ekf6Status.BAD_DT
     assert all(status[500:520] & Ekf6Status.NO_MAG)
 
@@ -100,23 +111,21 @@ def test_the_c_filter_equals_the_python_reference_through_the_gimbal_clamp():
     q_true = quat.multiply(quat.euler_to_quaternion(e0), quat.from_rotvec(np.outer(np.arange(n) / rate_hz, omega)))
     acc, mag = sensors(q_true)
     gyr = np.tile(omega, (n, 1))
-    c, ref = Ekf6(), Ekf6Reference()
+    c, ref = Ekf6(), oracle.Ekf6()
     c.set_state(e0, omega, 1e-2 * np.eye(6))
     ref.set_state(e0, omega, 1e-2 * np.eye(6))
-    names = {Ekf6Status.NEAR_GIMBAL_LOCK: "NEAR_GIMBAL_LOCK", Ekf6Status.NO_MAG: "NO_MAG"}
     clamped = 0
     for k in range(n):
         status = c.update(gyr[k], acc[k], mag[k], 1.0 / rate_hz)
-        assert {v for b, v in names.items() if status & b} == ref.update(gyr[k], acc[k], mag[k], 1.0 / rate_hz)
+        assert status == ref.update(gyr[k], acc[k], mag[k], 1.0 / rate_hz)
         clamped += bool(status & Ekf6Status.NEAR_GIMBAL_LOCK)
-        assert np.max(np.abs(c.quaternion - ref.get_quaternion())) < 1e-9
+        assert np.max(np.abs(c.quaternion - ref.quaternion)) < 1e-9
     assert clamped > 0
-    assert np.max(np.abs(c.covariance - ref.get_covariance())) < 1e-9 * np.max(np.abs(c.covariance))
+    assert np.max(np.abs(c.covariance - ref.covariance)) < 1e-9 * np.max(np.abs(c.covariance))
 
 
 def test_the_c_pieces_equal_the_python_reference_pieces():
-    from oracles import ekf6 as py
-
+    py = oracle
     rng = np.random.default_rng(3)
     for _ in range(20):
         e = rng.uniform(-1.5, 1.5, 3)
@@ -139,18 +148,18 @@ def test_the_c_pieces_equal_the_python_reference_pieces():
     ((0.0, 1.0, 0.0), 1.0),  # pitch to 57°, well short of 90°
     ((0.0, 0.0, -1.0), 8.0),  # yaw through ±180°
 ])
-def test_a_constant_rate_about_one_axis_follows_the_closed_form_truth_to_rounding(omega, duration_s):
+def test_a_constant_rate_about_one_axis_follows_the_closed_form_truth_to_rounding(impl, omega, duration_s):
     # From identity, a rotation about one body axis changes one Euler angle at the constant rate: the first-order
     # time update (Eq. 3) is then exact and the ideal measurements agree with it, so only rounding remains.
     q_true, gyr, acc, mag = constant_rate(np.array(omega), 100.0, duration_s)
-    q_est, _ = Ekf6().run(gyr, acc, mag, np.full(len(gyr), 0.01))
+    q_est, _ = impl().run(gyr, acc, mag, np.full(len(gyr), 0.01))
     assert np.max(angle_between(q_est, q_true)) < 1e-9
 
 
-def test_a_constant_rate_about_a_skew_axis_follows_the_closed_form_truth_within_the_integration_error():
+def test_a_constant_rate_about_a_skew_axis_follows_the_closed_form_truth_within_the_integration_error(impl):
     rate_hz, dt = 100.0, 0.01
     q_true, gyr, acc, mag = constant_rate(np.array([0.3, 0.4, 0.5]), rate_hz, 3.0)
-    q_est, _ = Ekf6().run(gyr, acc, mag, np.full(len(gyr), dt))
+    q_est, _ = impl().run(gyr, acc, mag, np.full(len(gyr), dt))
     # Euler rates now vary: Eq. 3 errs by at most ½|ϑ̈|max Δt² per step; each update keeps (1 - K) of the error,
     # K ≥ K_yaw (the weakest measurement), so the error stays below ½|ϑ̈|max Δt² (1 - K)/K; factor 2 for the
     # coupling through P's cross terms.
@@ -163,7 +172,7 @@ def test_a_constant_rate_about_a_skew_axis_follows_the_closed_form_truth_within_
     assert np.max(err) > 0.0  # the integration error is real: the bound is not vacuous
 
 
-def test_at_rest_with_a_gyro_bias_the_measurements_hold_the_angles_at_a_small_constant_offset():
+def test_at_rest_with_a_gyro_bias_the_measurements_hold_the_angles_at_a_small_constant_offset(impl):
     # The report's filter has no bias state: the rate states follow the biased gyro, the angles integrate it, and
     # the accelerometer (roll, pitch) and magnetometer (yaw) pull them back. A scalar filter in steady state keeps
     # the offset e = (1 - K)/K · b Δt per axis.
@@ -172,7 +181,7 @@ def test_at_rest_with_a_gyro_bias_the_measurements_hold_the_angles_at_a_small_co
     q_true = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
     acc, mag = sensors(q_true)
     s = Ekf6Settings()
-    f = Ekf6(s)
+    f = impl(s)
     f.run(np.tile(bias, (n, 1)), acc, mag, np.full(n, dt))
     euler_60s = f.euler
     offset = [(1.0 - k) / k * b * dt for k, b in
@@ -189,21 +198,21 @@ def test_at_rest_with_a_gyro_bias_the_measurements_hold_the_angles_at_a_small_co
     assert np.allclose(f.euler, euler_60s, rtol=0, atol=1e-9)
 
 
-def test_without_a_magnetometer_yaw_integrates_the_gyro_bias():
+def test_without_a_magnetometer_yaw_integrates_the_gyro_bias(impl):
     n, dt = 6000, 0.01
     bias = np.array([0.0, 0.0, 0.015])
     q_true = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
     acc, _ = sensors(q_true)
-    q_est = estimate(np.tile(bias, (n, 1)), acc, None, 1.0 / dt, "ekf6")
+    q_est, _ = impl().run(np.tile(bias, (n, 1)), acc, None, np.full(n, dt))
     yaw = quat.quaternion_to_euler(q_est)[:, 2]
     # 6D: yaw starts at 0 and follows ∫ r dt = b t exactly (nothing measures it)
     assert yaw[-1] == pytest.approx(bias[2] * (n - 1) * dt, rel=1e-9)
 
 
-def test_pitch_through_ninety_degrees_gives_a_defined_output_and_recovers():
+def test_pitch_through_ninety_degrees_gives_a_defined_output_and_recovers(impl):
     rate_hz = 100.0
     q_true, gyr, acc, mag = constant_rate(np.array([0.0, 1.0, 0.0]), rate_hz, 4.0)  # pitch 0 → 229°
-    q_est, status = Ekf6().run(gyr, acc, mag, np.full(len(gyr), 1.0 / rate_hz))
+    q_est, status = impl().run(gyr, acc, mag, np.full(len(gyr), 1.0 / rate_hz))
     assert np.all(np.isfinite(q_est))
     assert np.allclose(np.linalg.norm(q_est, axis=1), 1.0, atol=1e-12)
     near = (status & Ekf6Status.NEAR_GIMBAL_LOCK) != 0
@@ -219,8 +228,8 @@ def test_pitch_through_ninety_degrees_gives_a_defined_output_and_recovers():
 # --- the Python API -------------------------------------------------------------------------------------------------
 
 
-def test_before_the_first_sample_the_orientation_is_nan_and_the_first_sample_initialises():
-    f = Ekf6()
+def test_before_the_first_sample_the_orientation_is_nan_and_the_first_sample_initialises(impl):
+    f = impl()
     assert np.all(np.isnan(f.quaternion)) and not f.initialised
     status = f.update([0.0, 0.0, 0.0], [0.0, 0.0, G], [0.0, 20.0, -40.0], 0.01)
     assert status == Ekf6Status.INITIALISED and f.initialised
@@ -229,8 +238,8 @@ def test_before_the_first_sample_the_orientation_is_nan_and_the_first_sample_ini
 
 
 @pytest.mark.parametrize("dt", [0.0, -0.01, math.nan, math.inf])
-def test_a_bad_dt_is_rejected_with_a_status_and_changes_nothing(dt):
-    f = Ekf6()
+def test_a_bad_dt_is_rejected_with_a_status_and_changes_nothing(impl, dt):
+    f = impl()
     f.update([0.1, 0.0, 0.0], [0.0, 0.0, G], [0.0, 20.0, -40.0], 0.01)
     before = f.state, f.covariance
     status = f.update([0.1, 0.0, 0.0], [0.0, 0.0, G], [0.0, 20.0, -40.0], dt)
@@ -238,8 +247,8 @@ def test_a_bad_dt_is_rejected_with_a_status_and_changes_nothing(dt):
     assert np.array_equal(f.state, before[0]) and np.array_equal(f.covariance, before[1])
 
 
-def test_mag_none_and_mag_nan_both_skip_the_yaw_measurement():
-    a, b = Ekf6(), Ekf6()
+def test_mag_none_and_mag_nan_both_skip_the_yaw_measurement(impl):
+    a, b = impl(), impl()
     for f, mag in ((a, None), (b, [math.nan] * 3)):
         f.set_state([0.0, 0.0, 0.5], [0.0, 0.0, 0.0])
         assert f.update([0.0, 0.0, 0.0], [0.0, 0.0, G], mag, 0.01) == Ekf6Status.NO_MAG
@@ -262,6 +271,9 @@ def test_estimate_runs_the_c_batch_with_the_given_settings():
     s = Ekf6Settings(r_diag=(1e-3,) * 6)
     q_expected, _ = Ekf6(s).run(gyr, acc, mag, np.full(len(gyr), 0.02))
     assert np.array_equal(estimate(gyr, acc, mag, 50.0, "ekf6", s), q_expected)
+    # 6D too (the magnetometer-less bias test runs Ekf6.run, so that the twin can run it as well)
+    q_6d, _ = Ekf6().run(gyr, acc, None, np.full(len(gyr), 0.02))
+    assert np.array_equal(estimate(gyr, acc, None, 50.0, "ekf6"), q_6d)
     assert estimate(gyr, acc, mag, 50.0, "ekf6").shape == (len(gyr), 4)
 
 
@@ -301,8 +313,8 @@ def test_invalid_settings_are_refused_with_a_message_naming_the_field(kwargs, me
         Ekf6Settings(**kwargs)
 
 
-def test_set_settings_keeps_the_state():
-    f = Ekf6()
+def test_set_settings_keeps_the_state(impl):
+    f = impl()
     f.set_state([0.1, 0.2, 0.3], [0.0, 0.0, 0.0])
     f.set_settings(Ekf6Settings(r_diag=(1.0,) * 6))
     assert np.allclose(f.euler, [0.1, 0.2, 0.3]) and f.settings.r_diag == (1.0,) * 6

@@ -3,6 +3,10 @@
 Same names and the same step comments as the C, so the two read side by side. Where the C exploits structure
 (block-wise Eq. 6, row-by-row Eqs. 8–10 for H = I and a diagonal R), this twin writes the report's equations
 with full matrices, so that a match is also a check of those shortcuts.
+
+``Ekf6`` has the surface of ``imuarm.attitude.Ekf6`` (``update`` → Ekf6Status, ``run`` → (quaternions, status),
+``initialise``, ``set_state``, ``set_settings``, ``quaternion``, ``euler``, ``state``, ``covariance``, ``status``,
+``initialised``), so that tests/test_ekf6.py runs its behaviour tests on both. It does not validate shapes.
 """
 
 from __future__ import annotations
@@ -12,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from imuarm.attitude.ekf6 import Ekf6Settings
+from imuarm.attitude.ekf6 import Ekf6Settings, Ekf6Status
 
 PI = math.pi
 TWO_PI = 2.0 * math.pi
@@ -105,7 +109,7 @@ def euler_to_quaternion(euler) -> np.ndarray:
                      cy * sp * cr + sy * cp * sr, sy * cp * cr - cy * sp * sr])
 
 
-class Ekf6Reference:
+class Ekf6:
     """The twin of ImuEkf6 and its functions (imu_ekf6_init, _update, _run, _get_*)."""
 
     def __init__(self, settings: Ekf6Settings | None = None):
@@ -116,6 +120,7 @@ class Ekf6Reference:
         self.x = np.zeros(N)
         self.p = np.zeros((N, N))
         self.initialised = False
+        self.status = Ekf6Status.OK  # of the last step, as imuarm.attitude.Ekf6 keeps it
 
     def set_settings(self, settings: Ekf6Settings) -> None:
         self.settings = settings
@@ -151,16 +156,21 @@ class Ekf6Reference:
         yaw = measure_heading(mag, roll, pitch, self.settings.mag_declination_rad) if mag is not None else 0.0
         return np.array([*measure_tilt(acc), yaw, gyr[0], gyr[1], gyr[2]])
 
-    def initialise(self, gyr, acc, mag):
+    def initialise(self, gyr, acc, mag=None) -> Ekf6Status:
+        """Set the state from one sample (x = z, P = diag(r_diag))."""
+        self.status = self._initialise(np.asarray(gyr, dtype=float), np.asarray(acc, dtype=float), mag)
+        return self.status
+
+    def _initialise(self, gyr, acc, mag) -> Ekf6Status:
         if not (np.all(np.isfinite(gyr)) and np.all(np.isfinite(acc))):
-            return "BAD_INPUT"
+            return Ekf6Status.BAD_INPUT
         if mag is not None and not np.all(np.isfinite(mag)):
             mag = None
         # no prior: the yaw measurement is de-rotated by the accelerometer's own roll and pitch
         roll, pitch = measure_tilt(acc)
         z = self.measure(gyr, acc, mag, roll, pitch)
         self.set_state(z[:3], z[3:], None)
-        return "INITIALISED"
+        return Ekf6Status.INITIALISED
 
     def predict(self, dt: float) -> bool:
         """Time update, Eqs. 2-6: θ⁻ = θ + W ω dt, ω⁻ = ω, P⁻ = M P Mᵀ + Q dt."""
@@ -197,42 +207,49 @@ class Ekf6Reference:
         # Eq. 10: P+ = P- - K H P-
         self.p = self.p - k_gain @ h @ self.p
 
-    def update(self, gyr, acc, mag, dt_s: float):
-        """One filter step; returns a set of status names (the C returns bits)."""
-        gyr = np.asarray(gyr, dtype=float)
-        acc = np.asarray(acc, dtype=float)
+    def update(self, gyr, acc, mag, dt_s: float) -> Ekf6Status:
+        """One filter step; returns (and keeps in ``status``) the step's status bits."""
+        self.status = self._update(np.asarray(gyr, dtype=float), np.asarray(acc, dtype=float), mag, dt_s)
+        return self.status
+
+    def _update(self, gyr, acc, mag, dt_s: float) -> Ekf6Status:
         if not (np.all(np.isfinite(gyr)) and np.all(np.isfinite(acc))):
-            return {"BAD_INPUT"}
+            return Ekf6Status.BAD_INPUT
         if not self.initialised:
-            status = {self.initialise(gyr, acc, mag)}
-            return status | ({"NO_MAG"} if mag is None or not np.all(np.isfinite(mag)) else set())
+            status = self._initialise(gyr, acc, mag)
+            return status | (Ekf6Status.NO_MAG if mag is None or not np.all(np.isfinite(mag)) else Ekf6Status.OK)
         if not (dt_s > 0.0) or not math.isfinite(dt_s):
-            return {"BAD_DT"}
+            return Ekf6Status.BAD_DT
         if mag is not None and not np.all(np.isfinite(mag)):
             mag = None
-        status = {"NEAR_GIMBAL_LOCK"} if self.predict(dt_s) else set()
+        status = Ekf6Status.NEAR_GIMBAL_LOCK if self.predict(dt_s) else Ekf6Status.OK
         self.correct(gyr, acc, mag)
         self.normalise_angles()
         if abs(self.x[PITCH]) > HALF_PI - self.settings.gimbal_margin_rad:
-            status.add("NEAR_GIMBAL_LOCK")
-        return status | ({"NO_MAG"} if mag is None else set())
+            status |= Ekf6Status.NEAR_GIMBAL_LOCK
+        return status | (Ekf6Status.NO_MAG if mag is None else Ekf6Status.OK)
 
-    def run(self, gyr, acc, mag, dt_s) -> np.ndarray:
-        """n samples → (n, 4) quaternions (NaN before initialisation)."""
+    def run(self, gyr, acc, mag, dt_s) -> tuple[np.ndarray, np.ndarray]:
+        """n samples → ((n, 4) quaternions (NaN before initialisation), (n,) status bits)."""
         out = np.empty((len(gyr), 4))
+        status = np.empty(len(gyr), dtype=np.int64)
         for k in range(len(gyr)):
-            self.update(gyr[k], acc[k], None if mag is None else mag[k], float(dt_s[k]))
-            out[k] = self.get_quaternion()
-        return out
+            status[k] = self.update(gyr[k], acc[k], None if mag is None else mag[k], float(dt_s[k]))
+            out[k] = self.quaternion
+        return out, status
 
-    def get_euler(self) -> np.ndarray:
+    @property
+    def euler(self) -> np.ndarray:
         return self.x[:3].copy() if self.initialised else np.full(3, np.nan)
 
-    def get_state(self) -> np.ndarray:
+    @property
+    def state(self) -> np.ndarray:
         return self.x.copy() if self.initialised else np.full(N, np.nan)
 
-    def get_quaternion(self) -> np.ndarray:
+    @property
+    def quaternion(self) -> np.ndarray:
         return euler_to_quaternion(self.x) if self.initialised else np.full(4, np.nan)
 
-    def get_covariance(self) -> np.ndarray:
+    @property
+    def covariance(self) -> np.ndarray:
         return self.p.copy()
