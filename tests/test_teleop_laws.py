@@ -1,5 +1,8 @@
 """Control laws (imuarm.teleop.laws over core/law.c) and their config: the report's seed law, the continuous law,
-batch == streaming, and the C core against its numpy oracle (tests/teleop_law_reference.py)."""
+batch == streaming, and the C core against its numpy oracle (tests/oracles/law.py).
+
+The tests of the laws' behaviour take ``impl``, the module under test: imuarm.teleop.laws (the C core) or the oracle,
+which has the same names. Each hand-derived expectation is so checked on both, not only their agreement."""
 
 from __future__ import annotations
 
@@ -13,8 +16,9 @@ import pytest
 from imuarm import _core
 from imuarm.attitude.broad import default_data_dir, load_trial
 from imuarm.attitude.quaternion import euler_to_quaternion
+from imuarm.teleop import laws
 from imuarm.teleop.config import TeleopConfig, parameter_table
-from imuarm.teleop.laws import (ControlLaw, LawOutput, _core_settings, law_angles, velocity_commands, within_deadbands,
+from imuarm.teleop.laws import (ControlLaw, _core_settings, law_angles, velocity_commands, within_deadbands,
                                  wrap_angle)
 
 from oracles import law as oracle
@@ -23,14 +27,22 @@ DOCS = Path(__file__).resolve().parents[1] / "docs"
 BROAD = default_data_dir()
 VMAX = 0.25  # default max_speed, m/s
 DT = 0.01
+IMPLEMENTATIONS = {"core": laws, "oracle": oracle}
+
+
+@pytest.fixture(params=list(IMPLEMENTATIONS))
+def impl(request):
+    """The laws under test: imuarm.teleop.laws (the C core) or the oracle (tests/oracles/law.py)."""
+    return IMPLEMENTATIONS[request.param]
 
 
 def q_of(roll_deg: float, pitch_deg: float = 0.0, yaw_deg: float = 0.0) -> np.ndarray:
     return euler_to_quaternion(np.radians([roll_deg, pitch_deg, yaw_deg]))
 
 
-def engaged(mode: str = "seed", yaw_deg: float = 0.0, **cfg) -> ControlLaw:
-    law = ControlLaw(TeleopConfig(**cfg), mode)
+def engaged(impl, mode: str = "seed", yaw_deg: float = 0.0, **cfg):
+    """impl's ControlLaw for TeleopConfig(**cfg), engaged level at the heading yaw_deg."""
+    law = impl.ControlLaw(TeleopConfig(**cfg), mode)
     law.engage(q_of(0.0, 0.0, yaw_deg))
     return law
 
@@ -38,54 +50,54 @@ def engaged(mode: str = "seed", yaw_deg: float = 0.0, **cfg) -> ControlLaw:
 # ---------------------------------------------------------------------------------------------------- seed law
 
 
-def test_seed_roll_of_minus_30_deg_moves_minus_x_at_a_third_of_max_speed():
-    v = engaged().step(q_of(-30.0), DT)
+def test_seed_roll_of_minus_30_deg_moves_minus_x_at_a_third_of_max_speed(impl):
+    v = engaged(impl).step(q_of(-30.0), DT)
     np.testing.assert_allclose(v, [-VMAX / 3.0, 0.0, 0.0], rtol=1e-12)
 
 
-def test_seed_speed_is_proportional_to_the_angle_so_it_steps_at_the_deadband_edge():
-    law = engaged()
+def test_seed_speed_is_proportional_to_the_angle_so_it_steps_at_the_deadband_edge(impl):
+    law = engaged(impl)
     assert np.all(law.step(q_of(4.999), DT) == 0.0)
     v = law.step(q_of(5.001), DT)
     np.testing.assert_allclose(v[0], VMAX * 5.001 / 90.0, rtol=1e-9)  # ≈ 13.9 mm/s, not ≈ 0
 
 
-def test_seed_deadband_edge_itself_is_no_motion():
-    a = law_angles(q_of(30.0), 0.0)[0]
-    law2 = engaged(deadband_roll_rad=float(a))  # exactly the angle the law will see
+def test_seed_deadband_edge_itself_is_no_motion(impl):
+    a = impl.law_angles(q_of(30.0), 0.0)[0]
+    law2 = engaged(impl, deadband_roll_rad=float(a))  # exactly the angle the law will see
     assert np.all(law2.step(q_of(30.0), DT) == 0.0)
 
 
-def test_seed_angles_beyond_90_deg_saturate_at_max_speed():
-    np.testing.assert_allclose(engaged().step(q_of(120.0), DT), [VMAX, 0, 0], rtol=1e-12)
-    np.testing.assert_allclose(engaged().step(q_of(-179.0), DT), [-VMAX, 0, 0], rtol=1e-12)
+def test_seed_angles_beyond_90_deg_saturate_at_max_speed(impl):
+    np.testing.assert_allclose(engaged(impl).step(q_of(120.0), DT), [VMAX, 0, 0], rtol=1e-12)
+    np.testing.assert_allclose(engaged(impl).step(q_of(-179.0), DT), [-VMAX, 0, 0], rtol=1e-12)
 
 
-def test_seed_pitch_drives_y_and_yaw_relative_to_engage_drives_z():
-    np.testing.assert_allclose(engaged().step(q_of(0.0, 45.0), DT), [0, VMAX / 2, 0], atol=1e-15)
-    np.testing.assert_allclose(engaged(yaw_deg=50.0).step(q_of(0.0, 0.0, 50.0 - 60.0), DT),
+def test_seed_pitch_drives_y_and_yaw_relative_to_engage_drives_z(impl):
+    np.testing.assert_allclose(engaged(impl).step(q_of(0.0, 45.0), DT), [0, VMAX / 2, 0], atol=1e-15)
+    np.testing.assert_allclose(engaged(impl, yaw_deg=50.0).step(q_of(0.0, 0.0, 50.0 - 60.0), DT),
                                [0, 0, -VMAX * 60 / 90], rtol=1e-12)
 
 
-def test_seed_yaw_inside_its_20_deg_deadband_is_no_motion():
-    assert np.all(engaged(yaw_deg=10.0).step(q_of(0.0, 0.0, 29.0), DT) == 0.0)
+def test_seed_yaw_inside_its_20_deg_deadband_is_no_motion(impl):
+    assert np.all(engaged(impl, yaw_deg=10.0).step(q_of(0.0, 0.0, 29.0), DT) == 0.0)
 
 
-def test_seed_yaw_relative_angle_wraps_through_180_deg():
+def test_seed_yaw_relative_angle_wraps_through_180_deg(impl):
     # engaged at +170°, now at −160°: turned +30° (not −330°)
-    np.testing.assert_allclose(engaged(yaw_deg=170.0).step(q_of(0, 0, -160.0), DT), [0, 0, VMAX / 3], rtol=1e-9)
+    np.testing.assert_allclose(engaged(impl, yaw_deg=170.0).step(q_of(0, 0, -160.0), DT), [0, 0, VMAX / 3], rtol=1e-9)
     # engaged at −175°, now at +175°: turned −10°, inside the deadband
-    assert np.all(engaged(yaw_deg=-175.0).step(q_of(0, 0, 175.0), DT) == 0.0)
+    assert np.all(engaged(impl, yaw_deg=-175.0).step(q_of(0, 0, 175.0), DT) == 0.0)
 
 
-def test_wrap_angle_maps_into_minus_pi_to_pi():
-    np.testing.assert_allclose(wrap_angle([math.radians(190.0), -math.radians(190.0), 0.0]),
+def test_wrap_angle_maps_into_minus_pi_to_pi(impl):
+    np.testing.assert_allclose(impl.wrap_angle([math.radians(190.0), -math.radians(190.0), 0.0]),
                                [math.radians(-170.0), math.radians(170.0), 0.0], atol=1e-12)
-    assert wrap_angle(math.pi) == -math.pi
+    assert impl.wrap_angle(math.pi) == -math.pi
 
 
-def test_seed_roll_and_pitch_take_precedence_over_yaw_one_axis_at_a_time():
-    law = engaged()
+def test_seed_roll_and_pitch_take_precedence_over_yaw_one_axis_at_a_time(impl):
+    law = engaged(impl)
     np.testing.assert_allclose(law.step(q_of(0, 0, 60.0), DT), [0, 0, VMAX * 60 / 90], rtol=1e-12)
     v = law.step(q_of(30.0, 0, 60.0), DT)
     np.testing.assert_allclose(v, [VMAX / 3, 0, 0], rtol=1e-9)
@@ -94,22 +106,22 @@ def test_seed_roll_and_pitch_take_precedence_over_yaw_one_axis_at_a_time():
     assert law.last.axis == "pitch"
 
 
-def test_seed_larger_excess_over_the_deadband_wins_between_roll_and_pitch():
-    v = engaged().step(q_of(10.0, 20.0), DT)
+def test_seed_larger_excess_over_the_deadband_wins_between_roll_and_pitch(impl):
+    v = engaged(impl).step(q_of(10.0, 20.0), DT)
     assert v[0] == 0.0 and v[1] > 0.0
     # with unequal deadbands the excess decides, not the angle: roll 12° − 10° = 2° < pitch 7° − 3° = 4°
-    v = engaged(deadband_roll_rad=math.radians(10), deadband_pitch_rad=math.radians(3)).step(q_of(12.0, 7.0), DT)
+    v = engaged(impl, deadband_roll_rad=math.radians(10), deadband_pitch_rad=math.radians(3)).step(q_of(12.0, 7.0), DT)
     assert v[0] == 0.0 and v[1] > 0.0
 
 
-def test_seed_exact_tie_from_rest_goes_to_roll():
-    law = engaged()
+def test_seed_exact_tie_from_rest_goes_to_roll(impl):
+    law = engaged(impl)
     v = law.step(q_of(20.0, 20.0), DT)  # |roll| and |pitch| of this quaternion differ by < 1e-12
     assert law.last.axis == "roll" and v[1] == 0.0
 
 
-def test_seed_active_axis_keeps_it_until_the_other_beats_it_by_the_hysteresis():
-    law = engaged()  # hysteresis 2°
+def test_seed_active_axis_keeps_it_until_the_other_beats_it_by_the_hysteresis(impl):
+    law = engaged(impl)  # hysteresis 2°
     law.step(q_of(20.0, 10.0), DT)
     assert law.last.axis == "roll"
     for pitch in (19.0, 20.5, 21.9):  # pitch's excess within 2° above roll's: roll keeps the axis
@@ -123,19 +135,19 @@ def test_seed_active_axis_keeps_it_until_the_other_beats_it_by_the_hysteresis():
     assert law.last.axis == "roll"
 
 
-def test_seed_axis_mapping_and_signs_are_configurable():
-    law = engaged(axis_roll="-y", axis_pitch="+z", axis_yaw="+x")
+def test_seed_axis_mapping_and_signs_are_configurable(impl):
+    law = engaged(impl, axis_roll="-y", axis_pitch="+z", axis_yaw="+x")
     np.testing.assert_allclose(law.step(q_of(30.0), DT), [0, -VMAX / 3, 0], rtol=1e-12, atol=1e-15)
 
 
-def test_seed_max_speed_and_full_speed_angle_are_configurable():
-    law = engaged(max_speed_m_s=0.1, full_speed_angle_rad=math.radians(45.0))
+def test_seed_max_speed_and_full_speed_angle_are_configurable(impl):
+    law = engaged(impl, max_speed_m_s=0.1, full_speed_angle_rad=math.radians(45.0))
     np.testing.assert_allclose(law.step(q_of(30.0), DT), [0.1 * 30 / 45, 0, 0], rtol=1e-12)
     np.testing.assert_allclose(law.step(q_of(60.0), DT), [0.1, 0, 0], rtol=1e-12)
 
 
-def test_roll_and_pitch_are_absolute_whatever_the_heading():
-    law = engaged(yaw_deg=0.0)
+def test_roll_and_pitch_are_absolute_whatever_the_heading(impl):
+    law = engaged(impl, yaw_deg=0.0)
     # the same tilt at another heading (inside the yaw deadband) commands the same speed
     np.testing.assert_allclose(law.step(q_of(30.0, 0, 15.0), DT), [VMAX / 3, 0, 0], rtol=1e-9)
 
@@ -143,8 +155,8 @@ def test_roll_and_pitch_are_absolute_whatever_the_heading():
 # ---------------------------------------------------------------------------------------------- continuous law
 
 
-def test_continuous_has_no_step_at_the_deadband_edge():
-    law = engaged("continuous", accel_limit_m_s2=1e6)
+def test_continuous_has_no_step_at_the_deadband_edge(impl):
+    law = engaged(impl, "continuous", accel_limit_m_s2=1e6)
     assert np.all(law.step(q_of(4.999), DT) == 0.0)
     assert law.step(q_of(5.0 + 1e-9), DT)[0] < 1e-10
     v = law.step(q_of(5.01), DT)
@@ -152,19 +164,19 @@ def test_continuous_has_no_step_at_the_deadband_edge():
     np.testing.assert_allclose(v[0], VMAX * 0.01 / 85.0, rtol=1e-6)
 
 
-def test_continuous_speed_is_linear_from_the_deadband_to_90_deg():
-    law = engaged("continuous", accel_limit_m_s2=1e6)
+def test_continuous_speed_is_linear_from_the_deadband_to_90_deg(impl):
+    law = engaged(impl, "continuous", accel_limit_m_s2=1e6)
     np.testing.assert_allclose(law.step(q_of(47.5), DT)[0], VMAX * 0.5, rtol=1e-9)
     np.testing.assert_allclose(law.step(q_of(90.0 - 1e-9), DT)[0], VMAX, rtol=1e-9)
 
 
-def test_continuous_curve_exponent_shapes_the_speed():
-    law = engaged("continuous", accel_limit_m_s2=1e6, curve_exponent=2.0)
+def test_continuous_curve_exponent_shapes_the_speed(impl):
+    law = engaged(impl, "continuous", accel_limit_m_s2=1e6, curve_exponent=2.0)
     np.testing.assert_allclose(law.step(q_of(47.5), DT)[0], VMAX * 0.25, rtol=1e-9)
 
 
-def test_continuous_drives_all_three_axes_at_once_with_the_norm_capped():
-    law = engaged("continuous", accel_limit_m_s2=1e6)
+def test_continuous_drives_all_three_axes_at_once_with_the_norm_capped(impl):
+    law = engaged(impl, "continuous", accel_limit_m_s2=1e6)
     v = law.step(q_of(0.0, 47.5, 30.0), DT)  # pitch u = 0.5, yaw u = 10/70
     np.testing.assert_allclose(v, [0, VMAX * 0.5, VMAX * 10 / 70], rtol=1e-9, atol=1e-15)
     v = law.step(q_of(80.0, 80.0, 170.0), DT)
@@ -172,8 +184,8 @@ def test_continuous_drives_all_three_axes_at_once_with_the_norm_capped():
     assert np.all(np.abs(v) > 0.05)
 
 
-def test_continuous_respects_the_acceleration_limit():
-    law = engaged("continuous")  # 500 mm/s²: 5 mm/s per 10 ms step
+def test_continuous_respects_the_acceleration_limit(impl):
+    law = engaged(impl, "continuous")  # 500 mm/s²: 5 mm/s per 10 ms step
     speeds = [law.step(q_of(90.0), DT)[0] for _ in range(60)]
     np.testing.assert_allclose(speeds[:50], 0.005 * np.arange(1, 51), rtol=1e-9)
     assert speeds[-1] == pytest.approx(VMAX)
@@ -186,23 +198,23 @@ def test_continuous_respects_the_acceleration_limit():
     np.testing.assert_allclose(prev, [0, -VMAX, 0], atol=1e-12)
 
 
-def test_continuous_engage_starts_from_rest():
-    law = engaged("continuous")
+def test_continuous_engage_starts_from_rest(impl):
+    law = engaged(impl, "continuous")
     for _ in range(30):
         law.step(q_of(90.0), DT)
     law.engage(q_of(0.0))
     assert law.step(q_of(90.0), DT)[0] == pytest.approx(0.005)
 
 
-def test_orientation_control_is_off_by_default():
+def test_orientation_control_is_off_by_default(impl):
     with pytest.raises(ValueError, match="orientation_control"):
-        engaged("continuous").select("orientation")
+        engaged(impl, "continuous").select("orientation")
     with pytest.raises(ValueError, match="orientation_control"):
-        engaged("seed", orientation_control=True).select("orientation")
+        engaged(impl, "seed", orientation_control=True).select("orientation")
 
 
-def test_orientation_target_drives_angular_velocity_and_ramps_translation_down():
-    law = engaged("continuous", orientation_control=True)
+def test_orientation_target_drives_angular_velocity_and_ramps_translation_down(impl):
+    law = engaged(impl, "continuous", orientation_control=True)
     for _ in range(60):
         law.step_twist(q_of(47.5), DT)
     law.select("orientation")
@@ -218,22 +230,22 @@ def test_orientation_target_drives_angular_velocity_and_ramps_translation_down()
 # --------------------------------------------------------------------------------------------- the law's API
 
 
-def test_step_before_engage_is_refused():
+def test_step_before_engage_is_refused(impl):
     with pytest.raises(RuntimeError, match="engage"):
-        ControlLaw().step(q_of(0.0), DT)
+        impl.ControlLaw().step(q_of(0.0), DT)
 
 
-def test_non_finite_attitude_is_refused():
+def test_non_finite_attitude_is_refused(impl):
     with pytest.raises(ValueError, match="non-finite"):
-        engaged().step([np.nan, 0, 0, 0], DT)
-    with pytest.raises(ValueError, match=r"got shape \(4,\) with non-finite values"):  # the C core's check
-        engaged().step(np.array([1.0, 0.0, np.inf, 0.0]), DT)
+        engaged(impl).step([np.nan, 0, 0, 0], DT)
+    with pytest.raises(ValueError, match=r"got shape \(4,\) with non-finite values"):  # core: checked in C
+        engaged(impl).step(np.array([1.0, 0.0, np.inf, 0.0]), DT)
     with pytest.raises(ValueError, match="non-finite"):
-        ControlLaw().engage(np.array([np.nan, 0.0, 0.0, 0.0]))
+        impl.ControlLaw().engage(np.array([np.nan, 0.0, 0.0, 0.0]))
 
 
-def test_a_refused_step_leaves_the_state_as_it_was():
-    law = engaged("continuous")
+def test_a_refused_step_leaves_the_state_as_it_was(impl):
+    law = engaged(impl, "continuous")
     law.step(q_of(90.0), DT)
     last = law.last
     for q, dt in ((np.array([np.nan, 0, 0, 0]), DT), (q_of(90.0), -DT), (q_of(90.0), math.inf)):
@@ -243,15 +255,15 @@ def test_a_refused_step_leaves_the_state_as_it_was():
     assert law.step(q_of(90.0), DT)[0] == pytest.approx(0.010)  # the ramp goes on from 5 mm/s
 
 
-def test_bad_dt_is_refused():
+def test_bad_dt_is_refused(impl):
     with pytest.raises(ValueError, match="dt_s must be a finite time"):
-        engaged().step(q_of(0.0), -0.01)
+        engaged(impl).step(q_of(0.0), -0.01)
     with pytest.raises(ValueError, match="dt_s must be a finite time"):
-        engaged().step(q_of(0.0), math.nan)
+        engaged(impl).step(q_of(0.0), math.nan)
 
 
-def test_step_takes_one_quaternion_as_an_array_or_a_sequence():
-    law = engaged()
+def test_step_takes_one_quaternion_as_an_array_or_a_sequence(impl):
+    law = engaged(impl)
     v = law.step([math.cos(math.radians(15.0)), math.sin(math.radians(15.0)), 0, 0], DT)  # roll 30°, as a list
     np.testing.assert_allclose(v, [VMAX / 3, 0, 0], rtol=1e-12)
     np.testing.assert_array_equal(law.step(q_of(30.0).astype(np.float32), DT), law.step(q_of(30.0).astype(
@@ -263,11 +275,11 @@ def test_step_takes_one_quaternion_as_an_array_or_a_sequence():
         law.step([1.0, 0.0, 0.0], DT)
 
 
-def test_step_twist_returns_copies_and_last_is_a_law_output():
-    law = engaged("continuous", orientation_control=True)
+def test_step_twist_returns_copies_and_last_is_a_law_output(impl):
+    law = engaged(impl, "continuous", orientation_control=True)
     v, w = law.step_twist(q_of(47.5), DT)
     out = law.last
-    assert isinstance(out, LawOutput) and out.axis is None
+    assert isinstance(out, impl.LawOutput) and out.axis is None
     assert all(isinstance(x, np.ndarray) and x.shape == (3,) and x.dtype == float
                for x in (v, w, out.angles_rad, out.v_m_s, out.omega_rad_s))
     np.testing.assert_allclose(out.angles_rad, [math.radians(47.5), 0, 0], atol=1e-12)
@@ -279,8 +291,8 @@ def test_step_twist_returns_copies_and_last_is_a_law_output():
     assert law.last is not out and out.v_m_s[0] == pytest.approx(0.005)  # an earlier output stays as it was
 
 
-def test_engage_disengage_and_select_are_reflected_in_the_attributes():
-    law = ControlLaw(TeleopConfig(mode="continuous", orientation_control=True))
+def test_engage_disengage_and_select_are_reflected_in_the_attributes(impl):
+    law = impl.ControlLaw(TeleopConfig(mode="continuous", orientation_control=True))
     assert not law.engaged and law.yaw_ref_rad is None and law.last is None and law.target == "translation"
     law.engage(q_of(0.0, 0.0, 170.0))
     assert law.engaged and law.yaw_ref_rad == pytest.approx(math.radians(170.0))
@@ -308,9 +320,9 @@ def test_the_core_refuses_bad_settings_and_unknown_keys():
         _core.Law({"mode": "joystick"})
 
 
-def test_unknown_mode_is_refused():
+def test_unknown_mode_is_refused(impl):
     with pytest.raises(ValueError, match="mode"):
-        ControlLaw(mode="joystick")
+        impl.ControlLaw(mode="joystick")
 
 
 # -------------------------------------------------------------------------------------------------- batch
@@ -325,41 +337,41 @@ def _attitude_walk(n: int, seed: int) -> np.ndarray:
     return euler_to_quaternion(np.radians(e))
 
 
-def _stream(q: np.ndarray, rate_hz: float, mode: str, cfg: TeleopConfig) -> np.ndarray:
-    law = ControlLaw(cfg, mode)
+def _stream(impl, q: np.ndarray, rate_hz: float, mode: str, cfg: TeleopConfig) -> np.ndarray:
+    law = impl.ControlLaw(cfg, mode)
     law.engage(q[0])
     return np.array([law.step(qk, 1.0 / rate_hz) for qk in q]) * 1000.0
 
 
 @pytest.mark.parametrize("mode", ["seed", "continuous"])
 @pytest.mark.parametrize("seed", [1, 2])
-def test_batch_equals_streaming_to_the_bit(mode, seed):
+def test_batch_equals_streaming_to_the_bit(impl, mode, seed):
     q = _attitude_walk(1500, seed)
     cfg = TeleopConfig(curve_exponent=1.5 if seed == 2 else 1.0)
-    batch = velocity_commands(q, 100.0, mode, cfg)
+    batch = impl.velocity_commands(q, 100.0, mode, cfg)
     assert batch.shape == (1500, 3)
-    np.testing.assert_array_equal(batch, _stream(q, 100.0, mode, cfg))
+    np.testing.assert_array_equal(batch, _stream(impl, q, 100.0, mode, cfg))
     assert np.any(batch != 0.0)
 
 
-def test_batch_seed_walk_exercises_every_axis_and_the_hysteresis():
+def test_batch_seed_walk_exercises_every_axis_and_the_hysteresis(impl):
     q = _attitude_walk(1500, 1)
-    v = velocity_commands(q, 100.0, "seed")
+    v = impl.velocity_commands(q, 100.0, "seed")
     assert np.all(np.count_nonzero(v, axis=1) <= 1)  # one axis at a time
     assert all(np.any(v[:, i] != 0) for i in range(3))
 
 
-def test_batch_is_in_mm_per_s_and_engages_at_the_first_sample():
+def test_batch_is_in_mm_per_s_and_engages_at_the_first_sample(impl):
     q = np.stack([q_of(0, 0, 100.0), q_of(-30.0, 0, 100.0), q_of(0, 0, 100.0 + 45.0)])
-    np.testing.assert_allclose(velocity_commands(q, 50.0, "seed"),
+    np.testing.assert_allclose(impl.velocity_commands(q, 50.0, "seed"),
                                [[0, 0, 0], [-250 / 3, 0, 0], [0, 0, 125.0]], rtol=1e-9, atol=1e-12)
 
 
-def test_batch_refuses_bad_input():
+def test_batch_refuses_bad_input(impl):
     with pytest.raises(ValueError, match="rate_hz"):
-        velocity_commands(np.tile([1.0, 0, 0, 0], (3, 1)), 0.0, "seed")
+        impl.velocity_commands(np.tile([1.0, 0, 0, 0], (3, 1)), 0.0, "seed")
     with pytest.raises(ValueError, match=r"\(N, 4\)"):
-        velocity_commands(np.array([1.0, 0, 0, 0]), 100.0, "seed")
+        impl.velocity_commands(np.array([1.0, 0, 0, 0]), 100.0, "seed")
 
 
 # ------------------------------------------------------------------------------ the C core against its oracle

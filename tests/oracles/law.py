@@ -2,8 +2,9 @@
 
 The laws themselves live in the C core (core/src/law.c, bound as imuarm._core and used through imuarm.teleop.laws).
 This module is their independent twin, written with numpy and the same names (``ControlLaw``, ``velocity_commands``,
-``law_angles``, ``wrap_angle``, ``within_deadbands``, ``LawOutput``), so that tests/test_teleop_laws.py can run
-both on the same attitude sequences and compare them sample by sample. Do not import it from the package.
+``law_angles``, ``wrap_angle``, ``within_deadbands``, ``LawOutput``), so that tests/test_teleop_laws.py runs its
+behaviour tests on both and compares them sample by sample on the same attitude sequences. Do not import it from
+the package.
 
 Angles (docs/teleop.md §1): the Z-Y-X Euler angles of the body→ENU quaternion. Roll φ and pitch θ are absolute,
 referenced to gravity (the device held level is zero, whatever its heading); yaw is used relative to the yaw at
@@ -166,7 +167,7 @@ class ControlLaw:
 
     def engage(self, q_ref_wxyz: ArrayLike) -> None:
         """Start: the yaw of q_ref becomes the zero of the yaw axis; the velocity starts from rest."""
-        q = _check_quaternion(q_ref_wxyz)
+        q = _one_quaternion(q_ref_wxyz)
         self.yaw_ref_rad = float(quaternion_to_euler(q)[2])
         self._axis, self._v, self._w, self.last = NO_AXIS, np.zeros(3), np.zeros(3), None
 
@@ -197,55 +198,13 @@ class ControlLaw:
             raise RuntimeError("ControlLaw.step before engage(): engage with the attitude at the start of control")
         if not (math.isfinite(dt_s) and dt_s >= 0.0):
             raise ValueError(f"dt_s must be a finite time ≥ 0 s, got {dt_s!r}")
-        q = _check_quaternion(q_wxyz)
-        if q.ndim == 1:  # one attitude (always, in the loop): law_angles' values without np.stack's overhead
-            e = quaternion_to_euler(q)
-            a = np.array([e[0], e[1], wrap_angle(e[2] - self.yaw_ref_rad)])
-        else:
-            a = law_angles(q, self.yaw_ref_rad)
-        if self.mode == "seed" and a.shape == (3,):
-            v, w = self._seed_one(a), np.zeros(3)
-        elif self.mode == "seed":
+        a = law_angles(_one_quaternion(q_wxyz), self.yaw_ref_rad)
+        if self.mode == "seed":
             v, w = self._seed(a), np.zeros(3)
         else:
             v, w = self._continuous(a, dt_s)
         self.last = LawOutput(a, AXIS_NAMES[self._axis] if self.mode == "seed" else None, v, w)
         return v.copy(), w.copy()
-
-    def _seed_one(self, a: np.ndarray) -> np.ndarray:
-        """``_seed`` for one (3,) sample in plain float arithmetic: the same IEEE operations on the same values
-        (abs, min, /, ·, comparisons), so the same bits as ``_seed`` and the batch law, at a fraction of the cost."""
-        cfg = self.config
-        a0, a1, a2 = a.tolist()
-        db0, db1, db2 = cfg.deadband_roll_rad, cfg.deadband_pitch_rad, cfg.deadband_yaw_rad
-        r, p = abs(a0) > db0, abs(a1) > db1
-        if r and p:
-            d = (abs(a0) - db0) - (abs(a1) - db1)  # as _select
-            if d > cfg.tie_hysteresis_rad:
-                axis = ROLL
-            elif -d > cfg.tie_hysteresis_rad:
-                axis = PITCH
-            elif self._axis in (ROLL, PITCH):
-                axis = self._axis
-            else:
-                axis = ROLL if d >= 0.0 else PITCH
-        elif r:
-            axis = ROLL
-        elif p:
-            axis = PITCH
-        else:
-            axis = YAW if abs(a2) > db2 else NO_AXIS
-        self._axis = axis
-        s = [0.0, 0.0, 0.0]
-        if axis != NO_AXIS:
-            x, full = (a0, a1, a2)[axis], cfg.full_speed_angle_rad
-            # _seed_speeds: sign(a)·min(|a|, full)/full·vmax (x ≠ 0: it is outside its deadband)
-            s[axis] = (1.0 if x > 0.0 else -1.0) * (min(abs(x), full) / full * cfg.max_speed_m_s)
-        out = [0.0, 0.0, 0.0]
-        axes, signs = self._axes, self._signs
-        for j in range(3):  # _to_robot, signed zeros included
-            out[axes[j]] = signs[j] * s[j]
-        return np.array(out)
 
     def _seed(self, a: np.ndarray) -> np.ndarray:
         self._axis = _select(self._axis, a, self.config)
@@ -278,6 +237,13 @@ def _check_quaternion(q: ArrayLike) -> np.ndarray:
     if q.shape[-1:] != (4,) or not np.all(np.isfinite(q)):
         raise ValueError(f"attitude must be finite quaternion(s) (w, x, y, z), got shape {q.shape}"
                          + ("" if q.shape[-1:] != (4,) else " with non-finite values"))
+    return q
+
+
+def _one_quaternion(q: ArrayLike) -> np.ndarray:
+    q = _check_quaternion(q)
+    if q.shape != (4,):
+        raise ValueError(f"attitude must be one quaternion (w, x, y, z) of shape (4,), got shape {q.shape}")
     return q
 
 
