@@ -1,4 +1,8 @@
-"""The safety supervisor (imuarm.teleop.supervisor): engage, watchdogs, latched faults, speed/workspace/joint limits."""
+"""The safety supervisor (imuarm.teleop.supervisor): engage, watchdogs, latched faults, speed/workspace/joint limits.
+
+The limit tests take ``impl``: the supervisor module (its limit stage is the C core's) or the oracle
+(tests/oracles/limits.py: the same state machine with the former Python limit stage), with the same names
+``Supervisor`` and ``braking_speed``. Each hand-derived expectation is so checked on both, not only their agreement."""
 
 from __future__ import annotations
 
@@ -11,15 +15,23 @@ import pytest
 from imuarm import kinematics as kin
 from imuarm.attitude.quaternion import euler_to_quaternion
 from imuarm.robot import RobotStatus
+from imuarm.teleop import supervisor
 from imuarm.teleop.config import TeleopConfig
 from imuarm.teleop.supervisor import (Code, Command, CommandKind, State, Supervisor, SupervisorInputs,
                                       SupervisorStatus, Teleop, braking_speed, send)
 
-from oracles.limits import ReferenceLimits
+from oracles import limits as oracle
 
 LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
 TICK = 0.01
 Q_HOME = np.radians([0.0, 0.0, 0.0, 0.0, -90.0, 0.0])  # tool pointing down, TCP at (0, 350, 505) mm
+IMPLEMENTATIONS = {"core": supervisor, "oracle": oracle}
+
+
+@pytest.fixture(params=list(IMPLEMENTATIONS))
+def impl(request):
+    """The limit stage under test: the supervisor module's (the C core) or the oracle's (tests/oracles/limits.py)."""
+    return IMPLEMENTATIONS[request.param]
 
 
 def q_of(roll_deg: float, pitch_deg: float = 0.0, yaw_deg: float = 0.0) -> np.ndarray:
@@ -43,8 +55,8 @@ def ticks(t0: float, t1: float):
     return [k / 100.0 for k in range(k0, k1 + 1)]
 
 
-def engaged_supervisor(cfg: TeleopConfig | None = None, robot=None) -> tuple[Supervisor, float]:
-    sup = Supervisor(cfg)
+def engaged_supervisor(cfg: TeleopConfig | None = None, robot=None, impl=supervisor) -> tuple[Supervisor, float]:
+    sup = impl.Supervisor(cfg)
     sup.engage()
     for t in ticks(0.0, 0.5):
         _, st = sup.step(inputs(t, robot=robot), t)
@@ -236,28 +248,28 @@ def test_emergency_stop_stops_and_latches_until_reset():
 # ------------------------------------------------------------------------------------------------- limits
 
 
-def test_speed_is_clamped_to_250_mm_s_keeping_the_direction():
-    sup, _ = engaged_supervisor()
+def test_speed_is_clamped_to_250_mm_s_keeping_the_direction(impl):
+    sup, _ = engaged_supervisor(impl=impl)
     cmd, st = sup.step(inputs(0.51, v=(0.3, 0.4, 0.0)), 0.51)  # 500 mm/s
     np.testing.assert_allclose(cmd.v_m_s, [0.15, 0.2, 0.0], rtol=1e-12)
     assert st.code is Code.SPEED_CLAMP and st.interventions[0].scale == pytest.approx(0.5)
 
 
-def test_braking_speed_stops_exactly_within_the_distance():
-    v = braking_speed(0.03, 1.0, 0.1)
+def test_braking_speed_stops_exactly_within_the_distance(impl):
+    v = impl.braking_speed(0.03, 1.0, 0.1)
     assert v * 0.1 + v * v / 2.0 == pytest.approx(0.03, rel=1e-12)
-    assert braking_speed(0.01, 1.0, 0.0) == pytest.approx(math.sqrt(0.02), rel=1e-12)
-    assert braking_speed(0.0, 1.0, 0.1) == 0.0 and braking_speed(-0.01, 1.0, 0.1) == 0.0
+    assert impl.braking_speed(0.01, 1.0, 0.0) == pytest.approx(math.sqrt(0.02), rel=1e-12)
+    assert impl.braking_speed(0.0, 1.0, 0.1) == 0.0 and impl.braking_speed(-0.01, 1.0, 0.1) == 0.0
 
 
-def _near_x_wall(d_m: float, reaction_s: float = 0.0) -> tuple[Supervisor, TeleopConfig]:
+def _near_x_wall(d_m: float, reaction_s: float = 0.0, impl=supervisor) -> tuple[Supervisor, TeleopConfig]:
     x_tcp = float(kin.fk(Q_HOME)[0, 3])
     cfg = TeleopConfig(workspace_max_m=(x_tcp + d_m, 0.68, 0.78), brake_decel_m_s2=1.0, reaction_time_s=reaction_s)
-    return engaged_supervisor(cfg)[0], cfg
+    return engaged_supervisor(cfg, impl=impl)[0], cfg
 
 
-def test_velocity_toward_a_wall_is_scaled_so_it_stops_at_the_wall():
-    sup, _ = _near_x_wall(0.01)
+def test_velocity_toward_a_wall_is_scaled_so_it_stops_at_the_wall(impl):
+    sup, _ = _near_x_wall(0.01, impl=impl)
     cmd, st = sup.step(inputs(0.51, v=(0.2, 0.05, 0.0)), 0.51)
     # 0.2 m/s would need 20 mm at 1 m/s²; 10 mm allows √(2·1·0.01) = 141.4 mm/s, which stops in exactly 10 mm
     assert cmd.v_m_s[0] == pytest.approx(math.sqrt(0.02), rel=1e-12)
@@ -266,23 +278,23 @@ def test_velocity_toward_a_wall_is_scaled_so_it_stops_at_the_wall():
     assert st.code is Code.WORKSPACE_SLOWDOWN and "x max" in st.reasons[0]
 
 
-def test_velocity_toward_a_wall_far_enough_away_and_away_from_it_is_untouched():
-    sup, _ = _near_x_wall(0.05)
+def test_velocity_toward_a_wall_far_enough_away_and_away_from_it_is_untouched(impl):
+    sup, _ = _near_x_wall(0.05, impl=impl)
     cmd, st = sup.step(inputs(0.51, v=(0.2, 0, 0)), 0.51)  # needs 20 mm, has 50
     assert cmd.v_m_s[0] == 0.2 and st.code is Code.OK
-    sup, _ = _near_x_wall(0.0)
+    sup, _ = _near_x_wall(0.0, impl=impl)
     cmd, st = sup.step(inputs(0.51, v=(-0.2, 0, 0)), 0.51)
     assert cmd.v_m_s[0] == -0.2
 
 
-def test_at_the_wall_the_component_toward_it_is_zero():
-    sup, _ = _near_x_wall(0.0)
+def test_at_the_wall_the_component_toward_it_is_zero(impl):
+    sup, _ = _near_x_wall(0.0, impl=impl)
     cmd, st = sup.step(inputs(0.51, v=(0.2, 0, 0)), 0.51)
     assert cmd.v_m_s[0] == 0.0 and st.code is Code.WORKSPACE_HALT
 
 
-def test_driving_into_a_wall_with_the_reaction_time_stops_at_the_wall_not_after():
-    sup, cfg = _near_x_wall(0.05, reaction_s=0.1)
+def test_driving_into_a_wall_with_the_reaction_time_stops_at_the_wall_not_after(impl):
+    sup, cfg = _near_x_wall(0.05, reaction_s=0.1, impl=impl)
     wall = cfg.workspace_max_m[0]
     q = Q_HOME.copy()
     x = float(kin.fk(q)[0, 3])
@@ -298,7 +310,7 @@ def test_driving_into_a_wall_with_the_reaction_time_stops_at_the_wall_not_after(
     assert wall - x < 1e-3
 
 
-def test_a_joint_approaching_its_limit_is_slowed_and_stops_at_the_margin():
+def test_a_joint_approaching_its_limit_is_slowed_and_stops_at_the_margin(impl):
     # J1 at 160°, 10° from its +170° limit; tool down, so a horizontal TCP velocity tangent to the circle of
     # radius r = 0.35 m about the J1 axis turns J1 alone (J6 counter-turns): q̇1 = |v|/r.
     q1 = math.radians(160.0)
@@ -306,7 +318,7 @@ def test_a_joint_approaching_its_limit_is_slowed_and_stops_at_the_margin():
     q[0] = q1
     r = 0.35
     tangent = np.array([-math.cos(q1), -math.sin(q1), 0.0])  # direction of +q̇1
-    sup, _ = engaged_supervisor(robot=robot_at(q))
+    sup, _ = engaged_supervisor(robot=robot_at(q), impl=impl)
     cmd, st = sup.step(inputs(0.51, v=0.1 * tangent, robot=robot_at(q)), 0.51)
     q1dot = 0.1 / r
     allowed = math.radians(10.0 - 5.0) / 0.5  # (margin left − joint_margin) / horizon
@@ -330,10 +342,10 @@ def _toward_wrist_singularity(q: np.ndarray) -> tuple[np.ndarray, float]:
     return v, float(np.linalg.solve(jac, np.r_[v, 0, 0, 0])[4])
 
 
-def test_approaching_the_wrist_singularity_slows_down():
+def test_approaching_the_wrist_singularity_slows_down(impl):
     q = np.radians([0.0, 0.0, 0.0, 0.0, -20.0, 0.0])
     v, q5dot = _toward_wrist_singularity(q)
-    sup, _ = engaged_supervisor(robot=robot_at(q))
+    sup, _ = engaged_supervisor(robot=robot_at(q), impl=impl)
     cmd, st = sup.step(inputs(0.51, v=0.1 * v, robot=robot_at(q)), 0.51)
     # measure |sin q5| closes at cos(q5)·|q̇5|; it may take horizon_s to reach sin 10°
     mdot = math.cos(q[4]) * abs(0.1 * q5dot)
@@ -343,25 +355,25 @@ def test_approaching_the_wrist_singularity_slows_down():
     assert st.code is Code.SINGULARITY_SLOWDOWN and "wrist" in st.reasons[0]
 
 
-def test_at_the_wrist_singularity_threshold_the_speed_goes_to_zero():
+def test_at_the_wrist_singularity_threshold_the_speed_goes_to_zero(impl):
     q = np.radians([0.0, 0.0, 0.0, 0.0, -10.0, 0.0])
     v, _ = _toward_wrist_singularity(q)
-    sup, _ = engaged_supervisor(robot=robot_at(q))
+    sup, _ = engaged_supervisor(robot=robot_at(q), impl=impl)
     cmd, st = sup.step(inputs(0.51, v=0.1 * v, robot=robot_at(q)), 0.51)
     assert np.all(cmd.v_m_s == 0.0) and st.code is Code.SINGULARITY_HALT
     cmd, st = sup.step(inputs(0.52, v=-0.1 * v, robot=robot_at(q)), 0.52)  # leaving it is allowed
     np.testing.assert_allclose(cmd.v_m_s, -0.1 * v)
 
 
-def test_at_the_wrist_singularity_itself_the_arm_is_held():
+def test_at_the_wrist_singularity_itself_the_arm_is_held(impl):
     q = np.zeros(6)  # J5 = 0: J4 ∥ J6
-    sup, _ = engaged_supervisor(robot=robot_at(q))
+    sup, _ = engaged_supervisor(robot=robot_at(q), impl=impl)
     for i, v in enumerate(np.eye(3) * 0.1):
         cmd, st = sup.step(inputs(0.51 + i / 100, v=v, robot=robot_at(q)), 0.51 + i / 100)
         assert np.all(cmd.v_m_s == 0.0) and st.code is Code.SINGULARITY_HALT
 
 
-def test_stretching_the_arm_toward_the_elbow_singularity_slows_down():
+def test_stretching_the_arm_toward_the_elbow_singularity_slows_down(impl):
     q = np.radians([0.0, 0.0, 70.0, 0.0, -90.0, 0.0])  # J3 20° from the stretched 90°
     jac = kin.jacobian(q)
     outward = kin.wrist_centre(q)[:3] - kin.fk_all(q)[1, :3, 3]  # stretch along J2 → wrist centre
@@ -369,7 +381,7 @@ def test_stretching_the_arm_toward_the_elbow_singularity_slows_down():
     q3dot = float(np.linalg.solve(jac, np.r_[v, 0, 0, 0])[2])
     assert q3dot > 0.0
     assert kin.fk(q)[2, 3] > 0.78  # above the default box: widen it, this test is about the elbow
-    sup, _ = engaged_supervisor(TeleopConfig(workspace_max_m=(0.68, 0.68, 1.0)), robot=robot_at(q))
+    sup, _ = engaged_supervisor(TeleopConfig(workspace_max_m=(0.68, 0.68, 1.0)), robot=robot_at(q), impl=impl)
     cmd, st = sup.step(inputs(0.51, v=v, robot=robot_at(q)), 0.51)
     # |cos q3| closes at sin(q3)·q̇3
     expected = (math.cos(math.radians(70.0)) - math.sin(math.radians(5.0))) / (math.sin(q[2]) * q3dot * 0.5)
@@ -378,22 +390,22 @@ def test_stretching_the_arm_toward_the_elbow_singularity_slows_down():
     assert st.code is Code.SINGULARITY_SLOWDOWN and "elbow" in st.reasons[0]
 
 
-def test_approaching_the_shoulder_singularity_slows_down():
+def test_approaching_the_shoulder_singularity_slows_down(impl):
     q = np.radians([0.0, -30.0, 155.0, 0.0, -60.0, 0.0])  # wrist centre ≈ 80 mm in front of the J1 axis (+y)
     wc = kin.wrist_centre(q)
     rho = math.hypot(wc[0], wc[1])
     assert 0.06 < rho < 0.1 and wc[1] > 0.0
     # with ω = 0 the wrist centre moves with the TCP: toward the axis at 100 mm/s, ρ closes at 0.1 m/s
     v = np.array([0.0, -0.1, 0.0])
-    sup, _ = engaged_supervisor(robot=robot_at(q))
+    sup, _ = engaged_supervisor(robot=robot_at(q), impl=impl)
     cmd, st = sup.step(inputs(0.51, v=v, robot=robot_at(q)), 0.51)
     expected = (rho - 0.05) / (0.1 * 0.5)
     np.testing.assert_allclose(cmd.v_m_s, v * expected, rtol=1e-5)
     assert st.code is Code.SINGULARITY_SLOWDOWN and "shoulder" in st.reasons[0]
 
 
-def test_every_intervention_carries_a_reason():
-    sup, _ = _near_x_wall(0.01)
+def test_every_intervention_carries_a_reason(impl):
+    sup, _ = _near_x_wall(0.01, impl=impl)
     _, st = sup.step(inputs(0.51, v=(0.4, 0.0, 0.0)), 0.51)
     assert [i.code for i in st.interventions] == [Code.SPEED_CLAMP, Code.WORKSPACE_SLOWDOWN]
     assert st.code is Code.WORKSPACE_SLOWDOWN  # the most severe
@@ -437,8 +449,8 @@ def test_send_turns_commands_into_robot_client_calls():
     assert spy.calls == [("vel", (0.1, 0.0, 0.0), None), ("stop",)]
 
 
-def test_angular_velocity_is_clamped_and_passed_with_the_command():
-    sup, _ = engaged_supervisor()
+def test_angular_velocity_is_clamped_and_passed_with_the_command(impl):
+    sup, _ = engaged_supervisor(impl=impl)
     cmd, st = sup.step(inputs(0.51, omega_rad_s=(0.0, 0.0, math.radians(90.0))), 0.51)
     np.testing.assert_allclose(cmd.omega_rad_s, [0, 0, math.radians(45.0)], rtol=1e-12)
     assert st.code is Code.SPEED_CLAMP and "angular" in st.reasons[0]
@@ -507,14 +519,14 @@ def _random_vector(rng: np.random.Generator, max_norm: float) -> np.ndarray:
 
 @pytest.mark.parametrize("cfg", _LIMIT_CONFIGS, ids=["defaults", "tight"])
 def test_the_c_limit_stage_equals_the_python_reference_on_random_inputs(cfg):
-    """The C stage against the arithmetic it replaced (tests/teleop_limits_reference.py): the same interventions with
+    """The C stage against the arithmetic it replaced (tests/oracles/limits.py): the same interventions with
     the same codes and reason texts, the same scales and commands. Equal to the bit except where the two sum in
     another order: q̇ = J⁻¹·[v; ω] and ṁ = ∇m·q̇ (numpy's BLAS, FMA included, against C's plain loops), and
     t_r² (Python's ``** 2`` is libm's pow, C's is t_r·t_r): an ulp or two, far inside 1e-12."""
     rng = np.random.default_rng(20240617)
     model = kin.C3Model()
     sup, t = engaged_supervisor(cfg)
-    ref = ReferenceLimits(cfg, model)
+    ref = oracle.Limits(cfg, model)
     seen = set()
     for _ in range(250):
         q = _random_q(rng, cfg, model)
@@ -553,8 +565,8 @@ def test_a_tcp_position_that_is_not_finite_is_a_latched_fault():
     assert cmd.kind is CommandKind.STOP and st.state is State.FAULT and st.code is Code.ROBOT_STATE_STALE
 
 
-def test_a_config_replaced_on_a_running_supervisor_applies_to_its_limits():
-    sup, _ = engaged_supervisor()
+def test_a_config_replaced_on_a_running_supervisor_applies_to_its_limits(impl):
+    sup, _ = engaged_supervisor(impl=impl)
     sup.step(inputs(0.51, v=(0.2, 0.0, 0.0)), 0.51)
     sup.config = TeleopConfig(speed_limit_m_s=0.1)
     cmd, st = sup.step(inputs(0.52, v=(0.2, 0.0, 0.0)), 0.52)
@@ -599,7 +611,7 @@ def test_teleop_hands_the_supervisor_complete_inputs():
         seen[-1].link_ok = False
 
 
-def test_a_model_replaced_on_a_running_supervisor_applies_to_its_joint_limits():
+def test_a_model_replaced_on_a_running_supervisor_applies_to_its_joint_limits(impl):
     # a tool 0.1 m off the flange axis changes the joint rates of a twist with a rotation (a translation alone
     # moves every point of the tool alike): the slowdown must be the new model's, as a supervisor built with that
     # model gives it (a kinematics cache keyed on q alone would keep the old model's)
@@ -608,11 +620,11 @@ def test_a_model_replaced_on_a_running_supervisor_applies_to_its_joint_limits():
     v = 0.1 * np.array([-math.cos(q[0]), -math.sin(q[0]), 0.0])
     w = np.array([0.0, 0.0, 0.3])
     tooled = kin.C3Model().with_tool(np.array([[1, 0, 0, 0.1], [0, 1, 0, 0], [0, 0, 1, 0.05], [0, 0, 0, 1.0]]))
-    sup, _ = engaged_supervisor(robot=robot_at(q))
+    sup, _ = engaged_supervisor(robot=robot_at(q), impl=impl)
     before, _ = sup.step(inputs(0.51, v=v, omega_rad_s=w, robot=robot_at(q)), 0.51)
     sup.model = tooled
     cmd, _ = sup.step(inputs(0.52, v=v, omega_rad_s=w, robot=robot_at(q)), 0.52)
-    fresh = Supervisor(model=tooled)
+    fresh = impl.Supervisor(model=tooled)
     fresh.state = State.ENGAGED
     want, _ = fresh.step(inputs(0.52, v=v, omega_rad_s=w, robot=robot_at(q)), 0.52)
     assert not np.allclose(before.v_m_s, want.v_m_s)  # the tool does change the answer

@@ -1,8 +1,12 @@
 """Test oracle for the supervisor's limit stage (core/limits.c): the pure-Python arithmetic it replaced, kept as it was.
 
-``ReferenceLimits(config, model).limit(q, p, v, w)`` is the body of the former ``Supervisor._limit`` and its helpers
+``Limits(config, model).limit(q, p, v, w)`` is the body of the former ``Supervisor._limit`` and its helpers
 (``_clamp``, ``_workspace``, ``_joint_scale``, ``_measures``, ``_joint_limit_scale``, ``_kinematics_at``, and
 ``braking_speed``), with the same operations, in the same order, and the same reason texts. Only the tests import it.
+
+``Supervisor`` is imuarm.teleop.supervisor.Supervisor (its state machine, watchdogs and reasons for faults) with
+this stage in place of the C one, and ``braking_speed`` is this module's: the same names as the supervisor module,
+so that tests/test_teleop_supervisor.py runs its limit tests on both.
 """
 
 from __future__ import annotations
@@ -14,7 +18,8 @@ import numpy as np
 
 from imuarm import kinematics as kin
 from imuarm.teleop.config import TeleopConfig
-from imuarm.teleop.supervisor import Code, Intervention
+from imuarm.teleop import supervisor
+from imuarm.teleop.supervisor import Code, Command, CommandKind, Intervention
 
 _MARGIN_EPS = 1e-12  # a margin left this small (rad, m) is the threshold itself, reached up to rounding
 _COND_SINGULAR = 1e6  # cond(J) above this: the joint rates are meaningless, the arm is held
@@ -51,7 +56,7 @@ def kinematics_at(q: np.ndarray, model: kin.C3Model) -> Kinematics:
     return Kinematics(jac_inv, cond, now, grads)
 
 
-class ReferenceLimits:
+class Limits:
     """Speed clamp, then the workspace box per component, then one factor for joints and singularities."""
 
     def __init__(self, config: TeleopConfig, model: kin.C3Model) -> None:
@@ -172,3 +177,22 @@ class ReferenceLimits:
         if self._kin_cache is None or self._kin_cache[0] != key:
             self._kin_cache = (key, kinematics_at(q, self.model))
         return self._kin_cache[1]
+
+
+class Supervisor(supervisor.Supervisor):
+    """The product's supervisor with the oracle's limit stage: ``_limit`` is the one place where the state machine
+    hands an engaged step to the stage, so the rest (engage, watchdogs, faults) is the product's own code."""
+
+    def __init__(self, config: TeleopConfig | None = None, model: kin.C3Model | None = None) -> None:
+        super().__init__(config, model)
+        self._oracle: Limits | None = None
+
+    def _limit(self, inp, v_in: np.ndarray, v: list[float]):
+        # a new stage when the config or the model is replaced, as the product's _limits_at does
+        if self._oracle is None or self._oracle.config is not self.config or self._oracle.model is not self.model:
+            self._oracle = Limits(self.config, self.model)
+        robot = inp.robot
+        q = np.asarray(robot.q_rad, dtype=float)
+        p = np.asarray(robot.tcp_pose, dtype=float)[:3, 3]
+        v_out, w_out, iv = self._oracle.limit(q, p, v_in, inp.omega_rad_s)
+        return Command(CommandKind.VEL, v_out, w_out), self._status(iv, v_in, v_out, w_out)
