@@ -1,5 +1,8 @@
 """Tests of the improved filter (imuarm.attitude.Ahrs over core/ahrs.c): synthetic motions with a known truth, the
-streaming object against the C batch, the batch methods of estimate(), one BROAD slice, and the float build."""
+streaming object against the C batch, the batch methods of estimate(), one BROAD slice, and the float build.
+
+The filter has no oracle (it was C from the start; docs/attitude.md, "No oracle"): every expectation here comes
+from outside it, a closed form, a bound derived in the test, another path of the same filter, or optical truth."""
 
 import math
 import shutil
