@@ -143,10 +143,10 @@ class Ekf6:
         x[ROLL] = wrap_pi(x[ROLL])
         x[YAW] = wrap_pi(x[YAW])
 
-    def set_state(self, euler_rad, rates_rad_s, cov=None) -> None:
+    def set_state(self, euler_rad, rates_rad_s, covariance=None) -> None:
         self.x = np.concatenate([np.asarray(euler_rad, dtype=float), np.asarray(rates_rad_s, dtype=float)])
-        # the upper triangle of cov, mirrored, so that P is exactly symmetric
-        c = np.diag(self.r) if cov is None else np.asarray(cov, dtype=float)
+        # the upper triangle of covariance, mirrored, so that P is exactly symmetric
+        c = np.diag(self.r) if covariance is None else np.asarray(covariance, dtype=float)
         self.p = np.triu(c) + np.triu(c, 1).T
         self.initialised = True
         self.normalise_angles()
