@@ -554,6 +554,15 @@ def test_the_c_limit_stage_equals_the_python_reference_on_random_inputs(cfg):
     assert seen == _LIMIT_CODES  # every limit acted, slowing and halting, somewhere in the sample
 
 
+def test_the_oracle_supervisor_limits_with_the_oracle_stage_not_the_c_one():
+    # oracles.limits.Supervisor overrides Supervisor._limit: should the state machine stop calling it, the [oracle]
+    # limit tests would silently test the C stage a second time
+    sup, _ = engaged_supervisor(impl=oracle)
+    cmd, st = sup.step(inputs(0.51, v=(0.3, 0.4, 0.0)), 0.51)
+    assert isinstance(sup._oracle, oracle.Limits) and sup._limits is None  # the C stage was never built
+    assert st.code is Code.SPEED_CLAMP
+
+
 def test_a_tcp_position_that_is_not_finite_is_a_latched_fault():
     # (the C limit stage would also halt every moving component on it: core/test/test_limits.c; the health check
     # comes first and stops the arm)
