@@ -1,6 +1,6 @@
 /* The teleoperation control laws (see law.h; docs/teleop.md §1-3 gives the rules and the reasons for them).
  *
- * The Python oracle tests/teleop_law_reference.py implements the same equations in numpy; the operations below
+ * The Python oracle tests/oracles/law.py implements the same equations in numpy; the operations below
  * are written in the same order on the same values (abs, min, /, *, +, sqrt, atan2, asin, pow, fmod), so that the
  * two agree to the bit where numpy calls the same libm (tests/test_teleop_laws.py checks it).
  */

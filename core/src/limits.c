@@ -1,7 +1,7 @@
 /* The supervisor's numeric limits (see limits.h and docs/safety.md §3, "Limits: continuous, not latched").
  *
  * Every stage can only lower the command. The arithmetic is the one the Python supervisor used (kept as the test
- * oracle in tests/teleop_limits_reference.py), operation for operation, so that the two agree to the last bit
+ * oracle in tests/oracles/limits.py), operation for operation, so that the two agree to the last bit
  * wherever they perform the same IEEE operations (the dot products of q̇ and ṁ may be summed in another order by
  * numpy's BLAS: an ulp).
  */
