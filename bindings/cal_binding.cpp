@@ -10,6 +10,7 @@
 #include <string>
 
 #include "imuarm/calib.h"
+#include "imuarm/chips.h"
 
 namespace nb = nanobind;
 
@@ -166,9 +167,39 @@ struct Cal {
     "magnetometer sample; temp: ITG-3200 TEMP_OUT, None: no temperature terms) -> (acc m/s^2, gyr rad/s, mag uT " \
     "or None) as numpy (3,) float64 arrays"
 
+// imuarm/chips.h as a dict, so that tests/test_chips_c.py can hold every compiled value against imuarm.chips.
+nb::dict chips_constants() {
+    static const int acc_st_min[3] = IMU_ADXL345_SELF_TEST_MIN_LSB, acc_st_max[3] = IMU_ADXL345_SELF_TEST_MAX_LSB;
+    static const double g5843[8] = IMU_HMC5843_GAIN_LSB_PER_GA, g5883l[8] = IMU_HMC5883L_GAIN_LSB_PER_GA;
+    auto list = [](const auto *v, size_t n) {
+        nb::list l;
+        for (size_t i = 0; i < n; i++) l.append(v[i]);
+        return nb::tuple(l);
+    };
+    nb::dict d;
+    d["IMU_STANDARD_GRAVITY_M_S2"] = IMU_STANDARD_GRAVITY_M_S2;
+    d["IMU_UT_PER_GAUSS"] = IMU_UT_PER_GAUSS;
+    d["IMU_PI"] = IMU_PI;
+    d["IMU_ADXL345_LSB_PER_G"] = IMU_ADXL345_LSB_PER_G;
+    d["IMU_ADXL345_SELF_TEST_MIN_LSB"] = list(acc_st_min, 3);
+    d["IMU_ADXL345_SELF_TEST_MAX_LSB"] = list(acc_st_max, 3);
+    d["IMU_ITG3200_LSB_PER_DEG_S"] = IMU_ITG3200_LSB_PER_DEG_S;
+    d["IMU_ITG3200_TEMP_LSB_PER_C"] = IMU_ITG3200_TEMP_LSB_PER_C;
+    d["IMU_ITG3200_TEMP_OFFSET_LSB"] = IMU_ITG3200_TEMP_OFFSET_LSB;
+    d["IMU_ITG3200_TEMP_REFERENCE_C"] = IMU_ITG3200_TEMP_REFERENCE_C;
+    d["IMU_HMC5843_GAIN_LSB_PER_GA"] = list(g5843, 8);
+    d["IMU_HMC5883L_GAIN_LSB_PER_GA"] = list(g5883l, 8);
+    d["IMU_HMC_SELF_TEST_MIN_LSB"] = IMU_HMC_SELF_TEST_MIN_LSB;
+    d["IMU_HMC_SELF_TEST_MAX_LSB"] = IMU_HMC_SELF_TEST_MAX_LSB;
+    d["IMU_ACC_M_S2_PER_LSB"] = IMU_ACC_M_S2_PER_LSB;
+    d["IMU_GYR_RAD_S_PER_LSB"] = IMU_GYR_RAD_S_PER_LSB;
+    return d;
+}
+
 }  // namespace
 
 void register_cal(nb::module_ &m) {
+    m.attr("CHIPS") = chips_constants();
     m.def("cal_temp_counts_to_c", &imu_cal_temp_counts_to_c, nb::arg("temp_counts"),
           "ITG-3200 TEMP_OUT counts to degC (imu_cal_temp_counts_to_c).");
 

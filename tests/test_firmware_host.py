@@ -230,11 +230,12 @@ def as_doubles(rows) -> np.ndarray:
     return np.array([[struct.unpack(">d", bytes.fromhex(h))[0] for h in r[:4]] for r in rows])
 
 
-# ---- calibration blob: the firmware's conversion, op for op (app/convert.c) -------------------------------------
+# ---- calibration blob: the firmware's conversion, op for op (app/calblob.c, core/src/calib.c) ----------------------
 
 @dataclasses.dataclass
 class BlobConversion:
-    """Python twin of imu_calib_apply for a parsed blob, in the same order of operations as the C code."""
+    """Python twin of the firmware's calibration for a parsed blob: the blob read as app/calblob.c reads it (float32,
+    K inverted by the adjugate), then imu_cal_apply's operations in their order."""
 
     acc: tuple
     gyr: tuple
@@ -283,16 +284,16 @@ class BlobConversion:
         return cls(acc, gyr, mag)
 
     def __call__(self, s):
-        t_c = 35.0 + (s.temp + 13200.0) / 280.0
+        # imu_cal_apply (core/src/calib.c), step by step: T = 35 + (n_T - (-13200)) / 280, then per triad
+        # f = K_a^-1 (s_a n_a - (b_a + c_a dT)), w = K_g^-1 (s_g n_g - ((b_g + c_g dT) + G f)), m = R K_m^-1 (s_m n_m - h)
+        t_c = 35.0 + (s.temp - -13200.0) / 280.0
         sa, ba, ka, ta, ra = self.acc
-        am = [sa * s.acc[i] - ba[i] - ta[i] * (t_c - ra) for i in range(3)]
-        acc = self.matvec(ka, am)
+        acc = self.matvec(ka, [s.acc[i] * sa - (ba[i] + (t_c - ra) * ta[i]) for i in range(3)])
         sg, bg, kg, tg, rg, gs = self.gyr
         ga = self.matvec(gs, acc)
-        gm = [sg * s.gyr[i] - bg[i] - tg[i] * (t_c - rg) - ga[i] for i in range(3)]
-        gyr = self.matvec(kg, gm)
+        gyr = self.matvec(kg, [s.gyr[i] * sg - ((bg[i] + (t_c - rg) * tg[i]) + ga[i]) for i in range(3)])
         sm, h, corr = self.mag
-        mag = self.matvec(corr, [sm * s.mag[i] - h[i] for i in range(3)])
+        mag = self.matvec(corr, [s.mag[i] * sm - h[i] for i in range(3)])
         return acc, gyr, mag
 
 

@@ -48,7 +48,7 @@ int imu_cal_valid(const ImuCal *cal) {
 
 /* T = 35 + (raw - (-13200)) / 280 */
 double imu_cal_temp_counts_to_c(double temp_counts) {
-    return IMU_CAL_TEMP_REFERENCE_C + (temp_counts - IMU_CAL_TEMP_OFFSET_LSB) / IMU_CAL_TEMP_LSB_PER_C;
+    return IMU_ITG3200_TEMP_REFERENCE_C + (temp_counts - IMU_ITG3200_TEMP_OFFSET_LSB) / IMU_ITG3200_TEMP_LSB_PER_C;
 }
 
 /* The triad's offset without G f: b + c (T - T_ref), or b alone without a temperature (SensorCal._offset). */

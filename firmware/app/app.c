@@ -21,7 +21,7 @@ void imu_app_init(ImuApp *app, const ImuAppConfig *cfg, const ImuI2cBus *bus, co
     app->clock = clock;
     app->settings = power_on_settings;
     imu_frame_decoder_init(&app->rx);
-    app->cal_result = imu_calib_parse(&app->cal, app->calib_store, sizeof app->calib_store, cfg->device_id,
+    app->cal_result = imu_calblob_parse(&app->cal, app->calib_store, sizeof app->calib_store, cfg->device_id,
                                       cfg->mag_part, app->settings.mag_gain);
     (void)imu_ahrs_init(&app->ahrs, NULL);
     imu_sampler_start_all(app, now_us);
@@ -29,7 +29,7 @@ void imu_app_init(ImuApp *app, const ImuAppConfig *cfg, const ImuI2cBus *bus, co
 
 void imu_app_recalibrate(ImuApp *app)
 {
-    app->cal_result = imu_calib_parse(&app->cal, app->calib_store, sizeof app->calib_store, app->cfg.device_id,
+    app->cal_result = imu_calblob_parse(&app->cal, app->calib_store, sizeof app->calib_store, app->cfg.device_id,
                                       app->cfg.mag_part, app->settings.mag_gain);
 }
 
@@ -151,7 +151,7 @@ static void attitude_step(ImuApp *app, const ImuMsgSample *s, int mag_fresh, uin
     ImuMsgAttitude att;
     uint8_t payload[IMU_MSG_ATTITUDE_LEN];
     size_t i, n;
-    imu_calib_apply(&app->cal, s->acc, s->gyr, use_mag ? s->mag : NULL, s->temp, a, g, m);
+    imu_calblob_counts_to_si(&app->cal, s->acc, s->gyr, use_mag ? s->mag : NULL, s->temp, a, g, m);
     for (i = 0u; i < 3u; i++) {
         acc[i] = (imu_real)a[i];
         gyr[i] = (imu_real)g[i];

@@ -52,7 +52,7 @@ static void cmd_identify(ImuApp *app, Reply *r)
     info.mag_gain = s->mag_gain;
     info.mag_rate = s->mag_rate;
     info.streaming = app->content;
-    info.calib_size = (uint16_t)IMU_CALIB_BLOB_SIZE;
+    info.calib_size = (uint16_t)IMU_CALBLOB_SIZE;
     r->len = imu_msg_identify_info_pack(&info, r->data, sizeof r->data);
 }
 
@@ -128,7 +128,7 @@ static void cmd_read_calib(ImuApp *app, const ImuFrame *f, Reply *r)
     ImuMsgReadCalib cmd;
     ImuMsgCalibData out;
     (void)imu_msg_read_calib_unpack(f->payload, f->payload_len, &cmd);
-    if (cmd.length > IMU_CALIB_CHUNK_MAX || (uint32_t)cmd.offset + cmd.length > IMU_CALIB_BLOB_SIZE) {
+    if (cmd.length > IMU_CALIB_CHUNK_MAX || (uint32_t)cmd.offset + cmd.length > IMU_CALBLOB_SIZE) {
         r->status = IMU_ACK_INVALID_ARGUMENT;
         return;
     }
@@ -150,7 +150,7 @@ static void cmd_write_calib(ImuApp *app, const ImuFrame *f, Reply *r)
         r->status = data_len == f->payload[2] ? IMU_ACK_INVALID_ARGUMENT : IMU_ACK_BAD_LENGTH;
         return;
     }
-    if ((uint32_t)cmd.offset + cmd.length > IMU_CALIB_BLOB_SIZE) {
+    if ((uint32_t)cmd.offset + cmd.length > IMU_CALBLOB_SIZE) {
         r->status = IMU_ACK_INVALID_ARGUMENT;
         return;
     }

@@ -6,7 +6,7 @@
 #include <stdint.h>
 
 #include "adxl345.h"
-#include "convert.h"
+#include "calblob.h"
 #include "hmc58x3.h"
 #include "imu_hal_clock.h"
 #include "imu_hal_i2c.h"
@@ -96,9 +96,9 @@ typedef struct {
     size_t tx_head, tx_len;    /* ring: bytes start at tx_head */
     ImuMsgStatus counters;
     /* calibration store and the conversion made from it */
-    uint8_t calib_store[IMU_CALIB_BLOB_SIZE];
-    ImuCalib cal;
-    ImuCalibResult cal_result;
+    uint8_t calib_store[IMU_CALBLOB_SIZE];
+    ImuCal cal;
+    ImuCalBlobResult cal_result;
     /* on-board attitude */
     ImuAhrs ahrs;
 } ImuApp;

@@ -12,11 +12,12 @@
 #include <string.h>
 
 #include "app_internal.h"
+#include "imuarm/chips.h"
 
 #define STEP_US 2500u
 #define LAST_STEP 17u
 
-static const int16_t acc_lo[3] = {50, -540, 75}, acc_hi[3] = {540, -50, 875};
+static const int16_t acc_lo[3] = IMU_ADXL345_SELF_TEST_MIN_LSB, acc_hi[3] = IMU_ADXL345_SELF_TEST_MAX_LSB;
 
 ImuAckStatus imu_selftest_begin(ImuApp *app, uint16_t cmd_seq, uint32_t now_us)
 {
@@ -85,7 +86,7 @@ static uint8_t verdict(const ImuSelfTest *st, const int16_t delta[3])
     int i, acc_ok = 1, mag_ok = 1;
     for (i = 0; i < 3; i++) {
         acc_ok = acc_ok && delta[i] >= acc_lo[i] && delta[i] <= acc_hi[i];
-        mag_ok = mag_ok && st->mag[i] >= 243 && st->mag[i] <= 575;
+        mag_ok = mag_ok && st->mag[i] >= IMU_HMC_SELF_TEST_MIN_LSB && st->mag[i] <= IMU_HMC_SELF_TEST_MAX_LSB;
     }
     if (acc_ok) passed |= IMU_SELF_TEST_ACC;
     /* T = 35 + (raw + 13200) / 280 in -30..85 degC  <=>  -31400 <= raw <= 800 */

@@ -398,7 +398,7 @@ static void the_calibration_store_round_trips_in_chunks(void)
     CHECK_INT(command(IMU_MSG_READ_CALIB, rd, 3u, 20u, &ack), IMU_ACK_OK);
     CHECK_INT(ack.data_len, 67);
     CHECK_INT(ack.data[3 + 5], (uint8_t)(448u + 35u));
-    CHECK_INT(app.cal_result, IMU_CALIB_EMPTY); /* no magic: not a blob, nominal scales stay */
+    CHECK_INT(app.cal_result, IMU_CALBLOB_EMPTY); /* no magic: not a blob, nominal scales stay */
 }
 
 static void calibration_requests_outside_the_store_are_invalid(void)
@@ -459,16 +459,16 @@ static void a_valid_blob_replaces_the_nominal_scales(void)
     start(IMU_HMC5883L, 0u);
     n = make_blob(blob, 0.05f, 0xFFFFFFFFu);
     imu_app_load_calib(&app, blob, n);
-    CHECK_INT(app.cal_result, IMU_CALIB_OK);
-    imu_calib_apply(&app.cal, c, c, NULL, 0, acc, gyr, mag);
+    CHECK_INT(app.cal_result, IMU_CALBLOB_OK);
+    imu_calblob_counts_to_si(&app.cal, c, c, NULL, 0, acc, gyr, mag);
     CHECK(fabs(acc[2] - 5.0) < 1e-6);
     blob[40] ^= 1u;
     imu_app_load_calib(&app, blob, n);
-    CHECK_INT(app.cal_result, IMU_CALIB_BAD_CRC);
+    CHECK_INT(app.cal_result, IMU_CALBLOB_BAD_CRC);
     n = make_blob(blob, 0.05f, 0x12345678u);
     imu_app_load_calib(&app, blob, n);
-    CHECK_INT(app.cal_result, IMU_CALIB_OTHER_DEVICE);
-    imu_calib_apply(&app.cal, c, c, NULL, 0, acc, gyr, mag);
+    CHECK_INT(app.cal_result, IMU_CALBLOB_OTHER_DEVICE);
+    imu_calblob_counts_to_si(&app.cal, c, c, NULL, 0, acc, gyr, mag);
     CHECK(acc[2] == 100.0 * IMU_ACC_M_S2_PER_LSB);
 }
 

@@ -4,7 +4,7 @@
 #include <string.h>
 
 #include "ahrs_vectors.h"
-#include "convert.h"
+#include "calblob.h"
 #include "imuarm/ahrs.h"
 
 /* Small formatting without stdio (the device image has no printf). */
@@ -87,10 +87,10 @@ static void write_cost(const ImuVectorsIo *io, const char *name, const uint32_t 
 /* One pass over the vectors (use_mag 0: the 6D run), as the firmware's attitude step does it. */
 static unsigned run_pass(const ImuVectorsIo *io, const char *name, int use_mag, ImuAhrs *ahrs)
 {
-    ImuCalib cal;
+    ImuCal cal;
     uint32_t cost[4] = {IMU_VECTORS_N, 0u, UINT32_MAX, 0u}; /* updates, total, min, max ticks */
     unsigned k;
-    imu_calib_nominal(&cal, IMU_HMC5883L, (uint8_t)IMU_VECTORS_MAG_GAIN);
+    imu_calblob_nominal(&cal, IMU_HMC5883L, (uint8_t)IMU_VECTORS_MAG_GAIN);
     (void)imu_ahrs_init(ahrs, NULL);
     for (k = 0u; k < IMU_VECTORS_N; k++) {
         const int16_t *row = imu_vectors[k];
@@ -98,7 +98,7 @@ static unsigned run_pass(const ImuVectorsIo *io, const char *name, int use_mag, 
         double a[3], g[3], m[3];
         imu_real acc[3], gyr[3], mag[3], q[4];
         uint32_t t0, dt;
-        imu_calib_apply(&cal, &row[0], &row[3], fresh ? &row[6] : NULL, row[9], a, g, m);
+        imu_calblob_counts_to_si(&cal, &row[0], &row[3], fresh ? &row[6] : NULL, row[9], a, g, m);
         for (i = 0; i < 3; i++) {
             acc[i] = (imu_real)a[i];
             gyr[i] = (imu_real)g[i];

@@ -17,7 +17,7 @@ typedef struct {
 } ImuVectorsIo;
 
 /**
- * Run ahrs_vectors.h twice through imu_calib_apply (nominal scales) and imu_ahrs_update: "9d" with the
+ * Run ahrs_vectors.h twice through imu_calblob_counts_to_si (nominal scales) and imu_ahrs_update: "9d" with the
  * magnetometer where a sample is fresh and not overflowed, "6d" without it. Prints
  *   VECTORS <n> <rate_hz>
  *   Q <pass> <k> <w> <x> <y> <z> <status>      quaternion after sample k, each double as 16 hex digits

@@ -1,23 +1,22 @@
-/* The host's per-sample calibration: raw counts to calibrated SI (docs/calibration.md "Model"), in double. */
+/* The per-sample calibration (host and firmware): raw counts to calibrated SI (docs/calibration.md "Model"). */
 #ifndef IMUARM_CALIB_H
 #define IMUARM_CALIB_H
+
+#include "imuarm/chips.h"
 
 #ifdef __cplusplus
 extern "C" {
 #endif
 
-/* Module prefix imu_cal_ (not imu_calib_ / ImuCalib: the firmware's float32-blob conversion, firmware/app/convert.h),
- * and none of the names of the header imuarm.calibration.export.to_c_header writes (ImuCalData, ImuCalTriad,
- * ImuCalMag, IMU_CAL_DATA, IMU_CAL_HAS_*, IMU_CAL_BLOB_*), so that a file can include both.
+/* The one per-sample calibration in C: the host (imuarm._core.Cal) and the firmware (app/calblob.c, which fills an
+ * ImuCal from the float32 blob) both run imu_cal_apply. Its names (imu_cal_, ImuCal*) are none of those the header
+ * imuarm.calibration.export.to_c_header writes (ImuCalData, ImuCalTriad, ImuCalMag, IMU_CAL_DATA, IMU_CAL_HAS_*,
+ * IMU_CAL_BLOB_*), so that a file can include both.
  *
  * The model is the one of imuarm.calibration.model (Calibration.apply_counts, SensorCal.apply, MagCal.apply),
  * with the same operations in the same order, so the two agree to the rounding of the 3x3 products (numpy's
- * BLAS may fuse and reorder those; this code never does: -ffp-contract=off). */
-
-/* ITG-3200 TEMP_OUT: T = 35 degC + (raw + 13200) / 280 (PS-ITG-3200A, imuarm.chips.temp_counts_to_c). */
-#define IMU_CAL_TEMP_REFERENCE_C 35.0
-#define IMU_CAL_TEMP_OFFSET_LSB (-13200.0) /* TEMP_OUT at IMU_CAL_TEMP_REFERENCE_C */
-#define IMU_CAL_TEMP_LSB_PER_C 280.0
+ * BLAS may fuse and reorder those; this code never does: -ffp-contract=off). The chips' constants (the
+ * temperature conversion, the nominal scales) are in imuarm/chips.h. */
 
 /* One inertial triad (accelerometer or gyro): measured = K true + b + c (T - T_ref) [+ G f]. */
 typedef struct {
@@ -62,7 +61,7 @@ typedef enum {
  * are taken as given (Calibration has checked that they are invertible and that mount is a rotation). */
 int imu_cal_valid(const ImuCal *cal);
 
-/* ITG-3200 TEMP_OUT counts to degC. */
+/* ITG-3200 TEMP_OUT counts to degC (imuarm.chips.temp_counts_to_c). */
 double imu_cal_temp_counts_to_c(double temp_counts);
 
 /* One sample of raw counts to acc [m/s^2], gyr [rad/s] and mag [uT] in `frame`.

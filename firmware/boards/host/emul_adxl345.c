@@ -1,7 +1,6 @@
 /* ADXL345 register model: DEVID, standby/measure, DATA_FORMAT ranges and resolution, ODR, self-test force. */
 #include "emul.h"
-
-#define G0_M_S2 9.80665
+#include "imuarm/chips.h"
 
 enum { DEVID = 0x00, BW_RATE = 0x2C, POWER_CTL = 0x2D, INT_SOURCE = 0x30, DATA_FORMAT = 0x31, DATAX0 = 0x32,
        FIFO_STATUS = 0x39 };
@@ -26,7 +25,7 @@ static void convert(ImuEmulAdxl345 *c, uint64_t t_us)
     int i;
     imu_emul_sense(d, t_us, &truth);
     for (i = 0; i < 3; i++) {
-        long v = imu_emul_round(truth.acc_m_s2[i] / G0_M_S2 * lsb_per_g) + imu_emul_noise(d);
+        long v = imu_emul_round(truth.acc_m_s2[i] / IMU_STANDARD_GRAVITY_M_S2 * lsb_per_g) + imu_emul_noise(d);
         uint16_t u;
         if (fmt & 0x80u) {
             v += imu_emul_round((double)c->self_test_counts[i] * lsb_per_g / 256.0);

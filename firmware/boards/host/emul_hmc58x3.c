@@ -2,14 +2,14 @@
  * lock until all six bytes are read, RDY/LOCK status, gain that takes effect one conversion late, positive-bias
  * self-test, -4096 on overflow, and the two data orders (5843 X Y Z, 5883L X Z Y). */
 #include "emul.h"
+#include "imuarm/chips.h"
 
 enum { CRA = 0x00, CRB = 0x01, MODE = 0x02, DATA = 0x03, STATUS = 0x09, ID_A = 0x0A, ID_C = 0x0C };
 
 #define CONVERSION_US 6000u
-#define UT_PER_GA 100.0
 
-static const double gain_5843[8] = {1620.0, 1300.0, 970.0, 780.0, 530.0, 460.0, 390.0, 280.0};
-static const double gain_5883l[8] = {1370.0, 1090.0, 820.0, 660.0, 440.0, 390.0, 330.0, 230.0};
+static const double gain_5843[8] = IMU_HMC5843_GAIN_LSB_PER_GA;
+static const double gain_5883l[8] = IMU_HMC5883L_GAIN_LSB_PER_GA;
 /* DO codes 0..6 in units of 0.25 Hz (5843: 0.5..50 Hz; 5883L: 0.75..75 Hz) */
 static const unsigned rate_q_5843[7] = {2u, 4u, 8u, 20u, 40u, 80u, 200u};
 static const unsigned rate_q_5883l[7] = {3u, 6u, 12u, 30u, 60u, 120u, 300u};
@@ -46,7 +46,7 @@ static void convert(ImuEmulHmc58x3 *c, uint64_t t_us)
         ImuTruth truth;
         imu_emul_sense(d, t_us, &truth);
         for (i = 0; i < 3; i++) {
-            field_ga[i] = truth.mag_ut[i] / UT_PER_GA;
+            field_ga[i] = truth.mag_ut[i] / IMU_UT_PER_GAUSS;
         }
     }
     for (i = 0; i < 3; i++) {

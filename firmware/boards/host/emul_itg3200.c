@@ -1,8 +1,6 @@
 /* ITG-3200 register model: WHO_AM_I, H_RESET, sleep, clock select, FS_SEL, DLPF, divider, big-endian data. */
 #include "emul.h"
-
-#define LSB_PER_DEG_S 14.375
-#define PI 3.141592653589793
+#include "imuarm/chips.h"
 
 enum { WHO_AM_I = 0x00, SMPLRT_DIV = 0x15, DLPF_FS = 0x16, INT_CFG = 0x17, INT_STATUS = 0x1A, TEMP_OUT_H = 0x1B,
        GYRO_ZOUT_L = 0x22, PWR_MGM = 0x3E };
@@ -24,13 +22,16 @@ static void convert(ImuEmulItg3200 *c, uint64_t t_us)
         long v = 0;
         /* FS_SEL other than 3 is not specified by the data sheet: the model outputs 0 so a driver bug shows */
         if ((d->regs[DLPF_FS] & 0x18u) == 0x18u) {
-            v = imu_emul_round(truth.gyr_rad_s[i] * (180.0 / PI) * LSB_PER_DEG_S) + c->bias_counts[i] +
+            v = imu_emul_round(truth.gyr_rad_s[i] * (180.0 / IMU_PI) * IMU_ITG3200_LSB_PER_DEG_S) + c->bias_counts[i] +
                 imu_emul_noise(d);
         }
         put_be(&d->regs[TEMP_OUT_H + 2 + 2 * i], imu_emul_clip(v, -32768L, 32767L));
     }
     /* TEMP_OUT = 280 LSB/degC, -13200 at 35 degC */
-    put_be(&d->regs[TEMP_OUT_H], imu_emul_clip(imu_emul_round(280.0 * (truth.temp_c - 35.0) - 13200.0), -32768L, 32767L));
+    put_be(&d->regs[TEMP_OUT_H],
+           imu_emul_clip(imu_emul_round(IMU_ITG3200_TEMP_LSB_PER_C * (truth.temp_c - IMU_ITG3200_TEMP_REFERENCE_C) +
+                                        IMU_ITG3200_TEMP_OFFSET_LSB),
+                         -32768L, 32767L));
     d->regs[INT_STATUS] |= 0x01u; /* RAW_DATA_RDY */
     d->conversions++;
 }

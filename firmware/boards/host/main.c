@@ -263,7 +263,7 @@ static void start_app(HostBoard *b, const Options *o)
     b->uart.ctx = &b->pu;
     imu_app_init(&b->app, &cfg, &b->bus, &b->clock, b->clock.now_us(b->clock.ctx));
     if (o->calib != NULL) {
-        uint8_t store[IMU_CALIB_BLOB_SIZE];
+        uint8_t store[IMU_CALBLOB_SIZE];
         FILE *fp = fopen(o->calib, "rb");
         if (fp != NULL) {
             size_t n = fread(store, 1u, sizeof store, fp);

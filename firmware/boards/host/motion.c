@@ -2,6 +2,7 @@
 #include <math.h>
 #include <string.h>
 
+#include "imuarm/chips.h"
 #include "motion.h"
 
 #define DEG (3.141592653589793 / 180.0)
@@ -28,7 +29,7 @@ void imu_motion_init(ImuMotion *m, ImuMotionKind kind)
     m->temp_c = 28.0;
     m->field_enu_ut[1] = 20.0;
     m->field_enu_ut[2] = -44.0;
-    m->gravity_m_s2 = 9.80665;
+    m->gravity_m_s2 = IMU_STANDARD_GRAVITY_M_S2;
 }
 
 int imu_motion_parse(const char *name)
