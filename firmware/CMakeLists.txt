@@ -27,7 +27,7 @@ set(IMUARM_FW_DIR ${CMAKE_CURRENT_SOURCE_DIR})
 add_library(imuarm_fw STATIC
   hal/i2c_recover.c
   drivers/adxl345.c drivers/itg3200.c drivers/hmc58x3.c
-  app/app.c app/commands.c app/sampler.c app/selftest.c app/calblob.c)
+  app/app.c app/commands.c app/sampler.c app/selftest.c app/tx.c app/calblob.c)
 target_include_directories(imuarm_fw PUBLIC hal drivers app)
 target_link_libraries(imuarm_fw PUBLIC imuarm_core PRIVATE imuarm_core_flags)
 

@@ -3,16 +3,14 @@
 #define IMUARM_FW_APP_INTERNAL_H
 
 #include "imu_app.h"
+#include "tx.h"
 
-/* app.c */
-void imu_app_send(ImuApp *app, uint8_t type, const uint8_t *payload, size_t len, uint32_t t_us);
-void imu_app_ack(ImuApp *app, uint8_t cmd_type, uint16_t cmd_seq, ImuAckStatus status, const uint8_t *data,
-                 size_t len, uint32_t now_us);
-void imu_app_recalibrate(ImuApp *app);
-void imu_app_sat_inc16(uint16_t *counter);
+/* Dependencies point one way: app.c (main loop) -> commands.c -> selftest.c -> sampler.c -> tx.c (the leaf). */
 
 /* commands.c */
 void imu_app_execute(ImuApp *app, const ImuFrame *frame, uint32_t now_us);
+/* Parse the store again (after WRITE_CALIB, a gain change or a load at boot). */
+void imu_app_recalibrate(ImuApp *app);
 
 /* sampler.c */
 void imu_sampler_start_all(ImuApp *app, uint32_t now_us);

@@ -1,4 +1,5 @@
-/* Command handling: every command of docs/device-protocol.md, with the status codes of the virtual handheld. */
+/* Command handling: every command of docs/device-protocol.md, with the status codes of the virtual handheld; and
+ * the calibration store those commands (and the board, at boot) write. */
 #include <string.h>
 
 #include "app_internal.h"
@@ -211,4 +212,19 @@ void imu_app_execute(ImuApp *app, const ImuFrame *f, uint32_t now_us)
     if (!r.deferred) {
         imu_app_ack(app, f->header.type, f->header.seq, r.status, r.data, r.len, now_us);
     }
+}
+
+/* ---- the calibration store ------------------------------------------------------------------------------ */
+
+void imu_app_recalibrate(ImuApp *app)
+{
+    app->cal_result = imu_calblob_parse(&app->cal, app->calib_store, sizeof app->calib_store, app->cfg.device_id,
+                                        app->cfg.mag_part, app->settings.mag_gain);
+}
+
+void imu_app_load_calib(ImuApp *app, const uint8_t *store, size_t len)
+{
+    size_t n = len < sizeof app->calib_store ? len : sizeof app->calib_store;
+    memcpy(app->calib_store, store, n);
+    imu_app_recalibrate(app);
 }

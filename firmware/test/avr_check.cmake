@@ -5,7 +5,8 @@
 file(MAKE_DIRECTORY ${OUT})
 set(sources
   ${FW}/hal/i2c_recover.c ${FW}/drivers/adxl345.c ${FW}/drivers/itg3200.c ${FW}/drivers/hmc58x3.c
-  ${FW}/app/app.c ${FW}/app/commands.c ${FW}/app/sampler.c ${FW}/app/selftest.c ${FW}/app/calblob.c
+  ${FW}/app/app.c ${FW}/app/commands.c ${FW}/app/sampler.c ${FW}/app/selftest.c ${FW}/app/tx.c
+  ${FW}/app/calblob.c
   ${CORE}/src/frame.c ${CORE}/src/messages.c)
 set(flags -mmcu=atmega2560 -std=c99 -Os -ffp-contract=off -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Werror
   -I${FW}/hal -I${FW}/drivers -I${FW}/app -I${CORE}/include)
