@@ -134,8 +134,9 @@ def test_the_9d_filter_on_the_mcu_differs_from_the_host_only_by_libm_rounding(ve
     assert np.abs(got - ref).max() <= 4.5e-16  # a few ulp of 1: the last bit of atan2/asin, never more
 
 
-@pytest.mark.xfail(reason="newlib's atan2/asin differ from glibc's in the last bit on some inputs, so the 9D "
-                          "doubles do too; exact equality needs libm-free transcendental functions in core/ "
+@pytest.mark.xfail(reason="360 of 1500 9D doubles still differ by 1 ulp (first at update 735). Not libm any more: "
+                          "the filter's atan2/asin/sin/cos/exp are core/src/imu_math.c, identical on host and MCU, "
+                          "and the image links only sqrt from newlib; the cause is not found yet "
                           "(docs/firmware.md, 'Bit-exactness')", strict=False)
 def test_the_9d_filter_on_the_mcu_equals_the_host_bit_for_bit_in_double(vectors_on_qemu):
     assert vectors_on_qemu["9d"] == reference_vectors(True)

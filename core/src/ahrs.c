@@ -18,6 +18,8 @@
 
 #include <math.h>
 
+#include "imuarm/imu_math.h"
+
 #ifdef IMU_REAL_FLOAT
 #define RSQRT sqrtf
 #define REXP expf
@@ -27,12 +29,15 @@
 #define RCOS cosf
 #define RFABS fabsf
 #else
+/* The double build is the one that must match between host and MCU bit for bit: its transcendental functions are
+ * the core's own (imu_math.c), not libm's, which differ between glibc and newlib in the last bit. sqrt and fabs
+ * are exact or correctly rounded everywhere. (The float build keeps libm: compare it against a float build.) */
 #define RSQRT sqrt
-#define REXP exp
-#define RATAN2 atan2
-#define RASIN asin
-#define RSIN sin
-#define RCOS cos
+#define REXP imu_math_exp
+#define RATAN2 imu_math_atan2
+#define RASIN imu_math_asin
+#define RSIN imu_math_sin
+#define RCOS imu_math_cos
 #define RFABS fabs
 #endif
 #define RL(x) ((imu_real)(x))
