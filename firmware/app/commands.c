@@ -1,4 +1,5 @@
-/* Command handling: every command of docs/device-protocol.md, with the status codes of the virtual handheld. */
+/* Command handling: every command of docs/device-protocol.md, with the status codes of the virtual handheld; and
+ * the calibration store those commands (and the board, at boot) write. */
 #include <string.h>
 
 #include "app_internal.h"
@@ -52,7 +53,7 @@ static void cmd_identify(ImuApp *app, Reply *r)
     info.mag_gain = s->mag_gain;
     info.mag_rate = s->mag_rate;
     info.streaming = app->content;
-    info.calib_size = (uint16_t)IMU_CALIB_BLOB_SIZE;
+    info.calib_size = (uint16_t)IMU_CALBLOB_SIZE;
     r->len = imu_msg_identify_info_pack(&info, r->data, sizeof r->data);
 }
 
@@ -128,7 +129,7 @@ static void cmd_read_calib(ImuApp *app, const ImuFrame *f, Reply *r)
     ImuMsgReadCalib cmd;
     ImuMsgCalibData out;
     (void)imu_msg_read_calib_unpack(f->payload, f->payload_len, &cmd);
-    if (cmd.length > IMU_CALIB_CHUNK_MAX || (uint32_t)cmd.offset + cmd.length > IMU_CALIB_BLOB_SIZE) {
+    if (cmd.length > IMU_CALIB_CHUNK_MAX || (uint32_t)cmd.offset + cmd.length > IMU_CALBLOB_SIZE) {
         r->status = IMU_ACK_INVALID_ARGUMENT;
         return;
     }
@@ -150,7 +151,7 @@ static void cmd_write_calib(ImuApp *app, const ImuFrame *f, Reply *r)
         r->status = data_len == f->payload[2] ? IMU_ACK_INVALID_ARGUMENT : IMU_ACK_BAD_LENGTH;
         return;
     }
-    if ((uint32_t)cmd.offset + cmd.length > IMU_CALIB_BLOB_SIZE) {
+    if ((uint32_t)cmd.offset + cmd.length > IMU_CALBLOB_SIZE) {
         r->status = IMU_ACK_INVALID_ARGUMENT;
         return;
     }
@@ -211,4 +212,19 @@ void imu_app_execute(ImuApp *app, const ImuFrame *f, uint32_t now_us)
     if (!r.deferred) {
         imu_app_ack(app, f->header.type, f->header.seq, r.status, r.data, r.len, now_us);
     }
+}
+
+/* ---- the calibration store ------------------------------------------------------------------------------ */
+
+void imu_app_recalibrate(ImuApp *app)
+{
+    app->cal_result = imu_calblob_parse(&app->cal, app->calib_store, sizeof app->calib_store, app->cfg.device_id,
+                                        app->cfg.mag_part, app->settings.mag_gain);
+}
+
+void imu_app_load_calib(ImuApp *app, const uint8_t *store, size_t len)
+{
+    size_t n = len < sizeof app->calib_store ? len : sizeof app->calib_store;
+    memcpy(app->calib_store, store, n);
+    imu_app_recalibrate(app);
 }
