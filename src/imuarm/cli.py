@@ -99,20 +99,9 @@ def cmd_decode(args) -> int:
 
 def cmd_sim_device(args) -> int:
     """Serve the virtual handheld on a pseudo-terminal until interrupted."""
-    from imuarm.sim.faults import load_faults
-    from imuarm.sim.handheld import make_handheld
-    from imuarm.sim.pty_device import PtyDevice
-    faults = load_faults(args.faults, seed=args.seed) if args.faults else None
-    device = make_handheld(model_path=args.device_model, seed=args.seed, faults=faults)
-    pty = PtyDevice(device, speed=args.speed, link=args.link)
-    print(f"virtual handheld on {pty.link or pty.path}" + (f" -> {pty.path}" if pty.link else ""), flush=True)
-    print("connect with: imuarm info --port " + str(pty.link or pty.path), flush=True)
-    try:
-        pty.serve(duration_s=args.seconds)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        pty.stop()
+    from imuarm.sim.serve import serve_device
+    serve_device(model_path=args.device_model, seed=args.seed, faults_path=args.faults, speed=args.speed,
+                 link=args.link, seconds=args.seconds)
     return 0
 
 
@@ -222,23 +211,9 @@ def _calibrate_tumble(argv: list[str]) -> int:
 
 def cmd_sim_cell(args) -> int:
     """Serve the whole simulated cell in real time until interrupted."""
-    from imuarm.sim.cell import SimCell
-    from imuarm.sim.faults import LinkFaults, load_fault_schedule
-    schedule = load_fault_schedule(args.faults) if args.faults else {"device": [], "controller": []}
-    cell = SimCell.create(seed=args.seed, model_path=args.device_model,
-                          faults=LinkFaults(schedule=schedule["device"], seed=args.seed))
-    rt = cell.serve(speed=args.speed, host=args.host, port=args.port, monitor_port=args.monitor_port,
-                    pty_link=args.link)
-    rt.server.faults = schedule["controller"]
-    print(f"virtual handheld on {rt.port_path}", flush=True)
-    print(f"virtual controller on {args.host}:{rt.server.port} (monitor {args.host}:{rt.server.monitor_port})",
-          flush=True)
-    try:
-        rt.run(duration_s=args.seconds)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        rt.stop()
+    from imuarm.sim.serve import serve_cell
+    serve_cell(model_path=args.device_model, seed=args.seed, faults_path=args.faults, speed=args.speed,
+               link=args.link, seconds=args.seconds, host=args.host, port=args.port, monitor_port=args.monitor_port)
     return 0
 
 

@@ -7,8 +7,6 @@ the handheld, TCP command and monitor ports for the controller), which `imuarm s
 
 from __future__ import annotations
 
-import threading
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,6 +20,7 @@ from imuarm.sim.controller_server import ControllerServer
 from imuarm.sim.faults import LinkFaults
 from imuarm.sim.handheld import VirtualHandheld, make_handheld
 from imuarm.sim.pty_device import PtyDevice
+from imuarm.sim.realtime import RealtimeLoop, WallClock
 from imuarm.sim.world import World, base_to_earth_transform
 
 
@@ -64,53 +63,32 @@ class SimCell:
                             PtyDevice(self.device, speed=speed, link=pty_link))
 
 
-class RealtimeCell:
-    """Runs a SimCell at wall-clock speed: one loop moves the world, the pseudo-terminal and the TCP ports."""
+class RealtimeCell(RealtimeLoop):
+    """Runs a SimCell at wall-clock speed: one loop moves the world, the pseudo-terminal and the TCP ports.
+
+    `run()` serves in this thread, `start()` (or `with`) in a background one; `stop()` closes the endpoints.
+    """
 
     def __init__(self, cell: SimCell, speed: float, server: ControllerServer, pty: PtyDevice) -> None:
-        if speed <= 0:
-            raise ValueError(f"speed {speed}: expected a positive factor")
-        self.cell, self.speed, self.server, self.pty = cell, speed, server, pty
+        WallClock(speed)  # a bad speed is refused before the warm-up's work
         _warm_up()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        self._t0_wall = time.monotonic()
-        self._t0_sim = cell.world.now()
+        super().__init__(speed, t0_s=cell.world.now())
+        self.cell, self.server, self.pty = cell, server, pty
 
     @property
     def port_path(self) -> str:
         return str(self.pty.link or self.pty.path)
 
-    def sim_time(self) -> float:
-        return self._t0_sim + (time.monotonic() - self._t0_wall) * self.speed
+    def step(self) -> None:
+        t = max(self.sim_time(), self.cell.world.now())
+        self.cell.world.advance(t)
+        self.pty.write(self.cell.world.take_output())
+        self.pty.poll(t)
+        self.server.poll(t, timeout_s=0.001)
 
-    def run(self, duration_s: float | None = None) -> None:
-        """Serve until stop() (or for duration_s of wall time)."""
-        t_end = None if duration_s is None else time.monotonic() + duration_s
-        while not self._stop.is_set() and (t_end is None or time.monotonic() < t_end):
-            t = max(self.sim_time(), self.cell.world.now())
-            self.cell.world.advance(t)
-            self.pty.write(self.cell.world.take_output())
-            self.pty.poll(t)
-            self.server.poll(t, timeout_s=0.001)
-
-    def start(self) -> "RealtimeCell":
-        self._thread = threading.Thread(target=self.run, name="imuarm-sim", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2)
+    def close(self) -> None:
         self.server.close()
-        self.pty.stop()
-
-    def __enter__(self) -> "RealtimeCell":
-        return self.start()
-
-    def __exit__(self, *exc) -> None:
-        self.stop()
+        self.pty.close()
 
 
 def _warm_up() -> None:

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import selectors
 import socket
-import threading
 import time
 
 from imuarm.protocol import controller as cp
 from imuarm.sim.controller import LOG_PERIOD_S, ControllerProgram
+from imuarm.sim.realtime import RealtimeLoop
 
 MONITOR_BACKLOG_BYTES = 64 * 1024  # an observer this far behind is dropped rather than allowed to delay others
 
@@ -159,47 +159,31 @@ class ControllerServer:
         self._sel.close()
 
 
-class RealtimeController:
-    """A virtual controller running at wall-clock speed (or `speed` times it) in a background thread.
+class RealtimeController(RealtimeLoop):
+    """A virtual controller running at wall-clock speed (or `speed` times it), in a background thread with start().
 
-    `advance(t_s)` moves whatever owns the arm (the arm itself, or a World) to t_s; the loop calls it, then the
-    program's tasks, then the server, every `tick_s`.
+    `advance(t_s)` moves whatever owns the arm (the arm itself, or a World) to t_s; each step calls it, then the
+    program's tasks, then the server, which waits up to `tick_s` for the sockets. stop() closes the server.
     """
 
+    thread_name = "imuarm-virtual-controller"
+
     def __init__(self, server: ControllerServer, advance, speed: float = 1.0, tick_s: float = 0.001) -> None:
+        super().__init__(speed)
         self.server = server
         self.program = server.program
         self._advance = advance
-        self.speed = speed
         self.tick_s = tick_s
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        self._t0 = time.monotonic()
 
     def now(self) -> float:
-        return (time.monotonic() - self._t0) * self.speed
+        """The controller's time now [s] (sim_time())."""
+        return self.sim_time()
 
-    def run(self, duration_s: float | None = None) -> None:
-        t_end = None if duration_s is None else time.monotonic() + duration_s
-        while not self._stop.is_set() and (t_end is None or time.monotonic() < t_end):
-            t = self.now()
-            self._advance(t)
-            self.program.step(t)
-            self.server.poll(t, timeout_s=self.tick_s)
+    def step(self) -> None:
+        t = self.sim_time()
+        self._advance(t)
+        self.program.step(t)
+        self.server.poll(t, timeout_s=self.tick_s)
 
-    def start(self) -> "RealtimeController":
-        self._thread = threading.Thread(target=self.run, name="imuarm-virtual-controller", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2)
+    def close(self) -> None:
         self.server.close()
-
-    def __enter__(self) -> "RealtimeController":
-        return self.start()
-
-    def __exit__(self, *exc) -> None:
-        self.stop()

@@ -5,25 +5,27 @@ from __future__ import annotations
 import errno
 import os
 import select
-import threading
-import time
 import tty
 from pathlib import Path
 
 from imuarm.sim.handheld import VirtualHandheld
+from imuarm.sim.realtime import RealtimeLoop
+
+MAX_WAIT_S = 0.05  # a step waits for the host's bytes at most this long (also when no sample is due)
 
 
-class PtyDevice:
+class PtyDevice(RealtimeLoop):
     """The virtual handheld behind a pseudo-terminal; `path` is the port name to give to `--port`.
 
     speed > 1 runs the simulated device faster than real time (its clock, sample times and rates scale alike).
+    `run()` serves in this thread, `start()` (or `with`) in a background one; `stop()` closes the terminal.
     """
 
+    thread_name = "imuarm-pty-device"
+
     def __init__(self, device: VirtualHandheld, speed: float = 1.0, link: str | Path | None = None) -> None:
-        if speed <= 0:
-            raise ValueError(f"speed {speed}: expected a positive factor")
+        super().__init__(speed)
         self.device = device
-        self.speed = speed
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)  # no echo, no CR/LF translation: the link carries binary frames
         os.set_blocking(self._master, False)
@@ -33,22 +35,14 @@ class PtyDevice:
             if self.link.is_symlink() or self.link.exists():
                 self.link.unlink()
             self.link.symlink_to(self.path)
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
         self._pending = b""
-        self._t0 = time.monotonic()
 
-    def sim_time(self) -> float:
-        return (time.monotonic() - self._t0) * self.speed
-
-    def serve(self, duration_s: float | None = None) -> None:
-        """Run until stop() (or for duration_s of wall time): commands in, frames out at their sample times."""
-        t_end = None if duration_s is None else time.monotonic() + duration_s
-        while not self._stop.is_set() and (t_end is None or time.monotonic() < t_end):
-            t_next = self.device.next_sample_s()
-            wait = 0.05 if t_next is None else max(0.0, (t_next - self.sim_time()) / self.speed)
-            self.poll(self.sim_time(), min(wait, 0.05))
-            self.write(self.device.advance(self.sim_time()))
+    def step(self) -> None:
+        """Commands in (waiting until the next sample is due), frames out at their sample times."""
+        t_next = self.device.next_sample_s()
+        wait = MAX_WAIT_S if t_next is None else max(0.0, self.clock.wall_s(t_next - self.sim_time()))
+        self.poll(self.sim_time(), min(wait, MAX_WAIT_S))
+        self.write(self.device.advance(self.sim_time()))
 
     def poll(self, t_s: float, timeout_s: float = 0.0) -> None:
         """Pass the host's bytes, if any arrive within timeout_s, to the device at simulated time t_s."""
@@ -78,16 +72,8 @@ class PtyDevice:
             self.device.counters.tx_overruns += 1
             self._pending = b""
 
-    def start(self) -> "PtyDevice":
-        """Serve in a background thread (for tests and `imuarm demo --realtime`)."""
-        self._thread = threading.Thread(target=self.serve, name="imuarm-pty-device", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2)
+    def close(self) -> None:
+        """Close the pseudo-terminal and remove the symlink."""
         for fd in (self._master, self._slave):
             try:
                 os.close(fd)
@@ -95,9 +81,3 @@ class PtyDevice:
                 pass
         if self.link and self.link.is_symlink():
             self.link.unlink()
-
-    def __enter__(self) -> "PtyDevice":
-        return self.start()
-
-    def __exit__(self, *exc) -> None:
-        self.stop()
