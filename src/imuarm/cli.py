@@ -109,8 +109,9 @@ def _recording_si(path: str, calibration_path: str | None):
     """Samples of a recording in SI: with a calibration file, or with the datasheet scales (then say so)."""
     import numpy as np
 
-    from imuarm.record import read_metadata, read_samples
     from imuarm import chips
+    from imuarm.calibration import model as calmodel
+    from imuarm.record import read_metadata, read_samples
     samples = read_samples(path)
     if len(samples) < 2:
         raise ValueError(f"{path}: fewer than 2 samples")
@@ -120,38 +121,33 @@ def _recording_si(path: str, calibration_path: str | None):
     mag[[not s.mag_fresh for s in samples]] = np.nan  # a repeated reading is no new measurement
     t = np.array([s.t_dev_s for s in samples])
     if calibration_path:
-        from imuarm.calibration import model as calmodel
-        a, g, mg = calmodel.load(calibration_path).apply_counts(acc, gyr, mag)
-        return t, g, a, mg
-    device = read_metadata(path).get("imuarm.device", {})
-    part, gain = chips.mag_part_and_gain(device)
-    print("attitude: no --calibration given: using the datasheet scales (uncalibrated)", file=sys.stderr)
-    return (t, chips.gyr_counts_to_rad_s(gyr), chips.acc_counts_to_m_s2(acc),
-            chips.mag_counts_to_ut(mag, part, gain))
+        cal = calmodel.load(calibration_path)
+    else:
+        part, gain = chips.mag_part_and_gain(read_metadata(path).get("imuarm.device", {}))
+        print("attitude: no --calibration given: using the datasheet scales (uncalibrated)", file=sys.stderr)
+        cal = calmodel.Calibration.nominal(mag_part=part, mag_gain_code=gain)
+    a, g, mg = cal.apply_counts(acc, gyr, mag)
+    return t, g, a, mg
 
 
 def cmd_attitude(args) -> int:
     """Run an attitude filter over a recording or a BROAD trial; write the quaternions as CSV."""
     import numpy as np
 
-    from imuarm.attitude import estimate
-    from imuarm.attitude.batch import _method
+    from imuarm.attitude.batch import check_method, estimate
     from imuarm.attitude.broad import errors_deg, load_trial
-    _method(args.method)  # a misspelt method fails before the input is read (ValueError naming the known ones)
+    check_method(args.method)  # a misspelt method fails before the input is read (ValueError naming the known ones)
     if args.input.endswith(".mat"):
         trial = load_trial(args.input)
         t = np.arange(len(trial.gyr)) / trial.rate_hz
         gyr, acc, mag, rate = trial.gyr, trial.acc, trial.mag, trial.rate_hz
+        t_dev = None  # a steady rate
     else:
         trial = None
         t, gyr, acc, mag = _recording_si(args.input, args.calibration)
         rate = 1.0 / float(np.median(np.diff(t)))
-    if trial is None and args.method == "ekf6":
-        from imuarm.attitude import Ekf6
-        dt = np.diff(t, prepend=t[0] - 1.0 / rate)  # the device's own intervals: lost frames are longer steps
-        q, _ = Ekf6().run(gyr, acc, None if args.no_mag else mag, dt)
-    else:
-        q = estimate(gyr, acc, None if args.no_mag else mag, rate, args.method)
+        t_dev = t  # the device's own times: a lost frame is a longer step (for the methods that can take one)
+    q = estimate(gyr, acc, None if args.no_mag else mag, rate, args.method, t_s=t_dev)
     if args.out:
         header = "t_s,qw,qx,qy,qz"
         np.savetxt(args.out, np.column_stack([t, q]), delimiter=",", header=header, comments="", fmt="%.9g")
