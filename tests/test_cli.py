@@ -128,3 +128,43 @@ def test_calibrate_tumble_calibrates_the_imucal_session(tmp_path, capsys):
 def test_calibrate_without_port_or_recording_says_what_to_give(capsys):
     assert cli.main(["calibrate", "--out", "x.yaml"]) == 2
     assert "give --port" in capsys.readouterr().err
+
+
+def test_calibrate_with_an_output_named_tumble_stays_on_the_arm_plan_and_keeps_it(capsys):
+    args = cli.build_parser().parse_args(["calibrate", "--plan", "full", "--port", "/dev/x", "--robot", "h:1",
+                                          "--out", "tumble"])
+    assert (args.plan, args.out, args.port, args.func) == ("full", "tumble", "/dev/x", cli.cmd_calibrate)
+    assert cli.main(["calibrate", "--plan", "full", "--out", "tumble"]) == 2
+    assert "give --port" in capsys.readouterr().err  # the arm's plan asked for its links, not tumble for a table
+
+
+def test_calibrate_help_shows_the_options_of_every_plan(capsys):
+    with pytest.raises(SystemExit) as done:
+        cli.main(["calibrate", "--help"])
+    assert done.value.code == 0
+    out = capsys.readouterr().out
+    assert "{seed,full,tumble}" in out
+    arm, hand = out.split("with the arm (--plan seed|full)")[1].split("hand-held (--plan tumble)")
+    assert all(opt in arm for opt in ("--port", "--robot", "--from-recording", "--recording", "--field-ut"))
+    assert all(opt in hand for opt in ("--input", "--gyr-unit", "--rate-hz", "--sections", "--time-column"))
+
+
+def test_calibrate_refuses_an_option_of_another_plan_by_name(capsys):
+    assert cli.main(["calibrate", "--plan", "full", "--from-recording", "x.mcap", "--gyr-unit", "deg/s"]) == 2
+    assert "--gyr-unit is an option of --plan tumble" in capsys.readouterr().err
+    assert cli.main(["calibrate", "--plan", "tumble", "--input", "t.csv", "--robot", "h:1"]) == 2
+    assert "--robot is an option of the arm's plans" in capsys.readouterr().err
+    assert cli.main(["calibrate", "--plan", "tumble"]) == 2
+    assert "give --input TABLE" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(not (_SHARED / "imucal").is_dir(), reason="shared/data/imucal not present")
+def test_calibrate_tumble_reads_a_table_named_tumble(tmp_path, monkeypatch, capsys):
+    import shutil
+
+    from imuarm.calibration import model
+    shutil.copy(_SHARED / "imucal/example_ferraris_session.csv", tmp_path / "tumble")
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["calibrate", "--plan", "tumble", "--input", "tumble", "--rate-hz", "102.4", "--gyr-unit",
+                     "deg/s", "--out", "cal.yaml"]) == 0
+    assert model.load(tmp_path / "cal.yaml").method == "tumble"

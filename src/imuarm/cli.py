@@ -192,19 +192,6 @@ def cmd_calibrate(args) -> int:
     return 0
 
 
-def _calibrate_tumble(argv: list[str]) -> int:
-    """`imuarm calibrate --plan tumble --input TABLE [options of imuarm.calibration.tumble]`."""
-    from imuarm.calibration import tumble
-    rest = [a for a in argv[1:] if a not in ("--plan", "tumble")]
-    if "--input" in rest:  # the tumble tool takes the table as its positional argument
-        i = rest.index("--input")
-        rest = [rest[i + 1]] + rest[:i] + rest[i + 2:]
-    p = argparse.ArgumentParser(prog="imuarm calibrate --plan tumble", description=tumble.__doc__.splitlines()[0])
-    tumble.add_arguments(p)
-    tumble.run(p.parse_args(rest))
-    return 0
-
-
 def cmd_sim_cell(args) -> int:
     """Serve the whole simulated cell in real time until interrupted."""
     from imuarm.sim.serve import serve_cell
@@ -251,7 +238,10 @@ def build_parser() -> argparse.ArgumentParser:
     q.set_defaults(func=cmd_attitude)
 
     q = sub.add_parser("calibrate", help="calibrate the handheld: on the arm (--plan seed|full), from a recording, "
-                                         "or hand-held (--plan tumble --input TABLE; see --plan tumble --help)")
+                                         "or hand-held (--plan tumble --input TABLE)",
+                       description="Calibrate the handheld: run a plan on the arm (--plan seed|full), solve a "
+                                   "recording of one again (--from-recording), or calibrate it hand-held from a "
+                                   "table (--plan tumble --input TABLE). Each plan's options are in its group below.")
     from imuarm.calibration import cli as calcli
     calcli.add_arguments(q)
     q.set_defaults(func=cmd_calibrate)
@@ -299,14 +289,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:1] == ["calibrate"] and "tumble" in argv and "--plan" in argv:
-        try:
-            return _calibrate_tumble(argv)
-        except (ValueError, OSError) as exc:
-            print(f"imuarm calibrate: error: {exc}", file=sys.stderr)
-            return 2
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(sys.argv[1:] if argv is None else list(argv))
     from imuarm.calibration.session import CalibrationError
     try:
         return args.func(args)

@@ -2,8 +2,10 @@
 
     imuarm calibrate --port P --robot HOST:PORT [--plan seed|full] [--out calib.yaml]   (recording: calib.mcap)
     imuarm calibrate --from-recording calib.mcap [--plan seed|full] [--out calib.yaml]
+    imuarm calibrate --plan tumble --input TABLE [table options] [--out calib.yaml]     (hand-held: tumble.py)
 
-The lead's `imuarm.cli` wires these options in with `add_arguments` and `run` (`--plan tumble` goes to tumble.py).
+`add_arguments` puts every plan's options into the one parser (a group per way of calibrating, so `--help` shows
+them all) and `run` does what they ask; `imuarm.cli` wires both in.
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ from imuarm.calibration.solve_full import FullResult, FullSettings, solve_full
 from imuarm.calibration.solve_seed import SeedSettings, solve_seed
 
 ARM_PLANS = ("seed", "full")
+PLANS = ARM_PLANS + ("tumble",)
+DEFAULT_OUT = "calib.yaml"  # with the arm; the hand-held plan writes a file only when given --out
 
 
 @dataclass
@@ -111,22 +115,65 @@ def report_plots(sol: Solution, folder) -> list[Path]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The options of a calibration with the arm."""
-    p.add_argument("--port", help="the handheld's serial port (or the pseudo-terminal of `imuarm sim`)")
-    p.add_argument("--robot", help="the controller's command port, HOST:PORT (default port 2001)")
-    p.add_argument("--plan", default=None, choices=ARM_PLANS,
-                   help="seed: the report's Table 2; full (default; with --from-recording: the recorded plan)")
-    p.add_argument("--out", default="calib.yaml", help="calibration file to write (YAML)")
-    p.add_argument("--recording", default=None, help="where to record the session (default: --out with .mcap)")
-    p.add_argument("--from-recording", default=None, help="solve this recording instead of running the arm")
+    """The options of every plan: the shared ones, then a group for the arm and one for the hand-held plan."""
+    from imuarm.calibration import tumble
+
+    p.add_argument("--plan", default=None, choices=PLANS,
+                   help="seed: the report's Table 2 on the arm; full: the full method on the arm (default; with "
+                        "--from-recording: the recorded plan); tumble: hand-held, from a table (--input)")
+    p.add_argument("--out", default=None,
+                   help=f"calibration file to write (YAML; default {DEFAULT_OUT}, with --plan tumble: none)")
     p.add_argument("--gravity", type=float, default=FullSettings.gravity_m_s2, help="local gravity, m/s^2")
-    p.add_argument("--field-ut", type=float, default=None, help="local magnetic field magnitude, uT, if known")
-    p.add_argument("--baud", type=int, default=115200)
-    p.add_argument("--report-dir", default=None, help="folder for the report plots (PNG; the full method)")
+    p.add_argument("--report-dir", default=None, help="folder for the report plots (PNG; the full method, tumble)")
+    arm = p.add_argument_group("with the arm (--plan seed|full)",
+                               "run the plan on the arm and solve it, or solve a recording of it again")
+    arm_actions = [
+        arm.add_argument("--port", help="the handheld's serial port (or the pseudo-terminal of `imuarm sim`)"),
+        arm.add_argument("--robot", help="the controller's command port, HOST:PORT (default port 2001)"),
+        arm.add_argument("--baud", type=int, default=115200, help="baud rate of --port (default 115200)"),
+        arm.add_argument("--recording", default=None, help="where to record the session (default: --out with .mcap)"),
+        arm.add_argument("--from-recording", default=None, help="solve this recording instead of running the arm"),
+        arm.add_argument("--field-ut", type=float, default=None,
+                         help="local magnetic field magnitude, uT, if known"),
+    ]
+    hand = p.add_argument_group("hand-held (--plan tumble)",
+                                "static positions and turns recorded by hand, from a text/CSV table "
+                                "(docs/calibration.md, 'Without an arm (tumble)')")
+    hand_actions = [hand.add_argument("--input", metavar="TABLE",
+                                      help="text/CSV table with accelerometer and gyro columns")]
+    hand_actions += tumble.add_table_arguments(hand)
+    p.set_defaults(plan_options={"arm": arm_actions, "tumble": hand_actions})
+
+
+def _refuse_other_plans_options(args) -> None:
+    """An option of another plan than the one asked for is a mistake: say so rather than ignore it."""
+    own = "tumble" if args.plan == "tumble" else "arm"
+    for group, actions in args.plan_options.items():
+        if group == own:
+            continue
+        for a in actions:
+            if getattr(args, a.dest) != a.default:
+                if group == "tumble":
+                    raise CalibrationError(f"{a.option_strings[0]} is an option of --plan tumble (hand-held); "
+                                           f"give --plan tumble, or drop it for --plan {args.plan or 'full'}")
+                raise CalibrationError(f"{a.option_strings[0]} is an option of the arm's plans (seed, full), "
+                                       "not of --plan tumble")
 
 
 def run(args) -> Calibration:
-    """Do what add_arguments' options ask; print the summary; write --out."""
+    """Do what add_arguments' options ask; print the summary; write --out; return the calibration."""
+    _refuse_other_plans_options(args)
+    if args.plan == "tumble":
+        from imuarm.calibration import tumble
+
+        if not args.input:
+            raise CalibrationError("--plan tumble: give --input TABLE (a text/CSV table of the hand-held session)")
+        return tumble.run(args)[0]
+    return _run_arm(args, args.out or DEFAULT_OUT)
+
+
+def _run_arm(args, out: str) -> Calibration:
+    """The arm's plans: run one and solve it, or solve --from-recording again."""
     from imuarm.calibration import report
 
     settings = FullSettings(gravity_m_s2=args.gravity, field_ut=args.field_ut)
@@ -134,7 +181,7 @@ def run(args) -> Calibration:
         plan = None if args.plan is None else get_plan(args.plan)
         sol = solve_session(read_session(args.from_recording, plan), full_settings=settings)
         cal = sol.calibration
-        cm.save(cal, args.out)
+        cm.save(cal, out)
         if args.report_dir:
             for path in report_plots(sol, args.report_dir):
                 print(f"wrote {path}")
@@ -148,12 +195,12 @@ def run(args) -> Calibration:
         with RobotClient.connect(args.robot) as robot:
             link = DeviceLink(SerialTransport(args.port, args.baud))
             try:
-                cal = run_calibration(robot, link, args.plan or "full", args.out, print_progress, args.recording,
+                cal = run_calibration(robot, link, args.plan or "full", out, print_progress, args.recording,
                                       settings, args.report_dir)
             finally:
                 link.transport.close()
     print(report.summary_text(cal))
-    print(f"wrote {args.out}")
+    print(f"wrote {out}")
     return cal
 
 

@@ -468,28 +468,39 @@ def ferraris(acc, gyr, rate_hz: float, sections: dict, expected_angle_deg=-360.0
 
 
 # ---------------------------------------------------------------------------------------------------------------------
-# Command line (`imuarm calibrate --plan tumble` reuses add_arguments/run; also `python -m imuarm.calibration.tumble`).
+# Command line: `python -m imuarm.calibration.tumble TABLE …`; `imuarm calibrate --plan tumble --input TABLE …`
+# (imuarm.calibration.cli) shows add_table_arguments' options in its one parser and calls run.
+
+
+def add_table_arguments(p) -> list[argparse.Action]:
+    """The options that say how to read the table and which method to solve it with (a parser or an argument
+    group); returns their actions. `imuarm calibrate --plan tumble` shows them in its hand-held group."""
+    return [
+        p.add_argument("--gyr-file", default=None, help="gyro in a second table with a shared time column"),
+        p.add_argument("--acc-columns", default=None, help="three names or 0-based numbers, comma-separated"),
+        p.add_argument("--gyr-columns", default=None, help="three names or 0-based numbers, comma-separated"),
+        p.add_argument("--time-column", default=None, help="name or number of the time column"),
+        p.add_argument("--time-unit", default="s", choices=("s", "ms", "us", "ns")),
+        p.add_argument("--rate-hz", type=float, default=None, help="sample rate (default: from the time column)"),
+        p.add_argument("--acc-unit", default="m/s^2", choices=("m/s^2", "g", "counts")),
+        p.add_argument("--gyr-unit", default="rad/s", choices=("rad/s", "deg/s", "counts")),
+        p.add_argument("--acc-scale", type=float, default=None, help="m/s^2 per count (counts only)"),
+        p.add_argument("--gyr-scale", type=float, default=None, help="rad/s per count (counts only)"),
+        p.add_argument("--turn-angle-deg", type=float, default=None,
+                       help="the full turns' angle (e.g. 360): fit them too (default: hold them out as a check)"),
+        p.add_argument("--sections", default=None, help="Ferraris section list (JSON): exact Ferraris solve instead"),
+        p.add_argument("--expected-angle-deg", type=float, default=-360.0, help="Ferraris turn angle (with sign)"),
+        p.add_argument("--device-id", type=lambda s: int(s, 0), default=None,
+                       help="the device's id to write into the file (e.g. 0x1A2B0007)"),
+    ]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The options of a calibration from a text table."""
+    """The options of `python -m imuarm.calibration.tumble`: the table (positional), add_table_arguments, and
+    gravity, output and report folder."""
     p.add_argument("input", help="text/CSV table with accelerometer and gyro columns")
-    p.add_argument("--gyr-file", default=None, help="gyro in a second table with a shared time column")
-    p.add_argument("--acc-columns", default=None, help="three names or 0-based numbers, comma-separated")
-    p.add_argument("--gyr-columns", default=None, help="three names or 0-based numbers, comma-separated")
-    p.add_argument("--time-column", default=None, help="name or number of the time column")
-    p.add_argument("--time-unit", default="s", choices=("s", "ms", "us", "ns"))
-    p.add_argument("--rate-hz", type=float, default=None, help="sample rate (default: from the time column)")
-    p.add_argument("--acc-unit", default="m/s^2", choices=("m/s^2", "g", "counts"))
-    p.add_argument("--gyr-unit", default="rad/s", choices=("rad/s", "deg/s", "counts"))
-    p.add_argument("--acc-scale", type=float, default=None, help="m/s^2 per count (counts only)")
-    p.add_argument("--gyr-scale", type=float, default=None, help="rad/s per count (counts only)")
+    add_table_arguments(p)
     p.add_argument("--gravity", type=float, default=GRAVITY_DEFAULT_M_S2, help="local gravity, m/s^2")
-    p.add_argument("--turn-angle-deg", type=float, default=None,
-                   help="the full turns' angle (e.g. 360): fit them too (default: hold them out as a check)")
-    p.add_argument("--sections", default=None, help="Ferraris section list (JSON): exact Ferraris solve instead")
-    p.add_argument("--expected-angle-deg", type=float, default=-360.0, help="Ferraris turn angle (with sign)")
-    p.add_argument("--device-id", type=lambda s: int(s, 0), default=None)
     p.add_argument("--out", default=None, help="calibration file to write (YAML)")
     p.add_argument("--report-dir", default=None, help="folder for the report plots (PNG)")
 
