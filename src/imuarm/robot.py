@@ -256,14 +256,15 @@ class RobotClient:
         """Stream VEL commands inside the block; on leaving it, whatever the reason, the arm is told to stop.
 
         The caller must send a VEL at least every watchdog timeout (default 0.2 s), also when holding still
-        (VEL 0): the controller stops the arm otherwise. A dead connection stops it on the controller's side.
+        (VEL 0): the controller stops the arm otherwise. A dead connection stops it on the controller's side, so
+        a STOP that cannot be sent is no error here; a STOP the controller refuses (ERR) is raised.
         """
         try:
             yield self
         finally:
             try:
                 self.stop()
-            except RobotError:
+            except ConnectionLost:
                 pass  # the link is gone: the controller's LINK stop is the safeguard
 
 

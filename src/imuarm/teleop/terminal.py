@@ -9,12 +9,13 @@ import sys
 import termios
 import time
 import tty
+from contextlib import ExitStack
 
 import numpy as np
 
 from imuarm.calibration.model import Calibration, load
 from imuarm.device import DeviceLink
-from imuarm.robot import RobotClient
+from imuarm.robot import ConnectionLost, RobotClient
 from imuarm.teleop.config import TeleopConfig
 from imuarm.teleop.session import TeleopSession
 
@@ -68,33 +69,71 @@ def _handle_key(key: str, session: TeleopSession) -> bool:
 def run_terminal(port: str, baud: int, robot_address: str, calibration_path: str | None, mode: str,
                  config_path: str | None, record_path: str | None, seconds: float | None = None,
                  engage: bool = False) -> int:
-    """Open the links, run the session with the view until q; the arm is stopped on every way out."""
+    """Open the links, run the session with the view until q; the arm is stopped on every way out.
+
+    Leaving, whatever failed, each step is attempted in turn: stop the arm (velocity_stream), stop the device's
+    stream, finish the recording, close the controller link, close the device link. Then the first error is
+    raised (the later ones are printed to stderr); a controller link lost during the session is one.
+    """
+    failures: list[Exception] = []
+    try:
+        with ExitStack() as stack:
+            session = _start(stack, failures, port, baud, robot_address, calibration_path, mode, config_path,
+                             record_path)
+            if engage:
+                session.teleop.engage()
+            _loop(session, seconds)
+            if not session.link_ok:
+                failures.insert(0, ConnectionLost(
+                    f"the controller link ({robot_address}) was lost during the session; the controller stops the "
+                    "arm itself when its link drops (stop reason LINK): check the arm, then the network"))
+    except KeyboardInterrupt:
+        pass  # Ctrl-C quits, as q does (the steps above ran)
+    except Exception as exc:  # the first failure; the steps above still ran
+        failures.insert(0, exc)
+    if failures:
+        for later in failures[1:]:
+            print(f"imuarm teleop: also: {later}", file=sys.stderr)
+        raise failures[0]
+    return 0
+
+
+def _start(stack: ExitStack, failures: list[Exception], port: str, baud: int, robot_address: str,
+           calibration_path: str | None, mode: str, config_path: str | None,
+           record_path: str | None) -> TeleopSession:
+    """Open the links, the recording and the arm's velocity stream; each one's way out goes onto `stack` as soon
+    as it is open, as a step whose error is kept in `failures`."""
     config = TeleopConfig.from_yaml(config_path) if config_path else TeleopConfig()
     link = DeviceLink.open(port, baud)
+    stack.callback(_attempt, failures, link.close)
     info = link.identify()
     calibration = load(calibration_path) if calibration_path else Calibration.nominal(info.device_id)
     robot = RobotClient.connect(robot_address)
-    recorder = None
+    stack.callback(_attempt, failures, robot.close)
     if record_path:
         from imuarm.record import Recorder
         recorder = Recorder(record_path, source=port).attach(link)
+        stack.callback(_attempt, failures, recorder.close)  # a complete file, also after a failure
     session = TeleopSession(link, robot, calibration, config, mode, rate_hz=info.rate_hz)
     robot.motor(True)
     lo, hi = np.array(config.workspace_min_m) - 0.02, np.array(config.workspace_max_m) + 0.02
     session.setup_robot(lo, hi)
     link.start_stream()
-    if engage:
-        session.teleop.engage()
+    stack.callback(_attempt, failures, link.stop_stream)
+    # leaving the stream stops the arm (a dead link: the controller's own LINK stop); entered by hand so that its
+    # exit is one attempted step like the others, its error kept rather than raised over theirs
+    stream = robot.velocity_stream()
+    stream.__enter__()
+    stack.callback(_attempt, failures, stream.__exit__, None, None, None)
+    return session
+
+
+def _attempt(failures: list[Exception], step, *args) -> None:
+    """Run one step of the way out; keep its error for the report instead of skipping the steps after it."""
     try:
-        _loop(session, seconds)
-    finally:
-        robot.stop()
-        link.stop_stream()
-        if recorder is not None:
-            recorder.close()
-        robot.close()
-        link.close()
-    return 0
+        step(*args)
+    except Exception as exc:
+        failures.append(exc)
 
 
 def _loop(session: TeleopSession, seconds: float | None) -> None:
