@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import threading
+import time
 
 import pytest
 
-from imuarm.sim import realtime
 from imuarm.sim.realtime import RealtimeLoop, WallClock
 
 
@@ -21,8 +21,8 @@ class _FakeMonotonic:
 class _Counting(RealtimeLoop):
     """Counts its steps and closes; the first step sets `stepped` so a test can wait for it without sleeping."""
 
-    def __init__(self, speed: float = 1.0) -> None:
-        super().__init__(speed)
+    def __init__(self, speed: float = 1.0, wall=time.monotonic) -> None:
+        super().__init__(speed, wall=wall)
         self.steps, self.closed = 0, 0
         self.stepped = threading.Event()
 
@@ -34,10 +34,9 @@ class _Counting(RealtimeLoop):
         self.closed += 1
 
 
-def test_simulated_time_runs_speed_times_the_wall_clock_from_its_start(monkeypatch):
+def test_simulated_time_runs_speed_times_the_wall_clock_from_its_start():
     clock = _FakeMonotonic(100.0)
-    monkeypatch.setattr(realtime.time, "monotonic", clock)
-    wc = WallClock(speed=4.0, t0_s=10.0)
+    wc = WallClock(speed=4.0, t0_s=10.0, wall=clock)
     assert wc.now() == 10.0
     clock.t = 102.5
     assert wc.now() == 20.0  # 2.5 wall seconds at 4x, from 10 s
@@ -65,16 +64,15 @@ def test_a_loop_is_started_once():
         loop.stop()
 
 
-def test_run_in_the_callers_thread_ends_after_its_duration_and_leaves_closing_to_stop(monkeypatch):
+def test_run_in_the_callers_thread_ends_after_its_duration_and_leaves_closing_to_stop():
     clock = _FakeMonotonic(0.0)
-    monkeypatch.setattr(realtime.time, "monotonic", clock)
 
     class Ticking(_Counting):
         def step(self) -> None:
             super().step()
             clock.t += 0.25  # each step takes a quarter of a wall second
 
-    loop = Ticking()
+    loop = Ticking(wall=clock)
     loop.run(duration_s=1.0)
     assert loop.steps == 4 and loop.closed == 0
     loop.stop()

@@ -12,23 +12,28 @@ import math
 import threading
 import time
 from abc import ABC, abstractmethod
+from typing import Callable
 
 JOIN_TIMEOUT_S = 2.0  # how long stop() waits for a step in progress before it closes the endpoints anyway
 
 
 class WallClock:
-    """Simulated time running `speed` times as fast as the wall clock, at t0_s when the clock is made."""
+    """Simulated time running `speed` times as fast as the wall clock, at t0_s when the clock is made.
 
-    def __init__(self, speed: float = 1.0, t0_s: float = 0.0) -> None:
+    wall: the wall clock [s] (time.monotonic; a test passes its own).
+    """
+
+    def __init__(self, speed: float = 1.0, t0_s: float = 0.0, wall: Callable[[], float] = time.monotonic) -> None:
         if not (math.isfinite(float(speed)) and speed > 0):
             raise ValueError(f"speed {speed}: expected a positive factor")
         self.speed = float(speed)
+        self.wall = wall
         self._t0_s = float(t0_s)
-        self._t0_wall = time.monotonic()
+        self._t0_wall = wall()
 
     def now(self) -> float:
         """The simulated time now [s]."""
-        return self._t0_s + (time.monotonic() - self._t0_wall) * self.speed
+        return self._t0_s + (self.wall() - self._t0_wall) * self.speed
 
     def wall_s(self, sim_interval_s: float) -> float:
         """How long a simulated interval lasts on the wall clock [s]."""
@@ -40,8 +45,8 @@ class RealtimeLoop(ABC):
 
     thread_name = "imuarm-sim"
 
-    def __init__(self, speed: float = 1.0, t0_s: float = 0.0) -> None:
-        self.clock = WallClock(speed, t0_s)
+    def __init__(self, speed: float = 1.0, t0_s: float = 0.0, wall: Callable[[], float] = time.monotonic) -> None:
+        self.clock = WallClock(speed, t0_s, wall)
         self._stopping = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -63,8 +68,9 @@ class RealtimeLoop(ABC):
 
     def run(self, duration_s: float | None = None) -> None:
         """Serve until stop() (or for duration_s of wall time)."""
-        t_end = None if duration_s is None else time.monotonic() + duration_s
-        while not self._stopping.is_set() and (t_end is None or time.monotonic() < t_end):
+        wall = self.clock.wall
+        t_end = None if duration_s is None else wall() + duration_s
+        while not self._stopping.is_set() and (t_end is None or wall() < t_end):
             self.step()
 
     def start(self):
