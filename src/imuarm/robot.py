@@ -28,7 +28,8 @@ class ConnectionLost(RobotError):
     """The command connection is gone; the controller stops the arm on its side (stop reason LINK)."""
 
     def __init__(self, text: str):
-        super().__init__(0, text)
+        RuntimeError.__init__(self, text)  # no "controller error 0:" before it: the controller said nothing
+        self.code = 0
 
 
 class LineTransport(Protocol):
