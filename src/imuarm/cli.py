@@ -99,20 +99,9 @@ def cmd_decode(args) -> int:
 
 def cmd_sim_device(args) -> int:
     """Serve the virtual handheld on a pseudo-terminal until interrupted."""
-    from imuarm.sim.faults import load_faults
-    from imuarm.sim.handheld import make_handheld
-    from imuarm.sim.pty_device import PtyDevice
-    faults = load_faults(args.faults, seed=args.seed) if args.faults else None
-    device = make_handheld(model_path=args.device_model, seed=args.seed, faults=faults)
-    pty = PtyDevice(device, speed=args.speed, link=args.link)
-    print(f"virtual handheld on {pty.link or pty.path}" + (f" -> {pty.path}" if pty.link else ""), flush=True)
-    print("connect with: imuarm info --port " + str(pty.link or pty.path), flush=True)
-    try:
-        pty.serve(duration_s=args.seconds)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        pty.stop()
+    from imuarm.sim.serve import serve_device
+    serve_device(model_path=args.device_model, seed=args.seed, faults_path=args.faults, speed=args.speed,
+                 link=args.link, seconds=args.seconds)
     return 0
 
 
@@ -120,8 +109,9 @@ def _recording_si(path: str, calibration_path: str | None):
     """Samples of a recording in SI: with a calibration file, or with the datasheet scales (then say so)."""
     import numpy as np
 
-    from imuarm.record import read_metadata, read_samples
     from imuarm import chips
+    from imuarm.calibration import model as calmodel
+    from imuarm.record import read_metadata, read_samples
     samples = read_samples(path)
     if len(samples) < 2:
         raise ValueError(f"{path}: fewer than 2 samples")
@@ -132,37 +122,33 @@ def _recording_si(path: str, calibration_path: str | None):
     t = np.array([s.t_dev_s for s in samples])
     if calibration_path:
         from imuarm.calibration import file as calfile
-        a, g, mg = calfile.load(calibration_path).apply_counts(acc, gyr, mag)
-        return t, g, a, mg
-    device = read_metadata(path).get("imuarm.device", {})
-    part, gain = chips.mag_part_and_gain(device)
-    print("attitude: no --calibration given: using the datasheet scales (uncalibrated)", file=sys.stderr)
-    return (t, chips.gyr_counts_to_rad_s(gyr), chips.acc_counts_to_m_s2(acc),
-            chips.mag_counts_to_ut(mag, part, gain))
+        cal = calfile.load(calibration_path)
+    else:
+        part, gain = chips.mag_part_and_gain(read_metadata(path).get("imuarm.device", {}))
+        print("attitude: no --calibration given: using the datasheet scales (uncalibrated)", file=sys.stderr)
+        cal = calmodel.Calibration.nominal(mag_part=part, mag_gain_code=gain)
+    a, g, mg = cal.apply_counts(acc, gyr, mag)
+    return t, g, a, mg
 
 
 def cmd_attitude(args) -> int:
     """Run an attitude filter over a recording or a BROAD trial; write the quaternions as CSV."""
     import numpy as np
 
-    from imuarm.attitude import estimate
-    from imuarm.attitude.batch import _method
+    from imuarm.attitude.batch import check_method, estimate
     from imuarm.attitude.broad import errors_deg, load_trial
-    _method(args.method)  # a misspelt method fails before the input is read (ValueError naming the known ones)
+    check_method(args.method)  # a misspelt method fails before the input is read (ValueError naming the known ones)
     if args.input.endswith(".mat"):
         trial = load_trial(args.input)
         t = np.arange(len(trial.gyr)) / trial.rate_hz
         gyr, acc, mag, rate = trial.gyr, trial.acc, trial.mag, trial.rate_hz
+        t_dev = None  # a steady rate
     else:
         trial = None
         t, gyr, acc, mag = _recording_si(args.input, args.calibration)
         rate = 1.0 / float(np.median(np.diff(t)))
-    if trial is None and args.method == "ekf6":
-        from imuarm.attitude import Ekf6
-        dt = np.diff(t, prepend=t[0] - 1.0 / rate)  # the device's own intervals: lost frames are longer steps
-        q, _ = Ekf6().run(gyr, acc, None if args.no_mag else mag, dt)
-    else:
-        q = estimate(gyr, acc, None if args.no_mag else mag, rate, args.method)
+        t_dev = t  # the device's own times: a lost frame is a longer step (for the methods that can take one)
+    q = estimate(gyr, acc, None if args.no_mag else mag, rate, args.method, t_s=t_dev)
     if args.out:
         header = "t_s,qw,qx,qy,qz"
         np.savetxt(args.out, np.column_stack([t, q]), delimiter=",", header=header, comments="", fmt="%.9g")
@@ -207,38 +193,11 @@ def cmd_calibrate(args) -> int:
     return 0
 
 
-def _calibrate_tumble(argv: list[str]) -> int:
-    """`imuarm calibrate --plan tumble --input TABLE [options of imuarm.calibration.tumble]`."""
-    from imuarm.calibration import tumble
-    rest = [a for a in argv[1:] if a not in ("--plan", "tumble")]
-    if "--input" in rest:  # the tumble tool takes the table as its positional argument
-        i = rest.index("--input")
-        rest = [rest[i + 1]] + rest[:i] + rest[i + 2:]
-    p = argparse.ArgumentParser(prog="imuarm calibrate --plan tumble", description=tumble.__doc__.splitlines()[0])
-    tumble.add_arguments(p)
-    tumble.run(p.parse_args(rest))
-    return 0
-
-
 def cmd_sim_cell(args) -> int:
     """Serve the whole simulated cell in real time until interrupted."""
-    from imuarm.sim.cell import SimCell
-    from imuarm.sim.faults import LinkFaults, load_fault_schedule
-    schedule = load_fault_schedule(args.faults) if args.faults else {"device": [], "controller": []}
-    cell = SimCell.create(seed=args.seed, model_path=args.device_model,
-                          faults=LinkFaults(schedule=schedule["device"], seed=args.seed))
-    rt = cell.serve(speed=args.speed, host=args.host, port=args.port, monitor_port=args.monitor_port,
-                    pty_link=args.link)
-    rt.server.faults = schedule["controller"]
-    print(f"virtual handheld on {rt.port_path}", flush=True)
-    print(f"virtual controller on {args.host}:{rt.server.port} (monitor {args.host}:{rt.server.monitor_port})",
-          flush=True)
-    try:
-        rt.run(duration_s=args.seconds)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        rt.stop()
+    from imuarm.sim.serve import serve_cell
+    serve_cell(model_path=args.device_model, seed=args.seed, faults_path=args.faults, speed=args.speed,
+               link=args.link, seconds=args.seconds, host=args.host, port=args.port, monitor_port=args.monitor_port)
     return 0
 
 
@@ -280,7 +239,10 @@ def build_parser() -> argparse.ArgumentParser:
     q.set_defaults(func=cmd_attitude)
 
     q = sub.add_parser("calibrate", help="calibrate the handheld: on the arm (--plan seed|full), from a recording, "
-                                         "or hand-held (--plan tumble --input TABLE; see --plan tumble --help)")
+                                         "or hand-held (--plan tumble --input TABLE)",
+                       description="Calibrate the handheld: run a plan on the arm (--plan seed|full), solve a "
+                                   "recording of one again (--from-recording), or calibrate it hand-held from a "
+                                   "table (--plan tumble --input TABLE). Each plan's options are in its group below.")
     from imuarm.calibration import cli as calcli
     calcli.add_arguments(q)
     q.set_defaults(func=cmd_calibrate)
@@ -328,14 +290,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:1] == ["calibrate"] and "tumble" in argv and "--plan" in argv:
-        try:
-            return _calibrate_tumble(argv)
-        except (ValueError, OSError) as exc:
-            print(f"imuarm calibrate: error: {exc}", file=sys.stderr)
-            return 2
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(sys.argv[1:] if argv is None else list(argv))
     from imuarm.calibration.session import CalibrationError
     try:
         return args.func(args)
