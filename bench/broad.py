@@ -22,7 +22,7 @@ from typing import Callable
 import numpy as np
 
 from imuarm.attitude import METHODS, estimate
-from imuarm.attitude import quaternion as quat
+from imuarm import quaternion as quat
 from imuarm.attitude.broad import Trial, default_data_dir, errors_deg, load_trial, trial_paths
 
 # The anchors' earth frames, as rotations taking their earth frame to ENU (q_ENU = ROT ⊗ q): NWU has x north,

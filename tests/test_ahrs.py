@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from imuarm.attitude import Ahrs, AhrsSettings, AhrsStatus, estimate
-from imuarm.attitude import quaternion as quat
+from imuarm import quaternion as quat
 from imuarm.attitude.broad import default_data_dir, errors_deg, load_trial
 
 RATE_HZ = 100.0

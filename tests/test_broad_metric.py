@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from imuarm.attitude import quaternion as quat
+from imuarm import quaternion as quat
 from imuarm.attitude.broad import default_data_dir, errors_deg, load_trial
 
 BROAD_02 = default_data_dir() / "02_undisturbed_slow_rotation_B.mat"

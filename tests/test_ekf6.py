@@ -13,7 +13,7 @@ import pytest
 
 from imuarm import _core
 from imuarm.attitude import METHODS, Ekf6, Ekf6Settings, Ekf6Status, estimate
-from imuarm.attitude import quaternion as quat
+from imuarm import quaternion as quat
 from imuarm.attitude.broad import default_data_dir, load_trial
 
 from oracles import ekf6 as oracle

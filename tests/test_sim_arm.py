@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from imuarm import kinematics as kin
 from imuarm.sim.arm import ArmSim, MotionRejected
-from imuarm.sim.motion import quat_to_matrix
+from imuarm.quaternion import to_matrix as quat_to_matrix
 
 DEG = math.pi / 180.0
 READY = np.array([0.0, 0.0, 0.0, 0.0, -90.0, 0.0]) * DEG   # flange straight down at (0, 350, 505) mm
@@ -643,7 +643,7 @@ def test_a_sweep_gives_an_offset_body_centripetal_and_tangential_acceleration():
 
 def test_quaternion_of_a_rotation_matrix_is_scipys_including_the_half_turns():
     # the flange attitude the handheld samples: our Shepperd form against scipy's Rotation (the reference)
-    from imuarm.sim.arm import _quat_from_matrix
+    from imuarm.quaternion import from_matrix as _quat_from_matrix
 
     rng = np.random.default_rng(5)
     mats = list(Rotation.random(2000, random_state=rng).as_matrix()) + [np.eye(3), np.diag([1.0, -1, -1]),

@@ -22,8 +22,8 @@ from imuarm.sim import (
     StaticMotion,
 )
 from imuarm.chips import acc_counts_to_m_s2, gyr_counts_to_rad_s, mag_counts_to_ut, temp_counts_to_c
+from imuarm.quaternion import from_rotvec as quat_from_rotvec, to_matrix as quat_to_matrix
 from imuarm.sim.device_model import parameter_table
-from imuarm.sim.motion import quat_from_rotvec, quat_to_matrix
 
 REPO = Path(__file__).resolve().parents[1]
 DEG = math.pi / 180.0

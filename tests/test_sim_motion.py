@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from imuarm.sim import ConstantRateMotion, Hold, ReplayMotion, Rotate, ScriptedMotion, StaticMotion, Translate
-from imuarm.sim.motion import quat_conjugate, quat_from_rotvec, quat_multiply, quat_to_matrix, quat_to_rotvec
+from imuarm.quaternion import conjugate as quat_conjugate, from_rotvec as quat_from_rotvec, multiply as quat_multiply
+from imuarm.quaternion import to_matrix as quat_to_matrix, to_rotvec as quat_to_rotvec
 
 DEG = math.pi / 180.0
 H = 1e-5  # finite-difference step, s

@@ -11,10 +11,11 @@ from scipy.spatial.transform import Rotation
 from imuarm import kinematics as kin
 from imuarm.device import DeviceLink
 from imuarm import chips
+from imuarm.quaternion import to_matrix as quat_to_matrix
 from imuarm.sim.arm import ArmSim
 from imuarm.sim.handheld import make_handheld
 from imuarm.sim.device_model import DeviceModel
-from imuarm.sim.motion import ConstantRateMotion, quat_to_matrix
+from imuarm.sim.motion import ConstantRateMotion
 from imuarm.sim.world import World, base_to_earth_transform
 
 DEG = math.pi / 180.0

@@ -15,7 +15,7 @@ import pytest
 
 from imuarm import _core
 from imuarm.attitude.broad import default_data_dir, load_trial
-from imuarm.attitude.quaternion import euler_to_quaternion
+from imuarm.quaternion import euler_to_quaternion
 from imuarm.teleop import laws
 from imuarm.teleop.config import TeleopConfig, parameter_table
 from imuarm.teleop.laws import (ControlLaw, _core_settings, law_angles, velocity_commands, within_deadbands,

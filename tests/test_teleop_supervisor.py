@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from imuarm import kinematics as kin
-from imuarm.attitude.quaternion import euler_to_quaternion
+from imuarm.quaternion import euler_to_quaternion
 from imuarm.robot import RobotStatus
 from imuarm.teleop import supervisor
 from imuarm.teleop.config import TeleopConfig

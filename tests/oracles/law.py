@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from imuarm.attitude.quaternion import quaternion_to_euler
+from imuarm.quaternion import quaternion_to_euler
 from imuarm.teleop.config import MODES, TeleopConfig
 
 __all__ = ["ROLL", "PITCH", "YAW", "NO_AXIS", "AXIS_NAMES", "LawOutput", "ControlLaw", "velocity_commands",

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike
 
-from imuarm.attitude import quaternion as quat
+from imuarm import quaternion as quat
 
 __all__ = ["Trial", "TrialErrors", "load_trial", "errors_deg", "default_data_dir", "trial_paths", "benchmark"]
 

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
-from imuarm.attitude import quaternion as quat
+from imuarm import quaternion as quat
 from imuarm.calibration import file as calfile
 from imuarm.calibration import model as cm
 from imuarm.calibration.model import Calibration, SensorCal

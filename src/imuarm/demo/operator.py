@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from imuarm.sim.motion import (Hold, MotionState, Rotate, ScriptedMotion, quat_conjugate, quat_from_rotvec,
-                               quat_multiply, quat_to_rotvec)
+from imuarm import quaternion as quat
+from imuarm.sim.motion import Hold, MotionState, Rotate, ScriptedMotion
 
 TILT_DEG = 30.0          # each leg: 30° of roll or pitch → 1/3 of the maximum speed
 LEG_HOLD_S = 1.5         # how long each tilt is held: 1/3 of 250 mm/s for 1.5 s ≈ a 140 mm side
@@ -32,20 +32,14 @@ class Leg:
 def _to_level(q_from_wxyz) -> Rotate | None:
     """The earth-frame rotation that takes the handheld from q_from to level with its x axis kept in heading."""
     q = np.asarray(q_from_wxyz, float)
-    x_earth = quat_to_rotmat_x(q)
+    x_earth = quat.to_matrix(q)[:, 0]  # the body x axis in earth coordinates
     yaw = math.atan2(x_earth[1], x_earth[0])
     q_level = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
-    rotvec = quat_to_rotvec(quat_multiply(q_level, quat_conjugate(q)))
+    rotvec = quat.to_rotvec(quat.multiply(q_level, quat.conjugate(q)))
     angle = float(np.linalg.norm(rotvec))
     if angle < 1e-9:
         return None
     return Rotate(tuple(rotvec / angle), angle, math.radians(60.0), ramp_s=0.5, frame="earth")
-
-
-def quat_to_rotmat_x(q) -> np.ndarray:
-    """The body x axis in earth coordinates (first column of the rotation matrix)."""
-    w, x, y, z = q
-    return np.array([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)])
 
 
 def square_and_lift(start: MotionState, t0_s: float, settle_s: float = 4.0) -> tuple[ScriptedMotion, list[Leg]]:
@@ -87,6 +81,6 @@ class TremorMotion:
         d_tremor = self._amp * 2 * math.pi * f * np.cos(phase)
         dd_tremor = -self._amp * (2 * math.pi * f) ** 2 * np.sin(phase)
         # small body-frame rotation: q = q_s ⊗ exp(r/2), ω ≈ ω_s + ṙ, α ≈ α_s + r̈ (the cross terms are ~1e-5)
-        q = quat_multiply(s.q_wxyz, quat_from_rotvec(tremor))
+        q = quat.multiply(s.q_wxyz, quat.from_rotvec(tremor))
         return MotionState(q, s.omega_body_rad_s + d_tremor, s.acc_earth_m_s2, s.pos_earth_m, s.vel_earth_m_s,
                            s.alpha_body_rad_s2 + dd_tremor)

@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
 from imuarm import kinematics as kin
+from imuarm import quaternion as quat
 from imuarm.kinematics import C3Model, KinematicsError
 from imuarm.sim.motion import MotionState
 
@@ -344,23 +345,6 @@ def _solve(jac: np.ndarray, b: np.ndarray) -> np.ndarray:
         return out
 
 
-def _quat_from_matrix(rot: np.ndarray) -> np.ndarray:
-    """(w, x, y, z) of a rotation matrix: Shepperd's method, built on the largest of trace and diagonal (the branch
-    scipy's Rotation.from_matrix takes, so the same sign), in plain floats — scipy costs ~50× more for one matrix."""
-    m = rot.tolist()
-    trace = m[0][0] + m[1][1] + m[2][2]
-    decision = (m[0][0], m[1][1], m[2][2], trace)
-    choice = max(range(4), key=decision.__getitem__)
-    if choice == 3:
-        q = [m[2][1] - m[1][2], m[0][2] - m[2][0], m[1][0] - m[0][1], 1.0 + trace]
-    else:
-        i, j, k = choice, (choice + 1) % 3, (choice + 2) % 3
-        q = [0.0, 0.0, 0.0, m[k][j] - m[j][k]]
-        q[i], q[j], q[k] = 1.0 - trace + 2.0 * m[i][i], m[j][i] + m[i][j], m[k][i] + m[i][k]
-    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    return np.array([q[3] / n, q[0] / n, q[1] / n, q[2] / n])
-
-
 def _check_transform(t: ArrayLike, what: str) -> np.ndarray:
     t = np.asarray(t, dtype=float)
     if t.shape != (4, 4) or not np.all(np.isfinite(t)):
@@ -471,7 +455,7 @@ class FlangeMotion:
         r_body = body[:3, :3]
         # body rates: ω_body = R_bodyᵀ ω_base (the constant base tilt drops out), likewise α
         return MotionState(
-            q_wxyz=_quat_from_matrix(r_e @ r_body), omega_body_rad_s=r_body.T @ omega, acc_earth_m_s2=r_e @ acc,
+            q_wxyz=quat.from_matrix(r_e @ r_body), omega_body_rad_s=r_body.T @ omega, acc_earth_m_s2=r_e @ acc,
             pos_earth_m=r_e @ body[:3, 3] + self.base_to_earth[:3, 3], vel_earth_m_s=r_e @ v,
             alpha_body_rad_s2=r_body.T @ alpha)
 

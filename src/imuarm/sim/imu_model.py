@@ -13,8 +13,9 @@ import numpy as np
 
 from imuarm.protocol.messages import SampleFlag
 from imuarm import chips
+from imuarm.quaternion import to_matrix as quat_to_matrix
 from imuarm.sim.device_model import _ACC_LSB_M_S2, _GYR_LSB_RAD_S, DeviceModel, _describe, _is_integer, _is_number
-from imuarm.sim.motion import MotionState, quat_to_matrix
+from imuarm.sim.motion import MotionState
 
 # SAMPLE flags set by the sensor model (docs/device-protocol.md §2); MAG_FRESH (bit 0) belongs to the device.
 # The SAMPLE flags the chips themselves raise (MAG_FRESH and SENSOR_ERROR are the device's to set).

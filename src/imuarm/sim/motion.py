@@ -16,56 +16,10 @@ from typing import Protocol, Union
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from imuarm import quaternion as quat
+
 # ---------------------------------------------------------------------------------------------------------------------
-# Quaternion helpers (w, x, y, z), Hamilton product.
-
-
-def quat_multiply(p, q):
-    """Hamilton product p ⊗ q of two (w, x, y, z) quaternions."""
-    pw, px, py, pz = p
-    qw, qx, qy, qz = q
-    return np.array([
-        pw * qw - px * qx - py * qy - pz * qz,
-        pw * qx + px * qw + py * qz - pz * qy,
-        pw * qy - px * qz + py * qw + pz * qx,
-        pw * qz + px * qy - py * qx + pz * qw,
-    ])
-
-
-def quat_conjugate(q):
-    """Conjugate (the inverse of a unit quaternion)."""
-    return np.array([q[0], -q[1], -q[2], -q[3]], dtype=float)
-
-
-def quat_from_rotvec(r):
-    """exp(r/2): the unit quaternion of a rotation by |r| rad about r/|r|."""
-    r = np.asarray(r, dtype=float)
-    angle = float(np.linalg.norm(r))
-    if angle < 1e-12:
-        # sin(a/2)/a → 1/2: the first-order term keeps tiny rotations exact to rounding.
-        return np.array([1.0, 0.5 * r[0], 0.5 * r[1], 0.5 * r[2]]) / math.sqrt(1.0 + 0.25 * angle * angle)
-    return np.concatenate(([math.cos(0.5 * angle)], math.sin(0.5 * angle) / angle * r))
-
-
-def quat_to_rotvec(q):
-    """2·log(q): the rotation vector (rad) of a unit quaternion, taking the shorter way (angle ≤ π)."""
-    q = np.asarray(q, dtype=float)
-    if q[0] < 0.0:
-        q = -q
-    s = float(np.linalg.norm(q[1:]))
-    if s < 1e-12:
-        return 2.0 * q[1:]
-    return 2.0 * math.atan2(s, q[0]) / s * q[1:]
-
-
-def quat_to_matrix(q):
-    """Rotation matrix R of a unit quaternion: v_earth = R · v_body."""
-    w, x, y, z = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+# Input checks.
 
 
 def as_vector(value, n, name):
@@ -149,7 +103,7 @@ class ConstantRateMotion:
 
     def state(self, t_s: float) -> MotionState:
         # A constant body rate keeps its axis fixed in both frames, so the exponential is exact (no integration).
-        q = quat_multiply(self._q0, quat_from_rotvec(self._omega * (t_s - self._t0)))
+        q = quat.multiply(self._q0, quat.from_rotvec(self._omega * (t_s - self._t0)))
         return MotionState(q, self._omega.copy(), np.zeros(3), self._pos.copy())
 
 
@@ -227,12 +181,12 @@ class Rotate:
         phi, rate, acc = self.profile(tau_s)
         axis = np.array(self.axis)
         if self.frame == "body":
-            q = quat_multiply(q_start, quat_from_rotvec(axis * phi))
+            q = quat.multiply(q_start, quat.from_rotvec(axis * phi))
             axis_body = axis
         else:
-            q = quat_multiply(quat_from_rotvec(axis * phi), q_start)
+            q = quat.multiply(quat.from_rotvec(axis * phi), q_start)
             # An earth axis is left fixed by a rotation about itself, so its body-frame image is that at the start.
-            axis_body = quat_to_matrix(q_start).T @ axis
+            axis_body = quat.to_matrix(q_start).T @ axis
         return MotionState(q, axis_body * rate, np.zeros(3), pos_start.copy(), np.zeros(3), axis_body * acc)
 
 
@@ -268,7 +222,7 @@ class Translate:
         dds = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / (T * T)
         d = np.array(self.displacement_m)
         if self.frame == "body":
-            d = quat_to_matrix(q_start) @ d
+            d = quat.to_matrix(q_start) @ d
         return MotionState(q_start.copy(), np.zeros(3), d * dds, pos_start + d * s, d * ds)
 
 
@@ -339,7 +293,7 @@ class ReplayMotion:
         self._t = t
         self._q = self._prepare_quaternions(q_wxyz, t.size)
         # Rotation vector of each interval in the body frame of its first sample.
-        self._rotvec = np.array([quat_to_rotvec(quat_multiply(quat_conjugate(a), b))
+        self._rotvec = np.array([quat.to_rotvec(quat.multiply(quat.conjugate(a), b))
                                  for a, b in zip(self._q[:-1], self._q[1:])])
         self._spline = None
         if pos_m is not None:
@@ -377,7 +331,7 @@ class ReplayMotion:
         i = min(int(np.searchsorted(self._t, t_s, side="right")) - 1, self._t.size - 2)
         dt = self._t[i + 1] - self._t[i]
         u = (t_s - self._t[i]) / dt
-        q = quat_multiply(self._q[i], quat_from_rotvec(self._rotvec[i] * u))
+        q = quat.multiply(self._q[i], quat.from_rotvec(self._rotvec[i] * u))
         omega = self._rotvec[i] / dt
         if self._spline is None:
             return MotionState(q, omega, np.zeros(3), np.zeros(3))

@@ -15,7 +15,8 @@ from numpy.typing import ArrayLike
 from imuarm.sim.arm import ArmSim, _check_transform
 from imuarm.sim.handheld import VirtualHandheld
 from imuarm.sim.link import SimLink
-from imuarm.sim.motion import MotionSource, MotionState, quat_conjugate, quat_multiply, quat_to_matrix
+from imuarm.quaternion import conjugate as quat_conjugate, multiply as quat_multiply, to_matrix as quat_to_matrix
+from imuarm.sim.motion import MotionSource, MotionState
 
 __all__ = ["AnchoredMotion", "World", "WorldClock", "base_to_earth_transform"]
 
