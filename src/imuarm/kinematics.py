@@ -30,6 +30,10 @@ __all__ = [
     "fk",
     "fk_all",
     "jacobian",
+    "jacobian_from_frames",
+    "point_motion",
+    "cross",
+    "check_rigid",
     "ik_branches",
     "ik_all",
     "ik_nearest",
@@ -105,7 +109,7 @@ class C3Model:
             raise ValueError("C3Model: every joint_min_rad must be below its joint_max_rad")
         if min(self.a1_m, self.a2_m, self.d4_m, self.d6_m, self.d1_m) < 0.0:
             raise ValueError("C3Model: link lengths must not be negative")
-        _check_rigid(np.array(self.tcp_in_flange, dtype=float), "C3Model.tcp_in_flange")
+        check_rigid(self.tcp_in_flange, "C3Model.tcp_in_flange")
 
     @classmethod
     def default(cls) -> C3Model:
@@ -114,8 +118,7 @@ class C3Model:
 
     def with_tool(self, tcp_in_flange: ArrayLike) -> C3Model:
         """This model with another TCP: a 4×4 pose in the flange frame (metres), e.g. ``xyzuvw_to_pose(...)``."""
-        tool = np.asarray(tcp_in_flange, dtype=float)
-        _check_rigid(tool, "tcp_in_flange")
+        tool = check_rigid(tcp_in_flange, "tcp_in_flange")
         return replace(self, tcp_in_flange=tuple(tuple(float(v) for v in row) for row in tool))
 
     def dh_table(self) -> np.ndarray:
@@ -161,8 +164,10 @@ class C3Model:
 # --------------------------------------------------------------------------------------------------- small helpers
 
 
-def _check_rigid(t: np.ndarray, what: str) -> None:
-    """Raise ValueError unless t is a 4×4 homogeneous transform with an orthonormal, right-handed rotation."""
+def check_rigid(t: ArrayLike, what: str) -> np.ndarray:
+    """t as a float array, or a ValueError naming `what` unless it is a 4×4 homogeneous transform with an
+    orthonormal, right-handed rotation."""
+    t = np.asarray(t, dtype=float)
     if t.shape != (4, 4) or not np.all(np.isfinite(t)):
         raise ValueError(f"{what} must be a finite 4×4 homogeneous transform, got shape {t.shape}")
     r = t[:3, :3]
@@ -170,6 +175,7 @@ def _check_rigid(t: np.ndarray, what: str) -> None:
         raise ValueError(f"{what} is not a rigid transform (rotation not orthonormal or bottom row not 0 0 0 1)")
     if np.linalg.det(r) < 0.0:
         raise ValueError(f"{what} has a reflection (det R < 0), not a rotation")
+    return t
 
 
 def _inv_rigid(t: np.ndarray) -> np.ndarray:
@@ -246,17 +252,54 @@ def wrist_centre(q: ArrayLike, model: C3Model | None = None) -> np.ndarray:
 
 
 def jacobian(q: ArrayLike, model: C3Model | None = None) -> np.ndarray:
-    """Geometric Jacobian (6×6): rows 0-2 TCP linear velocity, rows 3-5 angular velocity, both in the robot frame.
-
-    Column i is the twist of joint i at unit rate: [z_i × (p_tcp - o_i); z_i] with z_i the joint's +q axis.
+    """Geometric Jacobian (6×6, or (..., 6, 6) for q of shape (..., 6)): rows 0-2 TCP linear velocity, rows 3-5
+    angular velocity, both in the robot frame. Column i is the twist of joint i at unit rate (``jacobian_from_frames``).
     """
-    frames = fk_all(q, model)
+    return jacobian_from_frames(fk_all(q, model))
+
+
+def jacobian_from_frames(frames: np.ndarray) -> np.ndarray:
+    """The geometric Jacobian (..., 6, 6) at the TCP of ``fk_all`` frames (for a caller that has them already).
+
+    Column i is [z_i × (p_tcp - o_i); z_i] with z_i the joint's +q axis and o_i its origin.
+    """
     z = frames[..., :6, :3, 2] * JOINT_SIGNS[:, None]
     lever = frames[..., 7:8, :3, 3] - frames[..., :6, :3, 3]
     jac = np.zeros(frames.shape[:-3] + (6, 6))
-    jac[..., :3, :] = np.swapaxes(np.cross(z, lever), -1, -2)
+    jac[..., :3, :] = np.swapaxes(cross(z, lever), -1, -2)
     jac[..., 3:, :] = np.swapaxes(z, -1, -2)
     return jac
+
+
+def point_motion(frames: np.ndarray, qd: np.ndarray, qdd: np.ndarray, point: np.ndarray):
+    """Velocity and acceleration of `point` (fixed to the last link) and the last link's ω, α; robot frame.
+
+    frames are ``fk_all``'s at q, qd and qdd the joint rates and accelerations (stacks broadcast). With z_i, o_i the
+    axis and origin of joint i:  ω = Σ z_i q̇_i,  v = Σ q̇_i z_i × (p − o_i),  ż_i = ω_{i−1} × z_i,
+    ȯ_i = Σ_{j<i} q̇_j z_j × (o_i − o_j),  α = Σ (z_i q̈_i + ż_i q̇_i),
+    a = Σ [q̈_i z_i × (p − o_i) + q̇_i (ż_i × (p − o_i) + z_i × (v − ȯ_i))].
+    """
+    z = frames[..., :6, :3, 2] * JOINT_SIGNS[:, None]
+    o = frames[..., :6, :3, 3]
+    qd_, qdd_ = qd[..., :, None], qdd[..., :, None]
+    wz = z * qd_
+    w_cum = np.cumsum(wz, axis=-2)
+    w_prev = w_cum - wz
+    z_dot = cross(w_prev, z)
+    c = cross(wz, o)
+    o_dot = cross(w_prev, o) - (np.cumsum(c, axis=-2) - c)
+    r = point[..., None, :] - o
+    v = np.sum(cross(wz, r), axis=-2)
+    alpha = np.sum(z * qdd_ + z_dot * qd_, axis=-2)
+    acc = np.sum(cross(z * qdd_, r) + qd_ * (cross(z_dot, r) + cross(z, v[..., None, :] - o_dot)), axis=-2)
+    return v, acc, w_cum[..., -1, :], alpha
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b over the last axis (broadcasting): the same products as np.cross, which is slow on small stacks."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
 # ------------------------------------------------------------------------------------------- flags and singularities
@@ -450,9 +493,7 @@ def ik_branches(
 
 
 def _check_pose(t: ArrayLike) -> np.ndarray:
-    t = np.asarray(t, dtype=float)
-    _check_rigid(t, "target pose")
-    return t
+    return check_rigid(t, "target pose")
 
 
 def _unreachable_message(t: np.ndarray, m: C3Model) -> str:

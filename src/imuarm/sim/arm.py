@@ -266,7 +266,7 @@ def _chain_motion(chain: list[_LinearMotion], t_s: np.ndarray):
     prod, w, al = np.tile(np.eye(3), (n, 1, 1)), np.zeros((n, 3)), np.zeros((n, 2, 3))
     for m, (s, sd, sdd, sdd_left) in reversed(list(zip(chain, prof))):
         u = np.einsum("nji,j->ni", prod, m.phi)
-        al = al + u[:, None, :] * np.stack([sdd, sdd_left], axis=1)[..., None] - _cross(w, u * sd[:, None])[:, None, :]
+        al = al + u[:, None, :] * np.stack([sdd, sdd_left], axis=1)[..., None] - kin.cross(w, u * sd[:, None])[:, None, :]
         w = w + u * sd[:, None]
         prod = Rotation.from_rotvec(s[:, None] * m.phi).as_matrix() @ prod
     rot = first.r0 @ prod
@@ -288,47 +288,7 @@ def _chain_end_pose(chain: list[_LinearMotion]) -> np.ndarray:
     return pose
 
 
-# ---------------------------------------------------------------------------------------------- arm kinematics
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b over the last axis (broadcasting); np.cross is slow on small stacks."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
-
-
-def _jacobian_from_frames(frames: np.ndarray) -> np.ndarray:
-    """Geometric Jacobian (...,6,6) at the TCP from ``kin.fk_all`` frames: columns [z_i × (p − o_i); z_i]."""
-    z = frames[..., :6, :3, 2] * kin.JOINT_SIGNS[:, None]
-    lever = frames[..., 7:8, :3, 3] - frames[..., :6, :3, 3]
-    jac = np.zeros(frames.shape[:-3] + (6, 6))
-    jac[..., :3, :] = np.swapaxes(_cross(z, lever), -1, -2)
-    jac[..., 3:, :] = np.swapaxes(z, -1, -2)
-    return jac
-
-
-def _point_motion(frames: np.ndarray, qd: np.ndarray, qdd: np.ndarray, point: np.ndarray):
-    """Velocity and acceleration of `point` (fixed to the last link) and the last link's ω, α; base frame.
-
-    With z_i, o_i the axis and origin of joint i:  ω = Σ z_i q̇_i,  v = Σ q̇_i z_i × (p − o_i),
-    ż_i = ω_{i−1} × z_i,  ȯ_i = Σ_{j<i} q̇_j z_j × (o_i − o_j),  α = Σ (z_i q̈_i + ż_i q̇_i),
-    a = Σ [q̈_i z_i × (p − o_i) + q̇_i (ż_i × (p − o_i) + z_i × (v − ȯ_i))].
-    """
-    z = frames[..., :6, :3, 2] * kin.JOINT_SIGNS[:, None]
-    o = frames[..., :6, :3, 3]
-    qd_, qdd_ = qd[..., :, None], qdd[..., :, None]
-    wz = z * qd_
-    w_cum = np.cumsum(wz, axis=-2)
-    w_prev = w_cum - wz
-    z_dot = _cross(w_prev, z)
-    c = _cross(wz, o)
-    o_dot = _cross(w_prev, o) - (np.cumsum(c, axis=-2) - c)
-    r = point[..., None, :] - o
-    v = np.sum(_cross(wz, r), axis=-2)
-    alpha = np.sum(z * qdd_ + z_dot * qd_, axis=-2)
-    acc = np.sum(_cross(z * qdd_, r) + qd_ * (_cross(z_dot, r) + _cross(z, v[..., None, :] - o_dot)), axis=-2)
-    return v, acc, w_cum[..., -1, :], alpha
+# ------------------------------------------------------------------------------------------------ linear algebra
 
 
 def _solve(jac: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -343,16 +303,6 @@ def _solve(jac: np.ndarray, b: np.ndarray) -> np.ndarray:
             except np.linalg.LinAlgError:
                 pass
         return out
-
-
-def _check_transform(t: ArrayLike, what: str) -> np.ndarray:
-    t = np.asarray(t, dtype=float)
-    if t.shape != (4, 4) or not np.all(np.isfinite(t)):
-        raise ValueError(f"{what} must be a finite 4×4 homogeneous transform, got shape {t.shape}")
-    r = t[:3, :3]
-    if not np.allclose(t[3], [0, 0, 0, 1]) or not np.allclose(r.T @ r, np.eye(3), atol=1e-6) or np.linalg.det(r) < 0:
-        raise ValueError(f"{what} is not a rigid transform (rotation not orthonormal, or bottom row not 0 0 0 1)")
-    return t
 
 
 # --------------------------------------------------------------------------------------------------------- history
@@ -443,14 +393,14 @@ class FlangeMotion:
 
     def __init__(self, arm: ArmSim, mount: ArrayLike | None = None, base_to_earth: ArrayLike | None = None) -> None:
         self._arm = arm
-        self.mount = _check_transform(np.eye(4) if mount is None else mount, "mount")
-        self.base_to_earth = _check_transform(np.eye(4) if base_to_earth is None else base_to_earth, "base_to_earth")
+        self.mount = kin.check_rigid(np.eye(4) if mount is None else mount, "mount")
+        self.base_to_earth = kin.check_rigid(np.eye(4) if base_to_earth is None else base_to_earth, "base_to_earth")
 
     def state(self, t_s: float) -> MotionState:
         q, qd, qdd = self._arm._history.at(t_s)
         frames = kin.fk_all(q, self._arm.model)
         body = frames[6] @ self.mount
-        v, acc, omega, alpha = _point_motion(frames, qd, qdd, body[:3, 3])
+        v, acc, omega, alpha = kin.point_motion(frames, qd, qdd, body[:3, 3])
         r_e = self.base_to_earth[:3, :3]
         r_body = body[:3, :3]
         # body rates: ω_body = R_bodyᵀ ω_base (the constant base tilt drops out), likewise α
@@ -586,7 +536,7 @@ class ArmSim:
     def go_pose(self, T_tcp: ArrayLike, flags: str | None = None) -> None:
         """GO: point-to-point to a TCP pose; flags such as "/R/A/NF" select the IK branch, None the nearest one."""
         self._check_can_accept()
-        pose = _check_transform(T_tcp, "T_tcp")
+        pose = kin.check_rigid(T_tcp, "T_tcp")
         q = self._solve_pose(pose, flags)
         self._check_joint_target(q)
         self._queue_ptp(q, pose)
@@ -594,7 +544,7 @@ class ArmSim:
     def move_linear(self, T_tcp: ArrayLike, cp: bool = False) -> None:
         """MOVE: straight line from the commanded target at the SPEED settings, orientation slerped; CP blends."""
         self._check_can_accept()
-        pose = _check_transform(T_tcp, "T_tcp")
+        pose = kin.check_rigid(T_tcp, "T_tcp")
         p0, r0 = self._cmd_pose[:3, 3].copy(), self._cmd_pose[:3, :3].copy()
         dp, phi = pose[:3, 3] - p0, Rotation.from_matrix(r0.T @ pose[:3, :3]).as_rotvec()
         length, angle = float(np.linalg.norm(dp)), float(np.linalg.norm(phi))
@@ -703,9 +653,9 @@ class ArmSim:
         if motions[0].is_linear:
             frames = kin.fk_all(self._q[None], self.model)
             _, _, xi_dot = _chain_motion(motions, t)
-            _, bias_a, _, bias_alpha = _point_motion(frames, self._qd[None], np.zeros((1, 6)), frames[:, 7, :3, 3])
+            _, bias_a, _, bias_alpha = kin.point_motion(frames, self._qd[None], np.zeros((1, 6)), frames[:, 7, :3, 3])
             # q̈ = J⁻¹(ξ̇ − J̇q̇)
-            qdd = _solve(_jacobian_from_frames(frames), xi_dot[:, 0] - np.hstack([bias_a, bias_alpha]))[0]
+            qdd = _solve(kin.jacobian_from_frames(frames), xi_dot[:, 0] - np.hstack([bias_a, bias_alpha]))[0]
         else:
             qdd = motions[0].joints(t)[2][0]
         if np.all(np.isfinite(qdd)):
@@ -770,7 +720,7 @@ class ArmSim:
         cached = self._kin_cache
         if cached is None or cached[0] != key or cached[1] is not self.model:
             frames = kin.fk_all(q, self.model)
-            cached = self._kin_cache = (key, self.model, frames[7].copy(), _jacobian_from_frames(frames) @ qd)
+            cached = self._kin_cache = (key, self.model, frames[7].copy(), kin.jacobian_from_frames(frames) @ qd)
         tcp, twist = cached[2], cached[3]
         return ArmState(t_s, q.copy(), qd.copy(), qdd.copy(), tcp.copy(), twist[:3].copy(), twist[3:].copy(),
                         bool(self._motions), self._stopping, self._cmd_pose.copy(), self._fault)
@@ -897,7 +847,7 @@ class ArmSim:
     def _tcp_rate(self, q0: np.ndarray, dq: np.ndarray) -> float:
         """max over the path of |dp_tcp/ds| for q = q0 + s·Δq (33 samples)."""
         frames = kin.fk_all(q0 + np.linspace(0.0, 1.0, 33)[:, None] * dq, self.model)
-        return float(np.max(np.linalg.norm(_jacobian_from_frames(frames)[:, :3, :] @ dq, axis=1)))
+        return float(np.max(np.linalg.norm(kin.jacobian_from_frames(frames)[:, :3, :] @ dq, axis=1)))
 
     def _check_sweep_tcp_speed(self, dq: np.ndarray, rate_s: float, j: int) -> None:
         cap = TCP_SPEED_CAP_M_S[self._power_high]
@@ -1001,10 +951,10 @@ class ArmSim:
         pose, xi, xi_dot = _chain_motion(chain, times)  # xi_dot[:, 0] at, xi_dot[:, 1] just before each time
         q, reach = self._track_ik(pose, self._q)
         frames = kin.fk_all(q, self.model)
-        jac = _jacobian_from_frames(frames)
+        jac = kin.jacobian_from_frames(frames)
         qd = _solve(jac, xi)
         qd_safe = np.where(np.isfinite(qd), qd, 0.0)
-        _, bias_a, _, bias_alpha = _point_motion(frames, qd_safe, np.zeros_like(qd), frames[:, 7, :3, 3])
+        _, bias_a, _, bias_alpha = kin.point_motion(frames, qd_safe, np.zeros_like(qd), frames[:, 7, :3, 3])
         bias = np.hstack([bias_a, bias_alpha])
         qdd, qdd_left = _solve(jac, xi_dot[:, 0] - bias), _solve(jac, xi_dot[:, 1] - bias)
         fault = self._cartesian_fault(times, q, qd, reach)

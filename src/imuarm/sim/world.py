@@ -12,10 +12,11 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-from imuarm.sim.arm import ArmSim, _check_transform
+from imuarm.kinematics import check_rigid as _check_transform
+from imuarm.quaternion import conjugate as quat_conjugate, multiply as quat_multiply, to_matrix as quat_to_matrix
+from imuarm.sim.arm import ArmSim
 from imuarm.sim.handheld import VirtualHandheld
 from imuarm.sim.link import SimLink
-from imuarm.quaternion import conjugate as quat_conjugate, multiply as quat_multiply, to_matrix as quat_to_matrix
 from imuarm.sim.motion import MotionSource, MotionState
 
 __all__ = ["AnchoredMotion", "World", "WorldClock", "base_to_earth_transform"]
