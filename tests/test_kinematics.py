@@ -286,6 +286,29 @@ def test_j4_flag_follows_the_spel_ranges(q4_deg, flag):
     assert kin.configuration_flags(_q(0, 0, 0, q4_deg, -90, 0)).j4flag == flag
 
 
+def test_point_flags_parse_into_the_fields_they_fix():
+    assert kin.parse_flags("/R/A/NF/J4F0/J6F1") == {"hand": "R", "elbow": "A", "wrist": "NF", "j4flag": 0, "j6flag": 1}
+    assert kin.parse_flags("/L//B/") == {"hand": "L", "elbow": "B"}  # empty parts are skipped, as SPEL+ does
+
+
+@pytest.mark.parametrize("text", ["R/A", "/", "//", "/R/L", "/R/R", "/r", "/X", "/J4F"])
+def test_malformed_point_flags_are_refused(text):
+    with pytest.raises(ValueError):
+        kin.parse_flags(text)
+
+
+def test_turn_flags_are_refused_where_only_hand_elbow_and_wrist_are_taken():
+    with pytest.raises(ValueError, match="J6F1"):
+        kin.parse_flags("/R/J6F1", turns=False)
+
+
+def test_flags_match_ignores_the_turn_flags_when_asked():
+    have = kin.configuration_flags(_q(0, 0, 0, 0, -90, 200))  # /R /A /NF /J4F0 /J6F1
+    assert kin.flags_match(have, kin.parse_flags("/R/NF/J6F1"))
+    assert not kin.flags_match(have, kin.parse_flags("/J6F0"))
+    assert kin.flags_match(have, kin.parse_flags("/J6F0"), turns=False)
+
+
 def test_j5_at_zero_is_a_wrist_singularity():
     measures = kin.singularity_measures(_q(10, -20, 30, 40, 0, 60))
     assert measures.wrist == 0.0
@@ -360,6 +383,14 @@ def test_jacobian_matches_central_differences_of_fk(tool_mm):
     rng = np.random.default_rng(7)
     for q in _random_joints(rng, 25):
         np.testing.assert_allclose(kin.jacobian(q, model), _numerical_jacobian(q, model), atol=1e-8)
+
+
+def test_jacobian_from_frames_is_the_jacobian_of_each_joint_vector_of_a_stack():
+    rng = np.random.default_rng(8)
+    qs = _random_joints(rng, 10)
+    stacked = kin.jacobian_from_frames(kin.fk_all(np.array(qs), MODEL))
+    for q, jac in zip(qs, stacked):
+        np.testing.assert_array_equal(jac, kin.jacobian(q, MODEL))
 
 
 # ------------------------------------------------------------------------------------------------------ joint limits

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from imuarm.protocol.controller import ErrCode
 from imuarm.robot import RobotClient, RobotError
 from imuarm.sim.arm import READY_Q_RAD, ArmSim
 from imuarm.sim.controller import T_SEG_S, ControllerProgram, ProgramLines
@@ -141,3 +142,20 @@ def test_a_stop_during_a_segment_blend_brakes_along_the_path_without_jumping_bac
         x.append(world.arm.state.tcp_pose[0, 3])
     assert program.error == 0 and world.arm.state.fault is None  # a controlled stop, not an overspeed fault
     assert np.all(np.diff(x) >= -1e-9)  # it never moves back along x while braking
+
+
+def test_go_with_empty_flag_parts_takes_the_named_branch_as_the_spel_program_does(cell):
+    client, _, world = cell
+    target = world.arm.commanded_target()
+    target[:3, 3] += (0.02, 0.0, -0.03)
+    client.go_pose(target, "/R//A/")  # the program skips empty parts (ParseFlags); once this raised in the twin
+    assert client.wait(5.0) == "IDLE"
+    np.testing.assert_allclose(world.arm.state.tcp_pose[:3, 3], target[:3, 3], atol=1e-6)
+
+
+def test_go_refuses_turn_flags_and_repeated_groups(cell):
+    client, _, world = cell
+    for flags in ("/R/J6F0", "/R/R", "/r"):
+        with pytest.raises(RobotError) as err:
+            client.go_pose(world.arm.commanded_target(), flags)
+        assert err.value.code == ErrCode.BAD_FIELD

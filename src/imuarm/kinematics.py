@@ -38,6 +38,8 @@ __all__ = [
     "ik_all",
     "ik_nearest",
     "configuration_flags",
+    "parse_flags",
+    "flags_match",
     "wrist_centre",
     "singularity_measures",
     "within_limits",
@@ -318,6 +320,47 @@ class ConfigFlags:
     def spel(self) -> str:
         """The flags as SPEL+ writes them after a point, e.g. ``/R /A /NF /J4F0 /J6F0``."""
         return f"/{self.hand} /{self.elbow} /{self.wrist} /J4F{self.j4flag} /J6F{self.j6flag}"
+
+
+_FLAG_GROUPS = {"L": "hand", "R": "hand", "A": "elbow", "B": "elbow", "F": "wrist", "NF": "wrist"}
+
+
+def parse_flags(text: str, turns: bool = True) -> dict[str, str | int]:
+    """The ``ConfigFlags`` fields that SPEL+ point flags fix: "/R/A/NF/J4F0/J6F1" → {"hand": "R", "elbow": "A",
+    "wrist": "NF", "j4flag": 0, "j6flag": 1}; ValueError for text that is not such flags.
+
+    The SPEL+ program's rules (ParseFlags in controller/spel/MotionCmds.prg): a leading "/", empty parts skipped, at
+    least one flag and at most one of each group, upper case. turns=False refuses /J4Fn and /J6Fn (the protocol's
+    GO, like the program, takes only hand, elbow and wrist).
+    """
+    if not text.startswith("/"):
+        raise ValueError(f"flags must look like '/R/A/NF', got {text!r}")
+    want: dict[str, str | int] = {}
+    for tok in (part for part in text.split("/") if part):
+        if tok in _FLAG_GROUPS:
+            key, value = _FLAG_GROUPS[tok], tok
+        elif turns and tok[:3] in ("J4F", "J6F") and tok[3:].isdigit():
+            key, value = tok[:3].lower() + "lag", int(tok[3:])
+        else:
+            known = "/L /R /A /B /F /NF" + (" /J4Fn /J6Fn" if turns else "")
+            raise ValueError(f"unknown point flag /{tok} in {text!r} (known: {known})")
+        if key in want:
+            raise ValueError(f"conflicting point flags in {text!r}: at most one {key} flag")
+        want[key] = value
+    if not want:
+        raise ValueError(f"flags must look like '/R/A/NF', got {text!r}")
+    return want
+
+
+def flags_match(have: ConfigFlags, want: dict[str, str | int], turns: bool = True) -> bool:
+    """True when the flags of a solution agree with every flag ``parse_flags`` gave; turns=False ignores J4F/J6F
+    (for solutions whose q4 and q6 are still in (-π, π], before their ±2π turns are added)."""
+    for key, value in want.items():
+        if key in ("j4flag", "j6flag") and not turns:
+            continue
+        if getattr(have, key) != value:
+            return False
+    return True
 
 
 def _j6flag(q6: float) -> int:

@@ -762,12 +762,12 @@ class ArmSim:
                 return kin.ik_nearest(pose, self._cmd_q, self.model).q_rad
             except KinematicsError as exc:
                 raise MotionRejected(30, str(exc)) from None
-        want = _parse_flags(flags)
+        want = kin.parse_flags(flags.upper())
         every = kin.ik_all(pose, self.model, include_out_of_limits=True)
-        if not any(_flags_match(s.flags, want, turns=False) for s in every):
+        if not any(kin.flags_match(s.flags, want, turns=False) for s in every):
             raise MotionRejected(32, f"target has no inverse kinematics solution with the flags {flags}")
         fits = [s for s in kin.ik_all(pose, self.model, include_out_of_limits=True, all_turns=True)
-                if s.within_limits and _flags_match(s.flags, want, turns=True)]
+                if s.within_limits and kin.flags_match(s.flags, want, turns=True)]
         if not fits:
             raise MotionRejected(30, f"target with the flags {flags} is reachable only outside the joint limits")
         return min(fits, key=lambda s: float(np.linalg.norm(s.q_rad - self._cmd_q))).q_rad
@@ -1048,34 +1048,3 @@ def _vector3(value: ArrayLike, name: str) -> np.ndarray:
     if v.shape != (3,) or not np.all(np.isfinite(v)):
         raise ValueError(f"{name} must be 3 finite numbers (m), got {value!r}")
     return v
-
-
-_FLAG_GROUPS = {"L": "hand", "R": "hand", "A": "elbow", "B": "elbow", "F": "wrist", "NF": "wrist"}
-
-
-def _parse_flags(flags: str) -> dict:
-    """"/R/A/NF/J4F0/J6F1" → {"hand": "R", "elbow": "A", "wrist": "NF", "j4flag": 0, "j6flag": 1}."""
-    parts = flags.upper().split("/")
-    if parts[0] != "" or len(parts) < 2:
-        raise ValueError(f"flags must look like '/R/A/NF', got {flags!r}")
-    want: dict = {}
-    for tok in parts[1:]:
-        if tok in _FLAG_GROUPS:
-            key, value = _FLAG_GROUPS[tok], tok
-        elif tok[:3] in ("J4F", "J6F") and tok[3:].isdigit():
-            key, value = tok[:3].lower() + "lag", int(tok[3:])
-        else:
-            raise ValueError(f"unknown point flag /{tok} in {flags!r} (known: /L /R /A /B /F /NF /J4Fn /J6Fn)")
-        if key in want and want[key] != value:
-            raise ValueError(f"conflicting point flags in {flags!r}")
-        want[key] = value
-    return want
-
-
-def _flags_match(have: kin.ConfigFlags, want: dict, turns: bool) -> bool:
-    for key, value in want.items():
-        if key in ("j4flag", "j6flag") and not turns:
-            continue
-        if getattr(have, key) != value:
-            return False
-    return True

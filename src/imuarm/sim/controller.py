@@ -391,13 +391,11 @@ class ControllerProgram:
 
 
 def _check_flags(text: str) -> str:
-    """SPEL+ configuration flags: /L or /R, /A or /B, /F or /NF, concatenated."""
-    parts = [p for p in text.split("/") if p]
-    allowed = ({"L", "R"}, {"A", "B"}, {"F", "NF"})
-    if not text.startswith("/") or not parts or len(parts) > 3 or \
-            any(sum(p in group for p in parts) > 1 for group in allowed) or \
-            not all(any(p in g for g in allowed) for p in parts):
-        raise ProtocolError(ErrCode.BAD_FIELD, f"flags: expected e.g. /R/A/NF, got {text[:20]!r}")
+    """SPEL+ configuration flags: /L or /R, /A or /B, /F or /NF, concatenated (the program's ParseFlags)."""
+    try:
+        kin.parse_flags(text, turns=False)
+    except ValueError:
+        raise ProtocolError(ErrCode.BAD_FIELD, f"flags: expected e.g. /R/A/NF, got {text[:20]!r}") from None
     return text
 
 
