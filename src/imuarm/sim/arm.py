@@ -9,6 +9,10 @@ line (MOVE) is p(t) = p0 + s(t)·Δp with the orientation R0·exp(s(t)·φ); con
 (p = p0 + Σ s_k Δp_k, R = R0 Π exp(s_k φ_k)), so a CP blend adds the next segment's acceleration to the current
 one's deceleration and the path never stops. ``advance`` evaluates this plan at the grid times (IK along the lines,
 batched), checks joint speeds and limits, and keeps the joint history (q, q̇, q̈) for ``flange_motion``.
+
+The profiles, the motions and their superposition are in ``imuarm.sim.profiles``, the history in
+``imuarm.sim.history``, the kinematics (Jacobian, point velocities and accelerations, flags) in ``imuarm.kinematics``;
+this module decides what runs when.
 """
 
 from __future__ import annotations
@@ -23,7 +27,10 @@ from scipy.spatial.transform import Rotation
 from imuarm import kinematics as kin
 from imuarm import quaternion as quat
 from imuarm.kinematics import C3Model, KinematicsError
+from imuarm.sim.history import MIN_KNOT_GAP_S, JointHistory
 from imuarm.sim.motion import MotionState
+from imuarm.sim.profiles import (JointMotion, LinearMotion, Profile, blendable, chain_end_pose, chain_motion, line_poses,
+                                 trapezoid)
 
 __all__ = [
     "ArmFault",
@@ -51,9 +58,6 @@ JUNCTION_DIP_S = 0.010
 """Time lost at each CP junction: the RC180 has no CP_Offset, so the next segment starts this much after the
 deceleration began (SPEL+ ref. p253: CP_Offset compensates 10–24 ms of overhead on newer controllers) [U]."""
 
-BLEND_MAX_ANGLE_RAD = math.pi / 2
-"""A CP blend cannot reverse: a direction change above this decelerates to rest (docs/controller-protocol.md §3)."""
-
 HISTORY_S = 2.0
 """How far back ``flange_motion`` can be asked."""
 
@@ -68,10 +72,8 @@ _PATH_STEP_M = 0.005            # path checks sample a line at least this finely
 _PATH_STEP_RAD = math.radians(2.0)  # ... and this finely in orientation
 _PATH_SAMPLES_MAX = 4000
 _BATCH_STEPS = 1000             # grid steps evaluated in one batch
-_MIN_KNOT_GAP_S = 1e-6          # history knots closer than this replace each other
 _JUMP_FACTOR = 1.5              # an IK step larger than this × max speed × Δt is a jump through a singularity
 _TINY = 1e-12
-_CORNER_S = 1e-9             # a time this close to a profile's corner is at the corner (roundings)
 
 
 _ASCII = {" °": " deg", "°": " deg", "²": "^2", "…": "..", "≥": ">=", "≤": "<=", "×": "x", "−": "-", "→": "->", "ṡ": "ds/dt",
@@ -123,171 +125,6 @@ class ArmState:
     fault: ArmFault | None
 
 
-# ------------------------------------------------------------------------------------------------------- profiles
-
-
-@dataclass(frozen=True, eq=False)
-class _Profile:
-    """Path parameter s(t) made of constant-acceleration pieces; at rest at its first s before t0_s, at s_end after."""
-
-    t0_s: float
-    tau_s: np.ndarray   # piece starts relative to t0_s, tau_s[0] = 0
-    s0: np.ndarray      # s at each piece start
-    v0: np.ndarray      # ds/dt at each piece start (1/s)
-    acc: np.ndarray     # d²s/dt² within each piece (1/s²)
-    duration_s: float
-    decel_rel_s: float  # start of the final deceleration, relative to t0_s
-    accel_rel_s: float  # end of the initial acceleration, relative to t0_s
-    s_end: float
-
-    @property
-    def t_end_s(self) -> float:
-        return self.t0_s + self.duration_s
-
-    @property
-    def t_decel_s(self) -> float:
-        return self.t0_s + self.decel_rel_s
-
-    def shifted(self, t0_s: float) -> _Profile:
-        return _Profile(t0_s, self.tau_s, self.s0, self.v0, self.acc, self.duration_s, self.decel_rel_s,
-                        self.accel_rel_s, self.s_end)
-
-    def at(self, t_s: ArrayLike, left: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(s, ds/dt, d²s/dt²) at the times t_s (array); `left`: d²s/dt² just before t_s where it jumps.
-
-        A time within _CORNER_S of a corner is at the corner: corners computed in two ways (one profile's end, another
-        one's t0_s + τ) differ by roundings, and the side of a jump must not depend on them.
-        """
-        tau = np.asarray(t_s, dtype=float) - self.t0_s
-        e = -_CORNER_S if left else _CORNER_S
-        i = np.searchsorted(self.tau_s, tau + e, side="left" if left else "right") - 1
-        i = np.clip(i, 0, len(self.tau_s) - 1)
-        h = np.clip(tau, 0.0, None) - self.tau_s[i]
-        # s = s0 + v0·h + ½·a·h²,  ṡ = v0 + a·h,  s̈ = a
-        s = self.s0[i] + self.v0[i] * h + 0.5 * self.acc[i] * h * h
-        v = self.v0[i] + self.acc[i] * h
-        a = self.acc[i] + 0.0 * h
-        before, after = (tau + e <= 0.0, tau + e > self.duration_s) if left else \
-            (tau + e < 0.0, tau + e >= self.duration_s)
-        s = np.where(before, self.s0[0], np.where(after, self.s_end, s))
-        rest = before | after
-        return s, np.where(rest, 0.0, v), np.where(rest, 0.0, a)
-
-    def stopped(self, t_s: float, decel: float, hold_s: float = 0.0) -> _Profile:
-        """This profile cut at t_s: from its (s, ṡ) there, ṡ is held for hold_s, then falls at `decel` to rest
-        (s_end = s + ṡ·hold_s + ṡ²/(2·decel))."""
-        s, v, _ = (float(x[0]) for x in self.at(np.array([t_s])))
-        if v <= 0.0:
-            return _Profile(t_s, np.zeros(1), np.array([s]), np.zeros(1), np.zeros(1), 0.0, 0.0, 0.0, s)
-        dur, hold_s = v / decel, max(float(hold_s), 0.0)
-        s_brake = s + v * hold_s
-        if hold_s <= _MIN_KNOT_GAP_S:
-            return _Profile(t_s, np.zeros(1), np.array([s]), np.array([v]), np.array([-decel]), dur, 0.0, 0.0,
-                            s + v * v / (2.0 * decel))
-        return _Profile(t_s, np.array([0.0, hold_s]), np.array([s, s_brake]), np.array([v, v]),
-                        np.array([0.0, -decel]), hold_s + dur, hold_s, 0.0, s_brake + v * v / (2.0 * decel))
-
-
-def _trapezoid(v: float, a: float, d: float) -> _Profile:
-    """s from 0 to 1 at speed v, acceleration a, deceleration d (all in 1/s units), starting at t = 0.
-
-    Full speed needs 1 ≥ v²/(2a) + v²/(2d); otherwise a triangle with peak v_p = √(2ad/(a+d)).
-    """
-    vp = v if v * v * (0.5 / a + 0.5 / d) <= 1.0 else math.sqrt(2.0 * a * d / (a + d))
-    ta, td = vp / a, vp / d
-    sa, sd = 0.5 * vp * ta, 0.5 * vp * td
-    tc = max(0.0, (1.0 - sa - sd) / vp)
-    return _Profile(0.0, np.array([0.0, ta, ta + tc]), np.array([0.0, sa, sa + vp * tc]), np.array([0.0, vp, vp]),
-                    np.array([a, 0.0, -d]), ta + tc + td, ta + tc, ta, 1.0)
-
-
-# -------------------------------------------------------------------------------------------------------- motions
-
-
-@dataclass(eq=False)
-class _JointMotion:
-    """q(t) = q0 + s(t)·Δq: GO, GOJ and SWEEP."""
-
-    q0: np.ndarray
-    dq: np.ndarray
-    profile: _Profile
-    decel: float        # ds/dt deceleration used by stop()
-    t_take_s: float     # when the controller takes it from the queue
-    is_linear = False
-
-    def joints(self, t_s: np.ndarray):
-        """q, q̇, q̈ and q̈ just before each time (N,6 each)."""
-        s, v, a = self.profile.at(t_s)
-        a_left = self.profile.at(t_s, left=True)[2]
-        return self.q0 + s[:, None] * self.dq, v[:, None] * self.dq, a[:, None] * self.dq, a_left[:, None] * self.dq
-
-
-@dataclass(eq=False)
-class _LinearMotion:
-    """p(t) = p0 + s(t)·Δp, R(t) = R0·exp(s(t)·φ) (φ in the frame of R0): MOVE."""
-
-    p0: np.ndarray
-    dp: np.ndarray
-    r0: np.ndarray
-    phi: np.ndarray
-    profile: _Profile
-    decel: float
-    t_take_s: float
-    blend_out: bool     # CP and a target away from the wrist singularity: the next line may blend in
-    is_linear = True
-
-
-def _blendable(a: _LinearMotion, b: _LinearMotion) -> bool:
-    """SPEL+ CP blends a line into the next unless the first has no CP or ends near-singular, or b reverses."""
-    if not a.blend_out:
-        return False
-    cos_max = math.cos(BLEND_MAX_ANGLE_RAD)
-    pairs = ((a.dp, b.dp), (a.r0 @ a.phi, b.r0 @ b.phi))
-    for u, w in pairs:
-        nu, nw = float(np.linalg.norm(u)), float(np.linalg.norm(w))
-        if nu > 1e-9 and nw > 1e-9:
-            return float(u @ w) >= cos_max * nu * nw - _TINY
-    return True
-
-
-def _chain_motion(chain: list[_LinearMotion], t_s: np.ndarray):
-    """Superposed lines at times t_s (base frame): TCP poses (N,4,4), twists ξ = (v, ω) (N,6), and their
-    derivatives ξ̇ at and just before each time (N,2,6: the accelerations jump at the profiles' corners)."""
-    n = len(t_s)
-    first = chain[0]
-    p, v, a = np.tile(first.p0, (n, 1)), np.zeros((n, 3)), np.zeros((n, 2, 3))
-    prof = [m.profile.at(t_s) + (m.profile.at(t_s, left=True)[2],) for m in chain]
-    for m, (s, sd, sdd, sdd_left) in zip(chain, prof):
-        # p = p0 + Σ s_k Δp_k (and its derivatives)
-        p, v = p + s[:, None] * m.dp, v + sd[:, None] * m.dp
-        a = a + np.stack([sdd, sdd_left], axis=1)[..., None] * m.dp
-    # R = R0·E_1···E_n, E_k = exp(s_k φ_k). With P = E_{k+1}···E_n and its body rate w, acceleration al:
-    # rate of E_k·P = Pᵀφ_k ṡ_k + w;  acceleration = Pᵀφ_k s̈_k − w × (Pᵀφ_k ṡ_k) + al
-    prod, w, al = np.tile(np.eye(3), (n, 1, 1)), np.zeros((n, 3)), np.zeros((n, 2, 3))
-    for m, (s, sd, sdd, sdd_left) in reversed(list(zip(chain, prof))):
-        u = np.einsum("nji,j->ni", prod, m.phi)
-        al = al + u[:, None, :] * np.stack([sdd, sdd_left], axis=1)[..., None] - kin.cross(w, u * sd[:, None])[:, None, :]
-        w = w + u * sd[:, None]
-        prod = Rotation.from_rotvec(s[:, None] * m.phi).as_matrix() @ prod
-    rot = first.r0 @ prod
-    pose = np.tile(np.eye(4), (n, 1, 1))
-    pose[:, :3, :3], pose[:, :3, 3] = rot, p
-    omega, alpha = np.einsum("nij,nj->ni", rot, w), np.einsum("nij,nkj->nki", rot, al)
-    return pose, np.hstack([v, omega]), np.concatenate([a, alpha], axis=2)
-
-
-def _chain_end_pose(chain: list[_LinearMotion]) -> np.ndarray:
-    """Where superposed lines come to rest (every s at its s_end)."""
-    first = chain[0]
-    pose = np.eye(4)
-    pose[:3, 3] = first.p0 + sum(m.profile.s_end * m.dp for m in chain)
-    rot = first.r0
-    for m in chain:
-        rot = rot @ Rotation.from_rotvec(m.profile.s_end * m.phi).as_matrix()
-    pose[:3, :3] = rot
-    return pose
-
-
 # ------------------------------------------------------------------------------------------------ linear algebra
 
 
@@ -305,82 +142,7 @@ def _solve(jac: np.ndarray, b: np.ndarray) -> np.ndarray:
         return out
 
 
-# --------------------------------------------------------------------------------------------------------- history
-
-
-class _History:
-    """Knots (t, q, q̇, q̈, q̈ just before t) of the recent past; between knots q is the quintic that matches q, q̇
-    and q̈ at both ends (q̈ from the right at the first, from the left at the second: exact for piecewise-constant
-    accelerations whose jumps fall on knots)."""
-
-    def __init__(self, keep_s: float, t_s: float, q: np.ndarray) -> None:
-        self.keep_s = keep_s
-        self._t = np.zeros(4096)
-        self._x = np.zeros((4096, 4, 6))
-        self._n = 0
-        self.append(np.array([t_s]), q[None], np.zeros((1, 6)), np.zeros((1, 6)))
-
-    @property
-    def span_s(self) -> tuple[float, float]:
-        return float(self._t[0]), float(self._t[self._n - 1])
-
-    def append(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
-               qdd_left: np.ndarray | None = None) -> None:
-        qdd_left = qdd if qdd_left is None else qdd_left
-        for k in range(len(t)):
-            if self._n and t[k] - self._t[self._n - 1] < _MIN_KNOT_GAP_S:
-                self._n -= 1  # a knot this close to the last one replaces it
-            if self._n == len(self._t):
-                self._compact()
-            self._t[self._n], self._x[self._n] = t[k], (q[k], qd[k], qdd[k], qdd_left[k])
-            self._n += 1
-
-    def set_last_acceleration(self, t_s: float, qdd: np.ndarray) -> None:
-        """q̈ just after the newest knot, if it is at t_s (a change of plan at that instant)."""
-        if self._n and abs(self._t[self._n - 1] - t_s) < _MIN_KNOT_GAP_S:
-            self._x[self._n - 1, 2] = qdd
-
-    def _compact(self) -> None:
-        """Drop knots older than keep_s (keeping one before), growing the buffer if the window needs it."""
-        first = max(int(np.searchsorted(self._t[:self._n], self._t[self._n - 1] - self.keep_s)) - 1, 0)
-        keep = self._n - first
-        if keep > len(self._t) // 2:
-            self._t = np.concatenate([self._t, np.zeros(len(self._t))])
-            self._x = np.concatenate([self._x, np.zeros_like(self._x)])
-        self._t[:keep], self._x[:keep] = self._t[first:self._n], self._x[first:self._n]
-        self._n = keep
-
-    def knots(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        x = self._x[:self._n]
-        return self._t[:self._n].copy(), x[:, 0].copy(), x[:, 1].copy(), x[:, 2].copy()
-
-    def at(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(q, q̇, q̈) at t_s, which must lie within the kept history."""
-        t_first, t_last = float(self._t[0]), float(self._t[self._n - 1])
-        if not t_first - 1e-9 <= t_s <= t_last + 1e-9:
-            raise ValueError(f"t_s = {t_s:.6f} s is outside the arm's history [{t_first:.6f}, {t_last:.6f}] s: "
-                             "advance the arm first, or ask for a more recent time")
-        i = int(np.searchsorted(self._t[:self._n], t_s, side="right")) - 1
-        if i >= self._n - 1 or i < 0:
-            k = self._n - 1 if i >= 0 else 0
-            return self._x[k, 0].copy(), self._x[k, 1].copy(), self._x[k, 2].copy()
-        return _quintic(self._t[i], self._x[i, :3], self._t[i + 1], self._x[i + 1, (0, 1, 3)], t_s)
-
-
-def _quintic(t0: float, x0: np.ndarray, t1: float, x1: np.ndarray, t: float):
-    """Quintic Hermite through (q, q̇, q̈) at t0 and at t1, evaluated at t: returns (q, q̇, q̈)."""
-    (q0, v0, a0), (q1, v1, a1) = x0, x1
-    h, tau = t1 - t0, t - t0
-    # q = q0 + v0 τ + ½a0 τ² + c3 τ³ + c4 τ⁴ + c5 τ⁵; with Δ = q1 − q0 − v0 h − ½a0 h², Δv = v1 − v0 − a0 h,
-    # Δa = a1 − a0:  c3 h³ = 10Δ − 4Δv h + ½Δa h²,  c4 h⁴ = −15Δ + 7Δv h − Δa h²,  c5 h⁵ = 6Δ − 3Δv h + ½Δa h²
-    d, dv, da = q1 - q0 - v0 * h - 0.5 * a0 * h * h, v1 - v0 - a0 * h, a1 - a0
-    c3 = (10 * d - 4 * dv * h + 0.5 * da * h * h) / h ** 3
-    c4 = (-15 * d + 7 * dv * h - da * h * h) / h ** 4
-    c5 = (6 * d - 3 * dv * h + 0.5 * da * h * h) / h ** 5
-    q = q0 + tau * (v0 + tau * (0.5 * a0 + tau * (c3 + tau * (c4 + tau * c5))))
-    qd = v0 + tau * (a0 + tau * (3 * c3 + tau * (4 * c4 + tau * 5 * c5)))
-    qdd = a0 + tau * (6 * c3 + tau * (12 * c4 + tau * 20 * c5))
-    return q, qd, qdd
+# ------------------------------------------------------------------------------------------------ flange motion
 
 
 class FlangeMotion:
@@ -432,8 +194,8 @@ class ArmSim:
         if not kin.within_limits(self._q, self.model):
             raise ValueError(f"q0_rad is outside the joint limits: {np.degrees(self._q).round(3).tolist()} deg")
         self._qd, self._qdd = np.zeros(6), np.zeros(6)
-        self._history = _History(history_s, self._t, self._q)
-        self._motions: list[_JointMotion | _LinearMotion] = []
+        self._history = JointHistory(history_s, self._t, self._q)
+        self._motions: list[JointMotion | LinearMotion] = []
         self._stopping = False
         self._fault: ArmFault | None = None
         self._kin_cache: tuple | None = None  # (q, q̇ bytes), model, TCP pose, twist: see _state_of
@@ -555,8 +317,8 @@ class ArmSim:
         self._check_box(pose[:3, 3], "the target")
         q_end = self._check_line(p0, dp, r0, phi)
         v, a, d = self._line_rates(length, angle)
-        profile = _trapezoid(v, a, d)
-        motion = _LinearMotion(p0, dp, r0, phi, profile, d, 0.0, bool(cp) and abs(q_end[4]) >= WRIST_NEAR_SINGULAR_RAD)
+        profile = trapezoid(v, a, d)
+        motion = LinearMotion(p0, dp, r0, phi, profile, d, 0.0, bool(cp) and abs(q_end[4]) >= WRIST_NEAR_SINGULAR_RAD)
         self._enqueue(motion, profile)
         self._cmd_q, self._cmd_pose = q_end, pose.copy()
 
@@ -581,8 +343,8 @@ class ArmSim:
         q_end = self._cmd_q + dq
         self._check_joint_target(q_end)
         self._check_sweep_tcp_speed(dq, w / abs(angle), j)
-        profile = _trapezoid(w / abs(angle), acc / abs(angle), dec / abs(angle))
-        motion = _JointMotion(self._cmd_q.copy(), dq, profile, dec / abs(angle), 0.0)
+        profile = trapezoid(w / abs(angle), acc / abs(angle), dec / abs(angle))
+        motion = JointMotion(self._cmd_q.copy(), dq, profile, dec / abs(angle), 0.0)
         self._enqueue(motion, profile)
         self._cmd_q, self._cmd_pose = q_end, kin.fk(q_end, self.model)
         t0 = motion.profile.t0_s
@@ -622,7 +384,7 @@ class ArmSim:
             return
         self._brake_in_turn(running, t)
         if started[0].is_linear:
-            self._cmd_pose = _chain_end_pose(started)
+            self._cmd_pose = chain_end_pose(started)
         else:
             self._cmd_q = started[0].joints(np.array([started[0].profile.t_end_s]))[0][0]
             self._cmd_pose = kin.fk(self._cmd_q, self.model)
@@ -652,7 +414,7 @@ class ArmSim:
         t = np.array([self._t])
         if motions[0].is_linear:
             frames = kin.fk_all(self._q[None], self.model)
-            _, _, xi_dot = _chain_motion(motions, t)
+            _, _, xi_dot = chain_motion(motions, t)
             _, bias_a, _, bias_alpha = kin.point_motion(frames, self._qd[None], np.zeros((1, 6)), frames[:, 7, :3, 3])
             # q̈ = J⁻¹(ξ̇ − J̇q̇)
             qdd = _solve(kin.jacobian_from_frames(frames), xi_dot[:, 0] - np.hstack([bias_a, bias_alpha]))[0]
@@ -785,7 +547,7 @@ class ArmSim:
         """Reach (32), joint limits (30) and the wrist singularity (34) along a line; returns the end joints."""
         n = max(8, math.ceil(np.linalg.norm(dp) / _PATH_STEP_M), math.ceil(np.linalg.norm(phi) / _PATH_STEP_RAD))
         s = np.linspace(0.0, 1.0, min(n, _PATH_SAMPLES_MAX) + 1)
-        q, reach = self._track_ik(_line_poses(p0, dp, r0, phi, s), self._cmd_q)
+        q, reach = self._track_ik(line_poses(p0, dp, r0, phi, s), self._cmd_q)
         where = lambda i: f"at {s[i] * 100:.0f} % of the path ({_mm(p0 + s[i] * dp)} mm)"
         if not reach.all():
             raise MotionRejected(32, f"the straight path leaves the arm's reach {where(int(np.argmin(reach)))}; "
@@ -812,7 +574,7 @@ class ArmSim:
         for _ in range(2):
             lo, hi = max(i - 1, 0), min(i + 1, len(s) - 1)
             q_ref, s = q[lo], np.linspace(s[lo], s[hi], 41)
-            q, _ = self._track_ik(_line_poses(p0, dp, r0, phi, s), q_ref)
+            q, _ = self._track_ik(line_poses(p0, dp, r0, phi, s), q_ref)
             i = int(np.argmin(np.abs(q[:, 4])))
             best = min(best, float(abs(q[i, 4])))
         return best
@@ -840,8 +602,8 @@ class ArmSim:
         d = rate(fd, m.joint_accel_max_rad_s2)
         # the TCP speed |J_v Δq|·ds/dt stays under the power mode's cap (2 % margin for the sampled peak)
         v = min(v, 0.98 * TCP_SPEED_CAP_M_S[self._power_high] / max(self._tcp_rate(self._cmd_q, dq), 1e-12))
-        profile = _trapezoid(v, a, d)
-        self._enqueue(_JointMotion(self._cmd_q.copy(), dq, profile, d, 0.0), profile)
+        profile = trapezoid(v, a, d)
+        self._enqueue(JointMotion(self._cmd_q.copy(), dq, profile, d, 0.0), profile)
         self._cmd_q, self._cmd_pose = q.copy(), pose.copy()
 
     def _tcp_rate(self, q0: np.ndarray, dq: np.ndarray) -> float:
@@ -871,20 +633,20 @@ class ArmSim:
                                      f"limit of {math.degrees(cap):.1f} °/s")
         return j, w, float(angle_rad)
 
-    def _enqueue(self, motion: _JointMotion | _LinearMotion, profile: _Profile) -> None:
+    def _enqueue(self, motion: JointMotion | LinearMotion, profile: Profile) -> None:
         """Give the motion its start time (SPEL+ look-ahead rules) and queue it."""
         t_take, t_start = self._schedule(motion, profile)
         motion.profile, motion.t_take_s = profile.shifted(t_start), t_take
         self._motions.append(motion)
 
-    def _schedule(self, motion, profile: _Profile) -> tuple[float, float]:
+    def _schedule(self, motion, profile: Profile) -> tuple[float, float]:
         """(taken from the queue, start) times. CP lines blend; every other junction starts from rest."""
         now = self._t
         t_free = max([now] + [m.profile.t_end_s for m in self._motions])   # a short blended line may end first
         if t_free <= now:
             return now, now
         tail = self._motions[-1]
-        if motion.is_linear and tail.is_linear and _blendable(tail, motion):
+        if motion.is_linear and tail.is_linear and blendable(tail, motion):
             # "each motion command executes the next statement as deceleration starts" (SPEL+ ref. p250), plus the
             # junction dip; never before the ramps can end together, so the superposed speed stays ≤ the larger one
             t_take = max(now, tail.profile.t_decel_s)
@@ -934,11 +696,11 @@ class ArmSim:
         k1 = math.ceil((t_end - self._t0) / self.dt_s - 1e-9) - 1
         grid = self._t0 + self.dt_s * np.arange(k0, max(k1, k0 - 1) + 1)
         corners = np.concatenate([np.append(m.profile.t0_s + m.profile.tau_s, m.profile.t_end_s) for m in motions])
-        corners = corners[(corners > self._t + _MIN_KNOT_GAP_S) & (corners < t_end - _MIN_KNOT_GAP_S)]
+        corners = corners[(corners > self._t + MIN_KNOT_GAP_S) & (corners < t_end - MIN_KNOT_GAP_S)]
         if corners.size:
-            grid = grid[np.min(np.abs(grid[:, None] - corners[None, :]), axis=1) >= _MIN_KNOT_GAP_S]
+            grid = grid[np.min(np.abs(grid[:, None] - corners[None, :]), axis=1) >= MIN_KNOT_GAP_S]
             grid = np.sort(np.concatenate([grid, np.unique(corners)]))
-        grid = grid[(grid > self._t) & (grid < t_end - _MIN_KNOT_GAP_S)]
+        grid = grid[(grid > self._t) & (grid < t_end - MIN_KNOT_GAP_S)]
         return np.append(grid, t_end)
 
     def _append(self, times: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
@@ -946,9 +708,9 @@ class ArmSim:
         self._history.append(times, q, qd, qdd, qdd_left)
         self._t, self._q, self._qd, self._qdd = float(times[-1]), q[-1].copy(), qd[-1].copy(), qdd[-1].copy()
 
-    def _run_cartesian(self, chain: list[_LinearMotion], times: np.ndarray) -> None:
+    def _run_cartesian(self, chain: list[LinearMotion], times: np.ndarray) -> None:
         """Lines: IK along the superposed path, q̇ = J⁻¹ξ, q̈ = J⁻¹(ξ̇ − J̇q̇); a fault halts at the last good step."""
-        pose, xi, xi_dot = _chain_motion(chain, times)  # xi_dot[:, 0] at, xi_dot[:, 1] just before each time
+        pose, xi, xi_dot = chain_motion(chain, times)  # xi_dot[:, 0] at, xi_dot[:, 1] just before each time
         q, reach = self._track_ik(pose, self._q)
         frames = kin.fk_all(q, self.model)
         jac = kin.jacobian_from_frames(frames)
@@ -1020,13 +782,6 @@ class ArmSim:
 
 
 # --------------------------------------------------------------------------------------------------------- helpers
-
-
-def _line_poses(p0: np.ndarray, dp: np.ndarray, r0: np.ndarray, phi: np.ndarray, s: np.ndarray) -> np.ndarray:
-    poses = np.tile(np.eye(4), (len(s), 1, 1))
-    poses[:, :3, :3] = r0 @ Rotation.from_rotvec(s[:, None] * phi).as_matrix()
-    poses[:, :3, 3] = p0 + s[:, None] * dp
-    return poses
 
 
 def _mm(p: np.ndarray) -> str:
