@@ -36,22 +36,16 @@ def multiply(p: ArrayLike, q: ArrayLike) -> np.ndarray:
     p = np.asarray(p, dtype=float)
     q = np.asarray(q, dtype=float)
     if p.ndim == 1 and q.ndim == 1:
-        pw, px, py, pz = p.tolist()
-        qw, qx, qy, qz = q.tolist()
-        return np.array([
-            pw * qw - px * qx - py * qy - pz * qz,
+        return np.array(_product(*p.tolist(), *q.tolist()))
+    return np.stack(_product(*np.moveaxis(p, -1, 0), *np.moveaxis(q, -1, 0)), axis=-1)
+
+
+def _product(pw, px, py, pz, qw, qx, qy, qz):
+    """The components of p ⊗ q, from floats or from arrays alike."""
+    return (pw * qw - px * qx - py * qy - pz * qz,
             pw * qx + px * qw + py * qz - pz * qy,
             pw * qy - px * qz + py * qw + pz * qx,
-            pw * qz + px * qy - py * qx + pz * qw,
-        ])
-    pw, px, py, pz = np.moveaxis(p, -1, 0)
-    qw, qx, qy, qz = np.moveaxis(q, -1, 0)
-    return np.stack([
-        pw * qw - px * qx - py * qy - pz * qz,
-        pw * qx + px * qw + py * qz - pz * qy,
-        pw * qy - px * qz + py * qw + pz * qx,
-        pw * qz + px * qy - py * qx + pz * qw,
-    ], axis=-1)
+            pw * qz + px * qy - py * qx + pz * qw)
 
 
 def conjugate(q: ArrayLike) -> np.ndarray:
@@ -102,18 +96,15 @@ def to_matrix(q: ArrayLike) -> np.ndarray:
     """Rotation matrices (3, 3) or (..., 3, 3) with v_earth = R v_body."""
     q = np.asarray(q, dtype=float)
     if q.ndim == 1:
-        w, x, y, z = q.tolist()
-        return np.array([
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ])
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
-    ], axis=-2)
+        return np.array(_matrix_rows(*q.tolist()))
+    return np.stack([np.stack(row, axis=-1) for row in _matrix_rows(*np.moveaxis(q, -1, 0))], axis=-2)
+
+
+def _matrix_rows(w, x, y, z):
+    """The rows of the rotation matrix of (w, x, y, z), from floats or from arrays alike."""
+    return ((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+            (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+            (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
 
 
 def from_matrix(rot: ArrayLike) -> np.ndarray:
