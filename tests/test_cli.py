@@ -162,9 +162,9 @@ def test_calibrate_refuses_an_option_of_another_plan_by_name(capsys):
 def test_calibrate_tumble_reads_a_table_named_tumble(tmp_path, monkeypatch, capsys):
     import shutil
 
-    from imuarm.calibration import model
+    from imuarm.calibration import file as calfile
     shutil.copy(_SHARED / "imucal/example_ferraris_session.csv", tmp_path / "tumble")
     monkeypatch.chdir(tmp_path)
     assert cli.main(["calibrate", "--plan", "tumble", "--input", "tumble", "--rate-hz", "102.4", "--gyr-unit",
                      "deg/s", "--out", "cal.yaml"]) == 0
-    assert model.load(tmp_path / "cal.yaml").method == "tumble"
+    assert calfile.load(tmp_path / "cal.yaml").method == "tumble"
