@@ -15,21 +15,12 @@ import sys
 from pathlib import Path
 
 import pytest
+from spelcheck_module import TOOL, spelcheck
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEL_DIR = ROOT / "controller" / "spel"
-TOOL = ROOT / "tools" / "spelcheck"
 
 
-def _load():
-    spec = importlib.util.spec_from_file_location("spelcheck", TOOL / "spelcheck.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["spelcheck"] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-spelcheck = _load()
 
 
 @pytest.fixture

@@ -14,6 +14,7 @@ from functools import lru_cache
 from pathlib import Path
 
 import pytest
+from spelcheck_module import spelcheck
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEL_DIR = ROOT / "controller" / "spel"
@@ -86,23 +87,7 @@ def _code_lines() -> list[tuple[str, str]]:
     return [(name, ln) for name, lines in _sources().items() for ln in lines if ln.strip()]
 
 
-def _split_args(text: str) -> list[str]:
-    """Top-level comma-separated parts (commas inside parentheses or strings do not split)."""
-    parts, depth, in_string, current = [], 0, False, ""
-    for ch in text:
-        if ch == '"':
-            in_string = not in_string
-        elif not in_string and ch == "(":
-            depth += 1
-        elif not in_string and ch == ")":
-            depth -= 1
-        if ch == "," and depth == 0 and not in_string:
-            parts.append(current.strip())
-            current = ""
-        else:
-            current += ch
-    parts.append(current.strip())
-    return parts
+_split_args = spelcheck.split_top  # top-level comma-separated parts: the checker's own splitter
 
 
 # ---- reading the spec --------------------------------------------------------------------------------------------

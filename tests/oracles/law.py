@@ -33,6 +33,7 @@ from numpy.typing import ArrayLike
 
 from imuarm.quaternion import quaternion_to_euler
 from imuarm.teleop.config import MODES, TeleopConfig
+from imuarm.teleop.laws import _check_quaternion, _one_quaternion  # input checks, not the law: shared
 
 __all__ = ["ROLL", "PITCH", "YAW", "NO_AXIS", "AXIS_NAMES", "LawOutput", "ControlLaw", "velocity_commands",
            "wrap_angle", "law_angles", "within_deadbands"]
@@ -230,21 +231,6 @@ class ControlLaw:
 def _desired_continuous(a: np.ndarray, cfg: TeleopConfig, axes, signs, vmax: float) -> np.ndarray:
     """Continuous law before rate limiting: shaped speeds on their robot axes, |·| capped at vmax."""
     return _cap_norm(_to_robot(_continuous_speeds(a, cfg, vmax), axes, signs), vmax)
-
-
-def _check_quaternion(q: ArrayLike) -> np.ndarray:
-    q = np.asarray(q, dtype=float)
-    if q.shape[-1:] != (4,) or not np.all(np.isfinite(q)):
-        raise ValueError(f"attitude must be finite quaternion(s) (w, x, y, z), got shape {q.shape}"
-                         + ("" if q.shape[-1:] != (4,) else " with non-finite values"))
-    return q
-
-
-def _one_quaternion(q: ArrayLike) -> np.ndarray:
-    q = _check_quaternion(q)
-    if q.shape != (4,):
-        raise ValueError(f"attitude must be one quaternion (w, x, y, z) of shape (4,), got shape {q.shape}")
-    return q
 
 
 # --------------------------------------------------------------------------------------------------------- batch
