@@ -10,9 +10,25 @@ GENERATOR := $(if $(shell command -v ninja 2>/dev/null),-G Ninja,)
 EXT_SOURCES := $(wildcard core/include/imuarm/*.h core/src/*.c core/src/*.h bindings/*.cpp) \
                $(wildcard src/imuarm/*/__init__.py) CMakeLists.txt core/CMakeLists.txt pyproject.toml
 
-.PHONY: test ctest pytest demo bench build clean distclean
+.PHONY: test ctest pytest demo bench build clean distclean format format-check
 
-test: ctest firmware pytest
+test: format-check ctest firmware pytest
+
+# One style for C (.clang-format) and Python (ruff format, [tool.ruff] in pyproject.toml); generated files are
+# left as their generator writes them.
+FORMAT_C := $(filter-out firmware/test/ahrs_vectors.h,$(wildcard core/include/imuarm/*.h core/src/*.[ch] \
+              core/test/*.[ch] bindings/*.cpp firmware/*/*.[ch] firmware/*/*/*.[ch]))
+
+format: build
+	$(VENV)/bin/ruff format .
+	$(VENV)/bin/clang-format -i $(FORMAT_C)
+
+format-check: build
+	@$(VENV)/bin/ruff format --check . >/dev/null || { $(VENV)/bin/ruff format --check .; \
+	  echo "make format-check: Python files above are not formatted: run make format"; exit 1; }
+	@$(VENV)/bin/clang-format --dry-run --Werror $(FORMAT_C) || { \
+	  echo "make format-check: C files above are not formatted: run make format"; exit 1; }
+	@echo "make format-check: Python and C sources formatted"
 
 # C tests of core/, with AddressSanitizer and UBSan, warnings as errors.
 ctest:

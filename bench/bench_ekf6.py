@@ -18,7 +18,9 @@ def synthetic(n: int, rate_hz: float = 285.714, seed: int = 1):
     """n samples of a tumbling, noisy IMU (the filter's cost does not depend on the motion)."""
     rng = np.random.default_rng(seed)
     t = np.arange(n) / rate_hz
-    gyr = np.column_stack([np.sin(0.7 * t), 0.5 * np.cos(0.3 * t), 0.2 * np.ones(n)]) + 0.01 * rng.standard_normal((n, 3))
+    gyr = np.column_stack([np.sin(0.7 * t), 0.5 * np.cos(0.3 * t), 0.2 * np.ones(n)]) + 0.01 * rng.standard_normal(
+        (n, 3)
+    )
     acc = np.column_stack([np.sin(0.2 * t), np.cos(0.2 * t), 9.0 * np.ones(n)]) + 0.05 * rng.standard_normal((n, 3))
     mag = np.column_stack([10 * np.cos(0.1 * t), 20 * np.sin(0.1 * t), -40 * np.ones(n)])
     return gyr, acc, mag, np.full(n, 1.0 / rate_hz)
@@ -42,8 +44,10 @@ def main(argv=None) -> dict:
     ap.add_argument("--no-broad", action="store_true", help="skip the BROAD trials")
     args = ap.parse_args(argv)
     result = {"ekf6_samples_per_s": throughput(args.samples)}
-    print(f"ekf6 batch throughput: {result['ekf6_samples_per_s'] / 1e6:.2f} million samples/s "
-          f"({args.samples} samples, best of 5; target >= 2)")
+    print(
+        f"ekf6 batch throughput: {result['ekf6_samples_per_s'] / 1e6:.2f} million samples/s "
+        f"({args.samples} samples, best of 5; target >= 2)"
+    )
     if not args.no_broad:
         rows = benchmark("ekf6", Ekf6Settings())
         print(f"{'BROAD trial':45s} {'total':>7s} {'heading':>8s} {'incl.':>7s}   [deg RMSE, default settings]")

@@ -98,6 +98,7 @@ def methods() -> list[Method]:
 def check_convention(name: str, q: np.ndarray, t: Trial) -> str:
     """Is the earth frame (and the direction of the rotation) right? The total error of q over the trial must be
     below that of the wrong guesses: the other frames about the vertical (+-90°, 180°) and the inverse."""
+
     def total(candidate):
         return errors_deg(candidate, t.quat, t.movement)[0]
 
@@ -152,8 +153,9 @@ def six_d(trials) -> dict:
         "vqf": lambda t: vqf.VQF(1.0 / t.rate_hz).updateBatch(t.gyr, t.acc)["quat6D"],
         "vqf_offline": lambda t: vqf.offlineVQF(t.gyr, t.acc, None, 1.0 / t.rate_hz)["quat6D"],
     }
-    return {name: float(np.mean([errors_deg(run(t), t.quat, t.movement)[2] for t in trials]))
-            for name, run in runs.items()}
+    return {
+        name: float(np.mean([errors_deg(run(t), t.quat, t.movement)[2] for t in trials])) for name, run in runs.items()
+    }
 
 
 def throughput(trials, repeats: int = 5) -> tuple[float, float]:
@@ -180,8 +182,9 @@ def throughput(trials, repeats: int = 5) -> tuple[float, float]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--data", type=Path, default=None,
-                    help=f"folder of BROAD .mat trials (default {default_data_dir()})")
+    ap.add_argument(
+        "--data", type=Path, default=None, help=f"folder of BROAD .mat trials (default {default_data_dir()})"
+    )
     ap.add_argument("--skip-slow", action="store_true", help="leave out the pure-Python anchors (Madgwick, Mahony)")
     args = ap.parse_args(argv)
     try:
@@ -200,11 +203,15 @@ def main(argv=None) -> int:
     for m in ms:
         print(f"  {m.name:13s} {seconds[m.name] / n_samples * 1e6:9.3f}   {m.how}")
     incl_6d = six_d(trials)
-    print("\n6D (no magnetometer), mean inclination RMSE [deg]: " +
-          ", ".join(f"{name} {value:.2f}" for name, value in incl_6d.items()))
+    print(
+        "\n6D (no magnetometer), mean inclination RMSE [deg]: "
+        + ", ".join(f"{name} {value:.2f}" for name, value in incl_6d.items())
+    )
     us_ahrs, us_vqf = throughput(trials)
-    print(f"side by side, best of 5: ahrs {us_ahrs:.3f} us/sample, vqf.VQF.updateBatch {us_vqf:.3f} us/sample "
-          f"-> ahrs is {us_vqf / us_ahrs:.2f}x faster")
+    print(
+        f"side by side, best of 5: ahrs {us_ahrs:.3f} us/sample, vqf.VQF.updateBatch {us_vqf:.3f} us/sample "
+        f"-> ahrs is {us_vqf / us_ahrs:.2f}x faster"
+    )
     total = means["total"]
     print("\ntargets (mean total RMSE over these trials, same run):")
     verdict = lambda ok: "met" if ok else "NOT met"  # noqa: E731
@@ -213,8 +220,10 @@ def main(argv=None) -> int:
             ok = total["ahrs"] < total[anchor]
             print(f"  ahrs {total['ahrs']:.2f} < {anchor} {total[anchor]:.2f}: {verdict(ok)}")
     if "ahrs_offline" in total:
-        print(f"  ahrs_offline {total['ahrs_offline']:.2f} vs vqf_offline {total['vqf_offline']:.2f}: "
-              f"{verdict(total['ahrs_offline'] < total['vqf_offline'])}")
+        print(
+            f"  ahrs_offline {total['ahrs_offline']:.2f} vs vqf_offline {total['vqf_offline']:.2f}: "
+            f"{verdict(total['ahrs_offline'] < total['vqf_offline'])}"
+        )
     print(f"  ahrs batch >= 2x faster than VQF.updateBatch: {us_vqf / us_ahrs:.2f}x, {verdict(us_vqf >= 2 * us_ahrs)}")
     return 0
 

@@ -42,8 +42,13 @@ from imuarm.sim.device_model import DeviceModel
 G0 = 9.80665
 MG = G0 * 1e-3
 DEG = math.pi / 180.0
-TARGETS = {"acc scale [ppm]": 100.0, "acc bias [mg]": 1.0, "acc misalignment [deg]": 0.01,
-           "gyr scale [ppm]": 200.0, "gyr bias [deg/s]": 0.01}
+TARGETS = {
+    "acc scale [ppm]": 100.0,
+    "acc bias [mg]": 1.0,
+    "acc misalignment [deg]": 0.01,
+    "gyr scale [ppm]": 200.0,
+    "gyr bias [deg/s]": 0.01,
+}
 
 
 def _rotation(rng, max_deg: float) -> np.ndarray:
@@ -87,7 +92,7 @@ def _simulate(seed: int, folder: Path) -> dict:
     """Both sessions of one device, recorded in `folder`, and the truth the bench needs (also pickled there)."""
     rng = np.random.default_rng(10_000 + seed)
     model = DeviceModel.random(seed)
-    tilt = rng.uniform(-0.3, 0.3, 2) * DEG              # (roll, pitch)
+    tilt = rng.uniform(-0.3, 0.3, 2) * DEG  # (roll, pitch)
     mount = np.eye(4)
     mount[:3, :3] = _rotation(rng, 1.0)
     mount[:3, 3] = (0.0, 0.0, 0.03)
@@ -105,13 +110,20 @@ def ferraris_plan(dwell_s: float = 4.0, rate_deg_s: float = 30.0) -> plans.Plan:
     """A Ferraris session done by the arm (imucal's layout): six holds, each axis up (_p) and down (_a), and from each
     _p hold one turn of −360° about that axis (imucal's default sense), at rest before and after it."""
     segs = []
-    for a, q_p, q_a, joint in (("x", plans.Q_X_UP, plans.Q_X_DOWN, 4), ("y", plans.Q_Y_UP, plans.Q_Y_DOWN, 4),
-                               ("z", plans.Q_Z_UP, plans.Q_Z_DOWN, 6)):
+    for a, q_p, q_a, joint in (
+        ("x", plans.Q_X_UP, plans.Q_X_DOWN, 4),
+        ("y", plans.Q_Y_UP, plans.Q_Y_DOWN, 4),
+        ("z", plans.Q_Z_UP, plans.Q_Z_DOWN, 6),
+    ):
         start = plans.with_joint(q_p, joint, -180.0 * DEG)
         sweep = plans.make_sweep(f"{a}_rot", start, joint, rate_deg_s * DEG, 360.0 * DEG)
         assert sweep.axis == "-" + a  # +360° of the joint is −360° about the sensor axis
-        segs += [plans.Static(f"{a}_p", start, dwell_s, up="+" + a), sweep,
-                 plans.Static(f"{a}_p after", sweep.q_end_rad, 1.0), plans.Static(f"{a}_a", q_a, dwell_s, up="-" + a)]
+        segs += [
+            plans.Static(f"{a}_p", start, dwell_s, up="+" + a),
+            sweep,
+            plans.Static(f"{a}_p after", sweep.q_end_rad, 1.0),
+            plans.Static(f"{a}_a", q_a, dwell_s, up="-" + a),
+        ]
     return plans.Plan("ferraris", "full", tuple(segs))
 
 
@@ -135,12 +147,14 @@ def ferraris_errors(path, model, k_frame, walks) -> dict:
     at, gt = model.acc_truth(t_ref), model.gyr_truth(t_ref)
     acc_walk, gyr_walk = _walk_means(walks)
     ka_true, kg_true = at.K @ k_frame, gt.K @ k_frame
-    return {"ferraris_by": who,
-            "ferraris acc scale [ppm]": 1e6 * (np.linalg.norm(k_a, axis=1) / np.linalg.norm(ka_true, axis=1) - 1),
-            "ferraris acc bias [mg]": (b_a - at.bias_m_s2 - acc_walk) / MG,
-            "ferraris acc misalignment [deg]": _axis_angles_deg(k_a, ka_true),
-            "ferraris gyr scale [ppm]": 1e6 * (np.linalg.norm(k_g, axis=1) / np.linalg.norm(kg_true, axis=1) - 1),
-            "ferraris gyr bias [deg/s]": np.degrees(b_g - gt.bias_rad_s - gyr_walk)}
+    return {
+        "ferraris_by": who,
+        "ferraris acc scale [ppm]": 1e6 * (np.linalg.norm(k_a, axis=1) / np.linalg.norm(ka_true, axis=1) - 1),
+        "ferraris acc bias [mg]": (b_a - at.bias_m_s2 - acc_walk) / MG,
+        "ferraris acc misalignment [deg]": _axis_angles_deg(k_a, ka_true),
+        "ferraris gyr scale [ppm]": 1e6 * (np.linalg.norm(k_g, axis=1) / np.linalg.norm(kg_true, axis=1) - 1),
+        "ferraris gyr bias [deg/s]": np.degrees(b_g - gt.bias_rad_s - gyr_walk),
+    }
 
 
 def _imucal(acc, gyr, sections):
@@ -150,11 +164,13 @@ def _imucal(acc, gyr, sections):
         from imucal import FerrarisCalibration, ferraris_regions_from_section_list
     except ImportError:
         return None, None, None, None, None
-    df = pd.DataFrame(np.column_stack([acc, np.degrees(gyr)]),
-                      columns=["acc_x", "acc_y", "acc_z", "gyr_x", "gyr_y", "gyr_z"])
+    df = pd.DataFrame(
+        np.column_stack([acc, np.degrees(gyr)]), columns=["acc_x", "acc_y", "acc_z", "gyr_x", "gyr_y", "gyr_z"]
+    )
     sl = pd.DataFrame({k: {"start": a, "end": b} for k, (a, b) in sections.items()}).T
     info = FerrarisCalibration(grav=G0, expected_angle=-360).compute(
-        ferraris_regions_from_section_list(df, sl), 100.0, "m/s^2", "deg/s")
+        ferraris_regions_from_section_list(df, sl), 100.0, "m/s^2", "deg/s"
+    )
     k_a = np.diag(info.K_a) @ info.R_a if np.ndim(info.K_a) == 1 else info.K_a @ info.R_a
     k_g = np.diag(info.K_g) @ info.R_g if np.ndim(info.K_g) == 1 else info.K_g @ info.R_g
     return k_a, np.asarray(info.b_a), k_g, np.radians(np.asarray(info.b_g)), "imucal"
@@ -183,8 +199,9 @@ def evaluate_device(k: int, base_seed: int, keep: str | None = None) -> dict:
         out["solve_s"] = time.perf_counter() - t0
         out["session_s"] = float(session.log_t_s[-1] - session.log_t_s[0])
         out.update(_full_errors(sol, model, k_frame, tilt, truth["walks"]))
-        out.update(_seed_errors(solve_session(read_session(folder / f"seed_{seed}.mcap")), model, k_frame,
-                                truth["seed_walks"]))
+        out.update(
+            _seed_errors(solve_session(read_session(folder / f"seed_{seed}.mcap")), model, k_frame, truth["seed_walks"])
+        )
         f_path = folder / f"ferraris_{seed}.mcap"
         if not f_path.exists():
             _s, truth["ferraris_walks"] = _session(seed, model, tilt, mount, ferraris_plan(), f_path)
@@ -226,9 +243,16 @@ def _full_errors(sol, model, k_frame, tilt, walks) -> dict:
     tc_a = res.acc.tempco - np.array(model.accel.bias_tempco_m_s2_per_c)
     tc_g = res.gyr.tempco - np.array(model.gyro.bias_tempco_rad_s_per_c)
     tilt_err = res.acc.tilt - tilt
-    z = {"acc K": _z(ka_err, a_std[2:11]), "acc b": _z(ab, a_std[11:14]), "acc c": _z(tc_a, a_std[14:17]),
-         "tilt": _z(tilt_err, a_std[0:2]), "gyr K": _z(kg_err, kg_std), "gyr G": _z(res.gyr.g_fl - g_true, gg_std),
-         "gyr b": _z(gb, gb_std), "gyr c": _z(tc_g, gc_std)}
+    z = {
+        "acc K": _z(ka_err, a_std[2:11]),
+        "acc b": _z(ab, a_std[11:14]),
+        "acc c": _z(tc_a, a_std[14:17]),
+        "tilt": _z(tilt_err, a_std[0:2]),
+        "gyr K": _z(kg_err, kg_std),
+        "gyr G": _z(res.gyr.g_fl - g_true, gg_std),
+        "gyr b": _z(gb, gb_std),
+        "gyr c": _z(tc_g, gc_std),
+    }
     out = {
         "acc scale [ppm]": 1e6 * (np.linalg.norm(res.acc.k_fl, axis=1) / np.linalg.norm(ka_true, axis=1) - 1),
         "acc bias [mg]": ab / MG,
@@ -283,12 +307,17 @@ def _seed_errors(sol, model, k_frame, walks) -> dict:
 
 
 def _table(results: list) -> str:
-    keys = [k for k in results[0] if k not in ("device", "z", "sim_cpu_s", "solve_s", "session_s", "ferraris_by")
-            and not k.startswith("seed ")]
+    keys = [
+        k
+        for k in results[0]
+        if k not in ("device", "z", "sim_cpu_s", "solve_s", "session_s", "ferraris_by") and not k.startswith("seed ")
+    ]
     keys = [k for k in keys if not k.startswith("ferraris")]
     fby = results[0].get("ferraris_by", "")
-    lines = [f"{'parameter':32s} {'target':>8s} {'full: rms':>10s} {'p95':>9s} {'max':>9s} {'≤target':>8s}   "
-             f"{'seed: rms':>10s} {'max':>9s}   {'Ferraris (' + fby + '): rms':>10s} {'max':>9s}"]
+    lines = [
+        f"{'parameter':32s} {'target':>8s} {'full: rms':>10s} {'p95':>9s} {'max':>9s} {'≤target':>8s}   "
+        f"{'seed: rms':>10s} {'max':>9s}   {'Ferraris (' + fby + '): rms':>10s} {'max':>9s}"
+    ]
     for k in keys:
         e = np.abs(np.concatenate([np.ravel(r[k]) for r in results]))
         tgt = TARGETS.get(k)
@@ -297,11 +326,15 @@ def _table(results: list) -> str:
             if prefix + k in results[0]:
                 o = np.abs(np.concatenate([np.ravel(r[prefix + k]) for r in results]))
                 others += f"   {_rms(o):10.4g} {o.max():9.4g}"
-        lines.append(f"{k:32s} {('%g' % tgt) if tgt else '':>8s} {_rms(e):10.4g} {np.percentile(e, 95):9.4g} "
-                     f"{e.max():9.4g} {(f'{100 * np.mean(e <= tgt):.0f} %') if tgt else '':>8s}" + others)
+        lines.append(
+            f"{k:32s} {('%g' % tgt) if tgt else '':>8s} {_rms(e):10.4g} {np.percentile(e, 95):9.4g} "
+            f"{e.max():9.4g} {(f'{100 * np.mean(e <= tgt):.0f} %') if tgt else '':>8s}" + others
+        )
     z = np.abs(np.concatenate([v for r in results for v in r["z"].values()]))
-    lines.append(f"\nuncertainty coverage: {100 * np.mean(z <= 2):.1f} % of {len(z)} |error|/σ ≤ 2 "
-                 f"({100 * np.mean(z <= 1):.1f} % ≤ 1σ; Gaussian: 95.4 %, 68.3 %); rms z {_rms(z):.2f}")
+    lines.append(
+        f"\nuncertainty coverage: {100 * np.mean(z <= 2):.1f} % of {len(z)} |error|/σ ≤ 2 "
+        f"({100 * np.mean(z <= 1):.1f} % ≤ 1σ; Gaussian: 95.4 %, 68.3 %); rms z {_rms(z):.2f}"
+    )
     groups = []
     for g in results[0]["z"]:
         zg = np.abs(np.concatenate([r["z"][g] for r in results]))
@@ -309,9 +342,11 @@ def _table(results: list) -> str:
     lines.append("  per group, |error|/σ ≤ 2: " + "; ".join(groups))
     solve = np.array([r["solve_s"] for r in results])
     sess = np.array([r["session_s"] for r in results])
-    lines.append(f"session {sess.mean() / 60:.1f} min; solve from the recording (read + segment + solve): "
-                 f"mean {solve.mean():.2f} s, max {solve.max():.2f} s; simulation "
-                 f"{np.mean([r['sim_cpu_s'] for r in results]):.0f} s CPU per session")
+    lines.append(
+        f"session {sess.mean() / 60:.1f} min; solve from the recording (read + segment + solve): "
+        f"mean {solve.mean():.2f} s, max {solve.max():.2f} s; simulation "
+        f"{np.mean([r['sim_cpu_s'] for r in results]):.0f} s CPU per session"
+    )
     return "\n".join(lines)
 
 
@@ -325,23 +360,33 @@ def main(argv=None) -> int:
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--seed", type=int, default=100, help="first device seed")
     p.add_argument("--keep", default=None, help="folder for the recordings and truths; reused if already there")
-    p.add_argument("--walk-min", type=float, default=None,
-                   help="the walks' least q as a multiple of the typical one (default: the solver's)")
+    p.add_argument(
+        "--walk-min",
+        type=float,
+        default=None,
+        help="the walks' least q as a multiple of the typical one (default: the solver's)",
+    )
     p.add_argument("--walk-fixed", type=float, default=None, help="the walks' q fixed at this multiple of typical")
     args = p.parse_args(argv)
     global SETTINGS
     d = FullSettings()
     if args.walk_min is not None:
-        SETTINGS = FullSettings(acc_walk_min_m_s2_sqrt_s=args.walk_min * d.acc_walk_start_m_s2_sqrt_s,
-                                gyr_walk_min_rad_s_sqrt_s=args.walk_min * d.gyr_walk_start_rad_s_sqrt_s)
+        SETTINGS = FullSettings(
+            acc_walk_min_m_s2_sqrt_s=args.walk_min * d.acc_walk_start_m_s2_sqrt_s,
+            gyr_walk_min_rad_s_sqrt_s=args.walk_min * d.gyr_walk_start_rad_s_sqrt_s,
+        )
     if args.walk_fixed is not None:
-        SETTINGS = FullSettings(acc_walk_m_s2_sqrt_s=args.walk_fixed * d.acc_walk_start_m_s2_sqrt_s,
-                                gyr_walk_rad_s_sqrt_s=args.walk_fixed * d.gyr_walk_start_rad_s_sqrt_s)
+        SETTINGS = FullSettings(
+            acc_walk_m_s2_sqrt_s=args.walk_fixed * d.acc_walk_start_m_s2_sqrt_s,
+            gyr_walk_rad_s_sqrt_s=args.walk_fixed * d.gyr_walk_start_rad_s_sqrt_s,
+        )
     t0 = time.perf_counter()
     with multiprocessing.get_context("fork").Pool(args.jobs) as pool:
         results = pool.starmap(evaluate_device, [(k, args.seed, args.keep) for k in range(args.devices)])
-    print(f"calibration bench: {args.devices} simulated devices (seeds {args.seed}..{args.seed + args.devices - 1}), "
-          f"full plan vs the seed plan, {time.perf_counter() - t0:.0f} s\n")
+    print(
+        f"calibration bench: {args.devices} simulated devices (seeds {args.seed}..{args.seed + args.devices - 1}), "
+        f"full plan vs the seed plan, {time.perf_counter() - t0:.0f} s\n"
+    )
     print(_table(results))
     return 0
 

@@ -31,8 +31,10 @@ except ImportError:  # the comparison is optional
 
 def _imucal(table, sections):
     """imucal's Ferraris on the same data: returns (calibrate(acc, gyr) → SI, parameters, seconds)."""
-    df = pd.DataFrame(np.column_stack([table.acc_m_s2, np.degrees(table.gyr_rad_s)]),
-                      columns=["acc_x", "acc_y", "acc_z", "gyr_x", "gyr_y", "gyr_z"])
+    df = pd.DataFrame(
+        np.column_stack([table.acc_m_s2, np.degrees(table.gyr_rad_s)]),
+        columns=["acc_x", "acc_y", "acc_z", "gyr_x", "gyr_y", "gyr_z"],
+    )
     sl = pd.DataFrame({k: {"start": a, "end": b} for k, (a, b) in sections.items()}).T
     t0 = time.perf_counter()
     regions = ferraris_regions_from_section_list(df, sl)
@@ -43,8 +45,12 @@ def _imucal(table, sections):
         a, g = info.calibrate(acc, np.degrees(gyr), "m/s^2", "deg/s")
         return a, np.radians(g)
 
-    params = {"acc_scale": np.diag(info.K_a), "acc_bias": info.b_a, "gyr_scale": np.diag(info.K_g),
-              "gyr_bias_deg_s": info.b_g}
+    params = {
+        "acc_scale": np.diag(info.K_a),
+        "acc_bias": info.b_a,
+        "gyr_scale": np.diag(info.K_g),
+        "gyr_bias_deg_s": info.b_g,
+    }
     return apply, params, dt
 
 
@@ -52,9 +58,14 @@ def _ours(cal):
     def apply(acc, gyr):
         a = cal.acc.apply(acc)
         return a, cal.gyr.apply(gyr, specific_force=a)
+
     # imucal's K_a is the row norm of our K (its R has unit rows): compare like with like.
-    params = {"acc_scale": np.linalg.norm(cal.acc.matrix, axis=1), "acc_bias": cal.acc.bias,
-              "gyr_scale": np.linalg.norm(cal.gyr.matrix, axis=1), "gyr_bias_deg_s": np.degrees(cal.gyr.bias)}
+    params = {
+        "acc_scale": np.linalg.norm(cal.acc.matrix, axis=1),
+        "acc_bias": cal.acc.bias,
+        "gyr_scale": np.linalg.norm(cal.gyr.matrix, axis=1),
+        "gyr_bias_deg_s": np.degrees(cal.gyr.bias),
+    }
     return apply, params
 
 
@@ -68,15 +79,17 @@ def _score(apply, table, holds, sections):
         # Bias: the mean of the neighbouring holds after calibration (what is left of it), as for every method.
         rest = np.mean([gyr[a:b].mean(axis=0) for a, b in holds], axis=0)
         turns.append(math.degrees(np.sum(gyr[s:e, i] - rest[i]) / RATE_HZ))
-    return float(np.sqrt(np.mean(norms ** 2))), turns
+    return float(np.sqrt(np.mean(norms**2))), turns
 
 
 def _row(name, params, score, seconds):
     rms, turns = score
     f = lambda v, p=5: " ".join(f"{x:+.{p}f}" for x in v)  # noqa: E731
-    print(f"{name:<26} K_a {f(params['acc_scale'])} | b_a {f(params['acc_bias'], 3)} | K_g {f(params['gyr_scale'])} "
-          f"| b_g {f(params['gyr_bias_deg_s'], 3)} °/s | ‖a‖−g rms {rms:.4f} m/s² | turns {f(turns, 2)} ° "
-          f"| {1000 * seconds:.0f} ms")
+    print(
+        f"{name:<26} K_a {f(params['acc_scale'])} | b_a {f(params['acc_bias'], 3)} | K_g {f(params['gyr_scale'])} "
+        f"| b_g {f(params['gyr_bias_deg_s'], 3)} °/s | ‖a‖−g rms {rms:.4f} m/s² | turns {f(turns, 2)} ° "
+        f"| {1000 * seconds:.0f} ms"
+    )
 
 
 def main() -> int:
@@ -87,15 +100,20 @@ def main() -> int:
     sections = tb.read_sections(SECTIONS)
     holds = tb.detect_static(table.acc_m_s2, table.gyr_rad_s, RATE_HZ).segments
     print(f"imucal example session: {len(table)} samples at {RATE_HZ} Hz, {len(holds)} static holds found")
-    identity = (lambda a, g: (a, g), {"acc_scale": np.ones(3), "acc_bias": np.zeros(3), "gyr_scale": np.ones(3),
-                                      "gyr_bias_deg_s": np.zeros(3)})
+    identity = (
+        lambda a, g: (a, g),
+        {"acc_scale": np.ones(3), "acc_bias": np.zeros(3), "gyr_scale": np.ones(3), "gyr_bias_deg_s": np.zeros(3)},
+    )
     _row("uncalibrated", identity[1], _score(identity[0], table, holds, sections), 0.0)
     results = {}
-    for name, fn in (("imuarm tumble (held out)", lambda: tb.calibrate_table(table, gravity_m_s2=GRAVITY).calibration),
-                     ("imuarm tumble (+360° turns)", lambda: tb.calibrate_table(
-                         table, gravity_m_s2=GRAVITY, turn_angle_deg=360.0).calibration),
-                     ("imuarm Ferraris", lambda: tb.ferraris(table.acc_m_s2, table.gyr_rad_s, RATE_HZ, sections,
-                                                            -360.0, GRAVITY))):
+    for name, fn in (
+        ("imuarm tumble (held out)", lambda: tb.calibrate_table(table, gravity_m_s2=GRAVITY).calibration),
+        (
+            "imuarm tumble (+360° turns)",
+            lambda: tb.calibrate_table(table, gravity_m_s2=GRAVITY, turn_angle_deg=360.0).calibration,
+        ),
+        ("imuarm Ferraris", lambda: tb.ferraris(table.acc_m_s2, table.gyr_rad_s, RATE_HZ, sections, -360.0, GRAVITY)),
+    ):
         t0 = time.perf_counter()
         cal = fn()
         dt = time.perf_counter() - t0
@@ -110,9 +128,11 @@ def main() -> int:
     ours = results["imuarm Ferraris"]
     for key in ("acc_scale", "gyr_scale"):
         print(f"ratio imuarm Ferraris / imucal, {key}: {' '.join(f'{x:.6f}' for x in ours[key] / params[key])}")
-    print("bias difference imuarm − imucal (acc m/s², gyr °/s): "
-          f"{' '.join(f'{x:+.4f}' for x in ours['acc_bias'] - params['acc_bias'])} | "
-          f"{' '.join(f'{x:+.4f}' for x in ours['gyr_bias_deg_s'] - params['gyr_bias_deg_s'])}")
+    print(
+        "bias difference imuarm − imucal (acc m/s², gyr °/s): "
+        f"{' '.join(f'{x:+.4f}' for x in ours['acc_bias'] - params['acc_bias'])} | "
+        f"{' '.join(f'{x:+.4f}' for x in ours['gyr_bias_deg_s'] - params['gyr_bias_deg_s'])}"
+    )
     return 0
 
 

@@ -87,10 +87,10 @@ def score(trial: Trial, runs: dict, mode: str, cfg: TeleopConfig) -> dict:
         err = np.linalg.norm(v - v_true, axis=1)
         out[name] = {
             "agree": float(np.mean(c == c_true)),
-            "rms": float(np.sqrt(np.mean(err ** 2)) / vmax),
+            "rms": float(np.sqrt(np.mean(err**2)) / vmax),
             "sq_sum": float(np.sum((err / vmax) ** 2)),
-            "missed": int(np.sum((c == 0) & (c_true != 0))),       # truth moves, the estimate does not
-            "spurious": int(np.sum((c != 0) & (c_true == 0))),     # the estimate moves, truth does not
+            "missed": int(np.sum((c == 0) & (c_true != 0))),  # truth moves, the estimate does not
+            "spurious": int(np.sum((c != 0) & (c_true == 0))),  # the estimate moves, truth does not
             "crossed": int(np.sum((c != 0) & (c_true != 0) & (c != c_true))),  # both move, other axis/direction
             "n": int(use.sum()),
         }
@@ -99,8 +99,9 @@ def score(trial: Trial, runs: dict, mode: str, cfg: TeleopConfig) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--data", type=Path, default=None,
-                    help=f"folder of BROAD .mat trials (default {default_data_dir()})")
+    ap.add_argument(
+        "--data", type=Path, default=None, help=f"folder of BROAD .mat trials (default {default_data_dir()})"
+    )
     ap.add_argument("--mode", choices=("seed", "continuous"), default="seed", help="control law (default seed)")
     args = ap.parse_args(argv)
     try:
@@ -119,16 +120,22 @@ def main(argv=None) -> int:
         names.append(t.name)
         print(f"  {t.name}: done", file=sys.stderr, flush=True)
 
-    print(f"Teleoperation on BROAD ({len(paths)} trials, {args.mode} law, default TeleopConfig, max speed "
-          f"{cfg.max_speed_m_s * 1e3:.0f} mm/s): commands from each estimate vs from the truth, engaged at the first "
-          f"tracked sample, scored on movement samples with a tracked truth")
-    for key, label, fmt in (("agree", "agreement: same axis and direction (incl. no motion) [% of samples]", "{:9.2f}"),
-                            ("rms", "RMS speed error [% of max speed]", "{:9.2f}")):
+    print(
+        f"Teleoperation on BROAD ({len(paths)} trials, {args.mode} law, default TeleopConfig, max speed "
+        f"{cfg.max_speed_m_s * 1e3:.0f} mm/s): commands from each estimate vs from the truth, engaged at the first "
+        f"tracked sample, scored on movement samples with a tracked truth"
+    )
+    for key, label, fmt in (
+        ("agree", "agreement: same axis and direction (incl. no motion) [% of samples]", "{:9.2f}"),
+        ("rms", "RMS speed error [% of max speed]", "{:9.2f}"),
+    ):
         print(f"\n{label}")
         print(f"{'trial':44s}{'samples':>8s}{'truth mv':>9s}" + "".join(f"{s:>13s}" for s in SOURCES))
         for name, r in zip(names, results):
-            print(f"{name:44s}{r['n']:8d}{100 * r['truth_moving']:8.1f}%"
-                  + "".join(f"{100 * r[s][key]:13.2f}" for s in SOURCES))
+            print(
+                f"{name:44s}{r['n']:8d}{100 * r['truth_moving']:8.1f}%"
+                + "".join(f"{100 * r[s][key]:13.2f}" for s in SOURCES)
+            )
         mean = {s: 100 * float(np.mean([r[s][key] for r in results])) for s in SOURCES}
         n_all = sum(r["n"] for r in results)
         if key == "agree":
@@ -142,8 +149,10 @@ def main(argv=None) -> int:
         else:
             rms_mean = mean
 
-    print("\ndisagreements, pooled [% of samples]: missed (truth moves, estimate does not) / spurious (estimate "
-          "moves, truth does not) / crossed (both move, other axis or direction)")
+    print(
+        "\ndisagreements, pooled [% of samples]: missed (truth moves, estimate does not) / spurious (estimate "
+        "moves, truth does not) / crossed (both move, other axis or direction)"
+    )
     n_all = sum(r["n"] for r in results)
     for s in SOURCES:
         parts = [100 * sum(r[s][k] for r in results) / n_all for k in ("missed", "spurious", "crossed")]
@@ -152,12 +161,16 @@ def main(argv=None) -> int:
     print("\nverdict (mean of trials, this run):")
     for s in ("ahrs", "ahrs_offline", "ekf6"):
         a, e = agree_mean[s], rms_mean[s]
-        print(f"  {s:13s} agreement {a:6.2f} % {'>' if a > agree_mean['vqf'] else '<='} vqf {agree_mean['vqf']:.2f} %"
-              f";  RMS speed error {e:5.2f} % {'<' if e < rms_mean['vqf'] else '>='} vqf {rms_mean['vqf']:.2f} %"
-              f"  -> {'better' if a > agree_mean['vqf'] and e < rms_mean['vqf'] else 'NOT better on both'}")
+        print(
+            f"  {s:13s} agreement {a:6.2f} % {'>' if a > agree_mean['vqf'] else '<='} vqf {agree_mean['vqf']:.2f} %"
+            f";  RMS speed error {e:5.2f} % {'<' if e < rms_mean['vqf'] else '>='} vqf {rms_mean['vqf']:.2f} %"
+            f"  -> {'better' if a > agree_mean['vqf'] and e < rms_mean['vqf'] else 'NOT better on both'}"
+        )
     if args.mode == "seed":
-        print(f"  quoted for VQF elsewhere: {REPORTED_VQF[0]} % agreement, {REPORTED_VQF[1]} % RMS speed error "
-              f"(measured here: {agree_mean['vqf']:.2f} %, {rms_mean['vqf']:.2f} %)")
+        print(
+            f"  quoted for VQF elsewhere: {REPORTED_VQF[0]} % agreement, {REPORTED_VQF[1]} % RMS speed error "
+            f"(measured here: {agree_mean['vqf']:.2f} %, {rms_mean['vqf']:.2f} %)"
+        )
     return 0
 
 

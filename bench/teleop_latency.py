@@ -39,6 +39,7 @@ def _timed(name, fn):
             return fn(*a, **k)
         finally:
             acc.append((time.perf_counter() - t0) * 1e6)
+
     return wrapper
 
 
@@ -52,6 +53,7 @@ def _timed_minus_observers(name, fn, link):
             return fn(*a, **k)
         finally:
             acc.append((time.perf_counter() - t0 - (link.observer_time_s - obs0)) * 1e6)
+
     return wrapper
 
 
@@ -66,8 +68,9 @@ class _StagedSession(TeleopSession):
         self.teleop.supervisor.step = _timed("supervisor (Supervisor.step)", self.teleop.supervisor.step)
         self.teleop.step = _timed("Teleop.step (law+supervisor+wiring)", self.teleop.step)
         self._process_sample = _timed("_process_sample (cal+mount+filter)", self._process_sample)
-        self.link._handle = _timed_minus_observers("decode (DeviceLink._handle, per frame)", self.link._handle,
-                                                   self.link)
+        self.link._handle = _timed_minus_observers(
+            "decode (DeviceLink._handle, per frame)", self.link._handle, self.link
+        )
 
 
 def _calibration(cell: SimCell, which: str) -> Calibration:
@@ -94,11 +97,13 @@ def run(seed: int, staged: bool, which: str) -> tuple[np.ndarray, dict]:
 def machine_reference_us(samples: int = 2617) -> float:
     """p50 of a fixed pure-Python loop (~37 µs when the development machine runs at its usual speed): the virtual
     machine's speed changes by up to 2× from minute to minute, and this tells which speed a run had."""
+
     def work() -> float:
         s = 0.0
         for i in range(700):
             s += i * 0.5
         return s
+
     times = []
     for _ in range(samples):
         t0 = time.perf_counter()
@@ -118,22 +123,26 @@ def main() -> int:
         ref_us = machine_reference_us()
         res, _ = run(args.seed, False, args.calibration)
         (p50, p99), (h50, h99) = res.latency_us, res.host_latency_us
-        print(f"run {r + 1} (machine reference {ref_us:.0f} µs, usual 37): the host alone (re-run on the taped "
-              f"inputs, same commands): p50 {h50:6.1f} µs   p99 {h99:6.1f} µs   (target p99 ≤ 100 µs)")
-        print(f"       in the lock-step run, beside the simulator:               p50 {p50:6.1f} µs   p99 {p99:6.1f} µs"
-              f"   ({res.samples} samples, {res.commands} commands, path rms {res.path_rms_m * 1e3:.2f} mm, "
-              f"interventions {res.interventions})")
+        print(
+            f"run {r + 1} (machine reference {ref_us:.0f} µs, usual 37): the host alone (re-run on the taped "
+            f"inputs, same commands): p50 {h50:6.1f} µs   p99 {h99:6.1f} µs   (target p99 ≤ 100 µs)"
+        )
+        print(
+            f"       in the lock-step run, beside the simulator:               p50 {p50:6.1f} µs   p99 {p99:6.1f} µs"
+            f"   ({res.samples} samples, {res.commands} commands, path rms {res.path_rms_m * 1e3:.2f} mm, "
+            f"interventions {res.interventions})"
+        )
     if args.no_stages:
         return 0
     res, stages = run(args.seed, True, args.calibration)
     h50, h99 = res.host_latency_us
-    print(f"\nper stage, the host alone (a timed re-run: its latency p50 {h50:.1f} µs, p99 {h99:.1f} µs, timers "
-          f"included)")
+    print(
+        f"\nper stage, the host alone (a timed re-run: its latency p50 {h50:.1f} µs, p99 {h99:.1f} µs, timers included)"
+    )
     print(f"  {'stage':40s} {'calls':>7s} {'p50 µs':>8s} {'p99 µs':>8s} {'mean µs':>8s}")
     for name, a in stages.items():
         if len(a):
-            print(f"  {name:40s} {len(a):7d} {np.percentile(a, 50):8.1f} {np.percentile(a, 99):8.1f} "
-                  f"{a.mean():8.1f}")
+            print(f"  {name:40s} {len(a):7d} {np.percentile(a, 50):8.1f} {np.percentile(a, 99):8.1f} {a.mean():8.1f}")
     return 0
 
 

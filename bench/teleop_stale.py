@@ -44,29 +44,29 @@ from imuarm.teleop import Code, State, TeleopConfig
 from imuarm.demo.teleop import START_Q_RAD
 from imuarm.teleop.session import TeleopSession
 
-TICK_POLL_S = 0.005      # the host loop's poll per tick (as the demo runs it)
-REST_MM_S = 1.0          # "at rest": TCP speed below this
-SEGMENT_S = 0.1          # the controller's velocity segment (docs/controller-protocol.md §3)
-LEVEL_HOLD_S = 0.8       # held level first: the supervisor engages after 0.5 s of it
-CRUISE_S = 0.5           # cruising before the silence (plus the phase)
-AFTER_S = 0.3            # kept running after the silence (rest comes ≤ 0.2 s after the last sample)
-LATE_TICK_S = 0.02       # real time: a host tick gap above this breaks the loop's contract (docs/teleop.md §6)
+TICK_POLL_S = 0.005  # the host loop's poll per tick (as the demo runs it)
+REST_MM_S = 1.0  # "at rest": TCP speed below this
+SEGMENT_S = 0.1  # the controller's velocity segment (docs/controller-protocol.md §3)
+LEVEL_HOLD_S = 0.8  # held level first: the supervisor engages after 0.5 s of it
+CRUISE_S = 0.5  # cruising before the silence (plus the phase)
+AFTER_S = 0.3  # kept running after the silence (rest comes ≤ 0.2 s after the last sample)
+LATE_TICK_S = 0.02  # real time: a host tick gap above this breaks the loop's contract (docs/teleop.md §6)
 REALTIME_BUDGET_S = 40.0  # real time: no more repeats once this much wall time has gone
 
 
 @dataclass
 class Run:
     target_mm_s: float
-    phase_s: float | None     # lock-step: silence start after the cruise began (mod the segment), None: real time
-    v_cmd_mm_s: float         # |v| the supervisor sent at the last sample
-    v_stop_mm_s: float        # TCP speed when STOP went out
-    t_stop_s: float           # last sample → STOP sent
-    t_rest_s: float           # last sample → TCP speed < 1 mm/s for good
-    dist_mm: float            # TCP travel from the last sample to rest
+    phase_s: float | None  # lock-step: silence start after the cruise began (mod the segment), None: real time
+    v_cmd_mm_s: float  # |v| the supervisor sent at the last sample
+    v_stop_mm_s: float  # TCP speed when STOP went out
+    t_stop_s: float  # last sample → STOP sent
+    t_rest_s: float  # last sample → TCP speed < 1 mm/s for good
+    dist_mm: float  # TCP travel from the last sample to rest
     decel_mm_s2: float
-    ctrl_after: str           # controller state / stop reason after the stop, e.g. IDLE/CMD or ERROR 40/ERROR
-    other: str                # interventions other than WAITING/ENGAGE/STALE_INPUT
-    fault: str = ""           # the arm's fault, if it faulted instead of decelerating
+    ctrl_after: str  # controller state / stop reason after the stop, e.g. IDLE/CMD or ERROR 40/ERROR
+    other: str  # interventions other than WAITING/ENGAGE/STALE_INPUT
+    fault: str = ""  # the arm's fault, if it faulted instead of decelerating
     tick_gap_s: float | None = None  # real time: longest host tick gap from 0.2 s before the silence to STOP
 
     @property
@@ -146,8 +146,10 @@ def lockstep_run(target_mm_s: float, phase_s: float, seed: int = 0) -> Run:
         if silenced and t_stop is None and st.code is Code.STALE_INPUT:
             t_stop = world.now()
     if session.teleop.state is not State.FAULT or t_stop is None:
-        raise RuntimeError(f"lock-step {target_mm_s} mm/s: the supervisor did not stop on the stale stream "
-                           f"(state {session.teleop.state})")
+        raise RuntimeError(
+            f"lock-step {target_mm_s} mm/s: the supervisor did not stop on the stale stream "
+            f"(state {session.teleop.state})"
+        )
     t_last = session.sample_t_s
     arm = cell.arm
     grid = np.arange(t_last, world.now() - 1e-3, 1e-3)
@@ -156,10 +158,19 @@ def lockstep_run(target_mm_s: float, phase_s: float, seed: int = 0) -> Run:
     t_rest = rest_time(grid, speed)
     pos = lambda t: arm.state_at(t).tcp_pose[:3, 3]  # noqa: E731
     v_stop = float(np.linalg.norm(arm.state_at(t_stop).tcp_vel_m_s)) * 1e3
-    return Run(target_mm_s, phase_s, v_cmd, v_stop, t_stop - t_last, t_rest - t_last,
-               float(np.linalg.norm(pos(t_rest) - pos(t_last))) * 1e3, cell.program.settings.decel_mm_s2,
-               controller_after(cell), other_interventions(session),
-               cell.arm.state.fault.text if cell.arm.state.fault else "")
+    return Run(
+        target_mm_s,
+        phase_s,
+        v_cmd,
+        v_stop,
+        t_stop - t_last,
+        t_rest - t_last,
+        float(np.linalg.norm(pos(t_rest) - pos(t_last))) * 1e3,
+        cell.program.settings.decel_mm_s2,
+        controller_after(cell),
+        other_interventions(session),
+        cell.arm.state.fault.text if cell.arm.state.fault else "",
+    )
 
 
 # ------------------------------------------------------------------------------------------------------- real time
@@ -186,8 +197,7 @@ class MonitorLog:
             except Exception:  # noqa: BLE001  (connection closed at the end)
                 return
             if st is not None:
-                self.rows.append((st.t_s, float(np.linalg.norm(st.tcp_vel_m_s)) * 1e3,
-                                  tuple(st.tcp_pose[:3, 3])))
+                self.rows.append((st.t_s, float(np.linalg.norm(st.tcp_vel_m_s)) * 1e3, tuple(st.tcp_pose[:3, 3])))
 
     def close(self) -> None:
         self._stop.set()
@@ -208,8 +218,9 @@ def host_process(conn) -> None:
             return
         _, pty_path, port, monitor_port, target_mm_s = req
         try:
-            conn.send(_host_run(conn, kin, DeviceLink, msgs, Monitor, RobotClient, pty_path, port, monitor_port,
-                                target_mm_s))
+            conn.send(
+                _host_run(conn, kin, DeviceLink, msgs, Monitor, RobotClient, pty_path, port, monitor_port, target_mm_s)
+            )
         except Exception as exc:  # noqa: BLE001  (reported by the simulator side)
             conn.send(("error", f"{type(exc).__name__}: {exc}"))
 
@@ -240,13 +251,17 @@ def _host_run(conn, kin, DeviceLink, msgs, Monitor, RobotClient, pty_path, port,
                 v_cmd = float(np.linalg.norm(st.v_out_m_s)) * 1e3
             if t_stop is None and early is None and st.code.value >= Code.STALE_INPUT.value:
                 if now < t_silence_host:  # stopped before the silence: by itself (a stall) or a fault
-                    early = f"{target_mm_s:.0f} mm/s: {st.code.name} {t_silence_host - now:.2f} s before the " \
-                            f"silence ({'; '.join(st.reasons)})"
+                    early = (
+                        f"{target_mm_s:.0f} mm/s: {st.code.name} {t_silence_host - now:.2f} s before the "
+                        f"silence ({'; '.join(st.reasons)})"
+                    )
                 elif st.code is Code.STALE_INPUT:
                     t_stop = now
                 else:  # another watchdog acted first (e.g. the host was late for the controller's)
-                    early = f"{target_mm_s:.0f} mm/s: {st.code.name} {now - t_silence_host:.3f} s after the " \
-                            f"silence, before STALE_INPUT ({'; '.join(st.reasons)})"
+                    early = (
+                        f"{target_mm_s:.0f} mm/s: {st.code.name} {now - t_silence_host:.3f} s after the "
+                        f"silence, before STALE_INPUT ({'; '.join(st.reasons)})"
+                    )
             if early is not None and now > t_silence_host + 0.1:
                 break
         time.sleep(0.1)
@@ -261,8 +276,10 @@ def _host_run(conn, kin, DeviceLink, msgs, Monitor, RobotClient, pty_path, port,
         return ("early", early)
     if t_stop is None:
         return ("error", f"{target_mm_s:.0f} mm/s: no STALE_INPUT stop after the silence (state {state})")
-    return ("done", {"t_last": t_last, "t_stop": t_stop, "v_cmd": v_cmd, "others": others, "rows": monitor.rows,
-                     "gap": gap})
+    return (
+        "done",
+        {"t_last": t_last, "t_stop": t_stop, "v_cmd": v_cmd, "others": others, "rows": monitor.rows, "gap": gap},
+    )
 
 
 def realtime_runs(speeds: list[float], seed: int = 0, attempts: int = 3) -> tuple[list[Run], list[str]]:
@@ -280,8 +297,10 @@ def realtime_runs(speeds: list[float], seed: int = 0, attempts: int = 3) -> tupl
                 kind, result, offset, decel, after = _realtime_once(conn, target, seed)
                 if kind == "done":
                     if result["gap"] > LATE_TICK_S and not last:
-                        notes.append(f"{target:.0f} mm/s: the host loop was late (a {result['gap'] * 1e3:.0f} ms "
-                                     f"gap between ticks)")
+                        notes.append(
+                            f"{target:.0f} mm/s: the host loop was late (a {result['gap'] * 1e3:.0f} ms "
+                            f"gap between ticks)"
+                        )
                         continue
                     runs.append(_realtime_result(target, result, offset, decel, after))
                     break
@@ -329,9 +348,20 @@ def _realtime_result(target_mm_s: float, r: dict, offset: float, decel: float, a
     pos = np.array([row[2] for row in rows])
     t_rest = rest_time(t, speed)
     i_last, i_rest = int(np.argmin(np.abs(t - t_last))), int(np.argmin(np.abs(t - t_rest)))
-    return Run(target_mm_s, None, r["v_cmd"], float(np.interp(t_stop, t, speed)), t_stop - t_last, t_rest - t_last,
-               float(np.linalg.norm(pos[i_rest] - pos[i_last])) * 1e3, decel, after, r["others"], r.get("fault", ""),
-               r["gap"])
+    return Run(
+        target_mm_s,
+        None,
+        r["v_cmd"],
+        float(np.interp(t_stop, t, speed)),
+        t_stop - t_last,
+        t_rest - t_last,
+        float(np.linalg.norm(pos[i_rest] - pos[i_last])) * 1e3,
+        decel,
+        after,
+        r["others"],
+        r.get("fault", ""),
+        r["gap"],
+    )
 
 
 # ------------------------------------------------------------------------------------------------------- report
@@ -339,22 +369,30 @@ def _realtime_result(target_mm_s: float, r: dict, offset: float, decel: float, a
 
 def print_runs(title: str, runs: list[Run]) -> None:
     print(f"\n{title}")
-    print(f"{'target':>7s} {'phase':>6s} {'v cmd':>7s} {'v@STOP':>7s} {'STOP':>7s} {'rest':>7s} {'bound':>7s} "
-          f"{'ok':>3s} {'travel':>7s} {'gap':>5s}  {'ctrl after':16s} other interventions")
-    print(f"{'mm/s':>7s} {'ms':>6s} {'mm/s':>7s} {'mm/s':>7s} {'ms':>7s} {'ms':>7s} {'ms':>7s} {'':>3s} {'mm':>7s} "
-          f"{'ms':>5s}")
+    print(
+        f"{'target':>7s} {'phase':>6s} {'v cmd':>7s} {'v@STOP':>7s} {'STOP':>7s} {'rest':>7s} {'bound':>7s} "
+        f"{'ok':>3s} {'travel':>7s} {'gap':>5s}  {'ctrl after':16s} other interventions"
+    )
+    print(
+        f"{'mm/s':>7s} {'ms':>6s} {'mm/s':>7s} {'mm/s':>7s} {'ms':>7s} {'ms':>7s} {'ms':>7s} {'':>3s} {'mm':>7s} "
+        f"{'ms':>5s}"
+    )
     for r in runs:
         phase = "-" if r.phase_s is None else f"{r.phase_s * 1e3:.0f}"
         gap = "-" if r.tick_gap_s is None else f"{r.tick_gap_s * 1e3:.0f}"
         ok = ("yes" if r.t_rest_s <= r.bound_s + 1e-9 else "NO") if not r.fault else "flt"
-        print(f"{r.target_mm_s:7.0f} {phase:>6s} {r.v_cmd_mm_s:7.1f} {r.v_stop_mm_s:7.1f} {r.t_stop_s * 1e3:7.1f} "
-              f"{r.t_rest_s * 1e3:7.1f} {r.bound_s * 1e3:7.1f} {ok:>3s} {r.dist_mm:7.2f} {gap:>5s}  "
-              f"{r.ctrl_after:16s} {r.other}")
+        print(
+            f"{r.target_mm_s:7.0f} {phase:>6s} {r.v_cmd_mm_s:7.1f} {r.v_stop_mm_s:7.1f} {r.t_stop_s * 1e3:7.1f} "
+            f"{r.t_rest_s * 1e3:7.1f} {r.bound_s * 1e3:7.1f} {ok:>3s} {r.dist_mm:7.2f} {gap:>5s}  "
+            f"{r.ctrl_after:16s} {r.other}"
+        )
     for r in runs:
         if r.fault:
             phase = "" if r.phase_s is None else f", phase {r.phase_s * 1e3:.0f} ms"
-            print(f"  {r.target_mm_s:.0f} mm/s{phase}: the arm FAULTED during the stop "
-                  f"(an instantaneous halt, not a deceleration): {r.fault}")
+            print(
+                f"  {r.target_mm_s:.0f} mm/s{phase}: the arm FAULTED during the stop "
+                f"(an instantaneous halt, not a deceleration): {r.fault}"
+            )
 
 
 def print_summary(runs: list[Run]) -> None:
@@ -366,9 +404,11 @@ def print_summary(runs: list[Run]) -> None:
         stop = [r.t_stop_s * 1e3 for r in rs]
         idle = sum(r.ctrl_after.startswith("IDLE/") for r in rs)
         within = sum(r.t_rest_s <= r.bound_s + 1e-9 for r in rs)
-        print(f"  {target:5.0f} mm/s: STOP {min(stop):.0f}-{max(stop):.0f} ms, rest {min(rest):.0f}-{max(rest):.0f} ms "
-              f"(bound ≤ {bound:.0f} ms), within bound {within}/{len(rs)}, controlled stop (IDLE after) "
-              f"{idle}/{len(rs)}")
+        print(
+            f"  {target:5.0f} mm/s: STOP {min(stop):.0f}-{max(stop):.0f} ms, rest {min(rest):.0f}-{max(rest):.0f} ms "
+            f"(bound ≤ {bound:.0f} ms), within bound {within}/{len(rs)}, controlled stop (IDLE after) "
+            f"{idle}/{len(rs)}"
+        )
 
 
 def main(argv=None) -> int:
@@ -383,9 +423,11 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     lock = [lockstep_run(v, ph, args.seed) for v in speeds for ph in phases]
     t1 = time.perf_counter()
-    print("Stale-stream stop: the IMU link goes silent while the arm streams at a steady speed (seed law, "
-          "default TeleopConfig, SPEED 250,2500,2500, WATCHDOG 0.1, host tick 5 ms); times from the last sample "
-          "the host received")
+    print(
+        "Stale-stream stop: the IMU link goes silent while the arm streams at a steady speed (seed law, "
+        "default TeleopConfig, SPEED 250,2500,2500, WATCHDOG 0.1, host tick 5 ms); times from the last sample "
+        "the host received"
+    )
     print_runs(f"lock-step (deterministic; rest from the arm's history, 1 ms grid), {t1 - t0:.0f} s", lock)
     print_summary(lock)
     ok = all(r.t_rest_s <= r.bound_s + 1e-9 for r in lock)
@@ -397,20 +439,27 @@ def main(argv=None) -> int:
             print(f"\nreal time: skipped ({type(exc).__name__}: {exc})")
         else:
             load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
-            print_runs(f"real time (cell.serve(): pty + TCP, simulator and host in two processes; rest from the "
-                       f"monitor port, 10 ms lines), {time.perf_counter() - t1:.0f} s; load average {load} on "
-                       f"{os.cpu_count()} CPUs", rt)
-            print(f"  gap: the longest host tick gap from 0.2 s before the silence to STOP (the loop should tick every "
-                  f"≤ {LATE_TICK_S * 1e3:.0f} ms); a run with a longer gap, or stopped by another watchdog, is "
-                  f"repeated (≤ 3 attempts, {REALTIME_BUDGET_S:.0f} s budget):" + ("" if notes else " none was"))
+            print_runs(
+                f"real time (cell.serve(): pty + TCP, simulator and host in two processes; rest from the "
+                f"monitor port, 10 ms lines), {time.perf_counter() - t1:.0f} s; load average {load} on "
+                f"{os.cpu_count()} CPUs",
+                rt,
+            )
+            print(
+                f"  gap: the longest host tick gap from 0.2 s before the silence to STOP (the loop should tick every "
+                f"≤ {LATE_TICK_S * 1e3:.0f} ms); a run with a longer gap, or stopped by another watchdog, is "
+                f"repeated (≤ 3 attempts, {REALTIME_BUDGET_S:.0f} s budget):" + ("" if notes else " none was")
+            )
             for note in notes:
                 print(f"  not counted: {note}")
             ok = ok and all(r.t_rest_s <= r.bound_s + 1e-9 for r in rt)
     every = lock + rt
     faulted = sum(bool(r.fault) or not r.ctrl_after.startswith("IDLE/") for r in every)
-    print(f"\nevery run at rest within 100 ms + v/decel: {'yes' if ok else 'NO'}; controlled stops (controller IDLE "
-          f"after): {len(every) - faulted}/{len(every)}" + (f"; {faulted} ended in an arm fault instead (flt)"
-                                                            if faulted else ""))
+    print(
+        f"\nevery run at rest within 100 ms + v/decel: {'yes' if ok else 'NO'}; controlled stops (controller IDLE "
+        f"after): {len(every) - faulted}/{len(every)}"
+        + (f"; {faulted} ended in an arm fault instead (flt)" if faulted else "")
+    )
     return 0
 
 

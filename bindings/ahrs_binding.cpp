@@ -24,12 +24,29 @@ using Vec4 = std::array<double, 4>;
 using Rows3 = nb::ndarray<const double, nb::shape<-1, 3>, nb::c_contig, nb::device::cpu>;
 
 // The real-valued fields of ImuAhrsSettings, in declaration order (mag_delay_auto is the one int).
-#define IMU_AHRS_REAL_FIELDS(X)                                                                                   \
-    X(tau_acc_s) X(tau_mag_s) X(gravity_m_s2) X(acc_rejection_m_s2) X(rest_gyr_rad_s) X(rest_acc_m_s2)           \
-    X(rest_min_s) X(rest_filter_tau_s) X(bias_sigma_init_rad_s) X(bias_drift_rad_s_sqrt_s)                       \
-    X(bias_sigma_rest_rad_s_sqrt_s) X(bias_sigma_motion_rad_s_sqrt_s) X(bias_max_rad_s) X(mag_norm_rel)          \
-    X(mag_dip_rad) X(mag_new_s) X(mag_new_min_gyr_rad_s) X(mag_max_rejection_s) X(mag_min_undisturbed_s)         \
-    X(mag_delay_s) X(mag_delay_max_s) X(mag_delay_memory_s)
+#define IMU_AHRS_REAL_FIELDS(X)                                                                                        \
+    X(tau_acc_s)                                                                                                       \
+    X(tau_mag_s)                                                                                                       \
+    X(gravity_m_s2)                                                                                                    \
+    X(acc_rejection_m_s2)                                                                                              \
+    X(rest_gyr_rad_s)                                                                                                  \
+    X(rest_acc_m_s2)                                                                                                   \
+    X(rest_min_s)                                                                                                      \
+    X(rest_filter_tau_s)                                                                                               \
+    X(bias_sigma_init_rad_s)                                                                                           \
+    X(bias_drift_rad_s_sqrt_s)                                                                                         \
+    X(bias_sigma_rest_rad_s_sqrt_s)                                                                                    \
+    X(bias_sigma_motion_rad_s_sqrt_s)                                                                                  \
+    X(bias_max_rad_s)                                                                                                  \
+    X(mag_norm_rel)                                                                                                    \
+    X(mag_dip_rad)                                                                                                     \
+    X(mag_new_s)                                                                                                       \
+    X(mag_new_min_gyr_rad_s)                                                                                           \
+    X(mag_max_rejection_s)                                                                                             \
+    X(mag_min_undisturbed_s)                                                                                           \
+    X(mag_delay_s)                                                                                                     \
+    X(mag_delay_max_s)                                                                                                 \
+    X(mag_delay_memory_s)
 
 nb::dict default_settings() {
     const ImuAhrsSettings &s = imu_ahrs_settings_default;
@@ -45,10 +62,10 @@ nb::dict default_settings() {
 ImuAhrsSettings settings_from(const nb::dict &d) {
     ImuAhrsSettings s = imu_ahrs_settings_default;
     size_t n = 0;
-#define X(name)                                                                                                   \
-    if (d.contains(#name)) {                                                                                      \
-        s.name = nb::cast<double>(d[#name]);                                                                      \
-        n++;                                                                                                      \
+#define X(name)                                                                                                        \
+    if (d.contains(#name)) {                                                                                           \
+        s.name = nb::cast<double>(d[#name]);                                                                           \
+        n++;                                                                                                           \
     }
     IMU_AHRS_REAL_FIELDS(X)
 #undef X
@@ -67,8 +84,7 @@ ImuAhrsSettings settings_from(const nb::dict &d) {
     return s;
 }
 
-template <typename T>
-nb::ndarray<nb::numpy, T> owned_array(T *data, std::initializer_list<size_t> shape) {
+template <typename T> nb::ndarray<nb::numpy, T> owned_array(T *data, std::initializer_list<size_t> shape) {
     nb::capsule owner(data, [](void *p) noexcept { delete[] static_cast<T *>(p); });
     return nb::ndarray<nb::numpy, T>(data, shape, owner);
 }
@@ -147,7 +163,7 @@ nb::ndarray<nb::numpy, double> batch_offline(Rows3 gyr, Rows3 acc, std::optional
     return q_out;
 }
 
-}  // namespace
+} // namespace
 
 void register_ahrs(nb::module_ &m) {
     m.attr("AHRS_INITIALISING") = IMU_AHRS_INITIALISING;
@@ -155,10 +171,11 @@ void register_ahrs(nb::module_ &m) {
     m.attr("AHRS_MAG_DISTURBED") = IMU_AHRS_MAG_DISTURBED;
     m.attr("AHRS_ACC_REJECTED") = IMU_AHRS_ACC_REJECTED;
     m.def("ahrs_default_settings", &default_settings, "imu_ahrs_settings_default as a dict.");
-    m.def("ahrs_check_settings", [](const nb::dict &d) { settings_from(d); }, nb::arg("settings"),
-          "ValueError unless the dict holds valid ImuAhrsSettings fields (imu_ahrs_settings_valid).");
-    m.def("ahrs_batch_offline", &batch_offline, nb::arg("gyr"), nb::arg("acc"), nb::arg("mag").none(),
-          nb::arg("dt_s"), nb::arg("settings"), "Offline estimate (imu_ahrs_batch_offline): quaternions (n, 4).");
+    m.def(
+        "ahrs_check_settings", [](const nb::dict &d) { settings_from(d); }, nb::arg("settings"),
+        "ValueError unless the dict holds valid ImuAhrsSettings fields (imu_ahrs_settings_valid).");
+    m.def("ahrs_batch_offline", &batch_offline, nb::arg("gyr"), nb::arg("acc"), nb::arg("mag").none(), nb::arg("dt_s"),
+          nb::arg("settings"), "Offline estimate (imu_ahrs_batch_offline): quaternions (n, 4).");
 
     nb::class_<Ahrs>(m, "Ahrs", "The improved filter (core/ahrs.c); see imuarm.attitude.Ahrs.")
         .def(nb::init<const nb::dict &>(), nb::arg("settings"))
@@ -166,16 +183,20 @@ void register_ahrs(nb::module_ &m) {
         .def("reset", [](Ahrs &a) { imu_ahrs_reset(&a.f); })
         .def("update", &Ahrs::update, nb::arg("gyr"), nb::arg("acc").none(), nb::arg("mag").none(), nb::arg("dt_s"),
              "imu_ahrs_update: gyro over dt_s, then acc and mag when given.")
-        .def("update_gyr", [](Ahrs &a, const Vec3 &g, double dt) { imu_ahrs_update_gyr(&a.f, g.data(), dt); },
-             nb::arg("gyr"), nb::arg("dt_s"))
-        .def("update_acc", [](Ahrs &a, const Vec3 &v) { imu_ahrs_update_acc(&a.f, v.data()); }, nb::arg("acc"))
-        .def("update_mag", [](Ahrs &a, const Vec3 &v) { imu_ahrs_update_mag(&a.f, v.data()); }, nb::arg("mag"))
+        .def(
+            "update_gyr", [](Ahrs &a, const Vec3 &g, double dt) { imu_ahrs_update_gyr(&a.f, g.data(), dt); },
+            nb::arg("gyr"), nb::arg("dt_s"))
+        .def(
+            "update_acc", [](Ahrs &a, const Vec3 &v) { imu_ahrs_update_acc(&a.f, v.data()); }, nb::arg("acc"))
+        .def(
+            "update_mag", [](Ahrs &a, const Vec3 &v) { imu_ahrs_update_mag(&a.f, v.data()); }, nb::arg("mag"))
         .def("batch", &Ahrs::batch, nb::arg("gyr"), nb::arg("acc"), nb::arg("mag").none(), nb::arg("dt_s"),
              "imu_ahrs_batch: (quaternions (n, 4), status (n,), bias (n, 3)); NaN rows of acc/mag are skipped.")
         .def("quaternion", &Ahrs::quaternion, nb::arg("six_d") = false)
         .def("bias", &Ahrs::bias)
-        .def("set_bias", [](Ahrs &a, const Vec3 &b, double sigma) { imu_ahrs_set_bias(&a.f, b.data(), sigma); },
-             nb::arg("bias"), nb::arg("sigma_rad_s"))
+        .def(
+            "set_bias", [](Ahrs &a, const Vec3 &b, double sigma) { imu_ahrs_set_bias(&a.f, b.data(), sigma); },
+            nb::arg("bias"), nb::arg("sigma_rad_s"))
         .def_prop_ro("status", [](const Ahrs &a) { return imu_ahrs_get_status(&a.f); })
         .def_prop_ro("bias_sigma", [](const Ahrs &a) { return imu_ahrs_get_bias_sigma(&a.f); })
         .def_prop_ro("mag_delay_s", [](const Ahrs &a) { return imu_ahrs_get_mag_delay(&a.f); });

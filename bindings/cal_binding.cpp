@@ -32,8 +32,9 @@ double number(PyObject *o, const char *name) {
     v = PyLong_CheckExact(o) ? PyLong_AsDouble(o) : PyFloat_AsDouble(o);
     if (v == -1.0 && PyErr_Occurred()) {
         PyErr_Clear();
-        throw nb::type_error((std::string(name) + ": expected numbers (raw counts), got " +
-                              nb::type_name(nb::handle(o).type()).c_str()).c_str());
+        throw nb::type_error(
+            (std::string(name) + ": expected numbers (raw counts), got " + nb::type_name(nb::handle(o).type()).c_str())
+                .c_str());
     }
     return v;
 }
@@ -55,8 +56,8 @@ bool read3_buffer(PyObject *o, const char *name, double out[3]) {
     if (view.ndim != 1 || view.shape[0] != 3) {
         std::string shape = shape_text(view);
         PyBuffer_Release(&view);
-        throw nb::value_error((std::string(name) + ": expected 3 numbers (one sample of raw counts), got shape " +
-                               shape).c_str());
+        throw nb::value_error(
+            (std::string(name) + ": expected 3 numbers (one sample of raw counts), got shape " + shape).c_str());
     }
     bool ok = view.format && std::strcmp(view.format, "d") == 0;
     if (ok) {
@@ -87,14 +88,13 @@ void read3(nb::handle h, const char *name, double out[3]) {
 
 struct Cal {
     ImuCal c;
-    nb::object empty;  // numpy.empty: the outputs are made by it and filled through the buffer protocol
-    nb::object three;  // its argument, the int 3
+    nb::object empty; // numpy.empty: the outputs are made by it and filled through the buffer protocol
+    nb::object three; // its argument, the int 3
 
-    Cal(double acc_scale, const Vec3 &acc_bias, const Mat3 &acc_correction, const Vec3 &acc_tempco,
-        double acc_t_ref_c, double gyr_scale, const Vec3 &gyr_bias, const Mat3 &gyr_correction,
-        const Vec3 &gyr_tempco, double gyr_t_ref_c, const Mat3 &gyr_g_sensitivity, std::optional<double> mag_scale,
-        const std::optional<Vec3> &mag_hard_iron_ut, const std::optional<Mat3> &mag_correction,
-        const std::optional<Mat3> &mount) {
+    Cal(double acc_scale, const Vec3 &acc_bias, const Mat3 &acc_correction, const Vec3 &acc_tempco, double acc_t_ref_c,
+        double gyr_scale, const Vec3 &gyr_bias, const Mat3 &gyr_correction, const Vec3 &gyr_tempco, double gyr_t_ref_c,
+        const Mat3 &gyr_g_sensitivity, std::optional<double> mag_scale, const std::optional<Vec3> &mag_hard_iron_ut,
+        const std::optional<Mat3> &mag_correction, const std::optional<Mat3> &mount) {
         std::memset(&c, 0, sizeof c);
         c.acc.scale = acc_scale;
         copy3(acc_bias, c.acc.bias);
@@ -162,9 +162,9 @@ struct Cal {
 };
 
 // The first part of the docstrings of apply and apply_sensor.
-#define APPLY_DOC                                                                                                 \
-    "One sample of raw counts (acc, gyr, mag: 3 numbers each, e.g. DeviceSample's tuples of ints; mag None: no "  \
-    "magnetometer sample; temp: ITG-3200 TEMP_OUT, None: no temperature terms) -> (acc m/s^2, gyr rad/s, mag uT " \
+#define APPLY_DOC                                                                                                      \
+    "One sample of raw counts (acc, gyr, mag: 3 numbers each, e.g. DeviceSample's tuples of ints; mag None: no "       \
+    "magnetometer sample; temp: ITG-3200 TEMP_OUT, None: no temperature terms) -> (acc m/s^2, gyr rad/s, mag uT "      \
     "or None) as numpy (3,) float64 arrays"
 
 // imuarm/chips.h as a dict, so that tests/test_chips_c.py can hold every compiled value against imuarm.chips.
@@ -196,7 +196,7 @@ nb::dict chips_constants() {
     return d;
 }
 
-}  // namespace
+} // namespace
 
 void register_cal(nb::module_ &m) {
     m.attr("CHIPS") = chips_constants();
@@ -209,9 +209,9 @@ void register_cal(nb::module_ &m) {
         .def(nb::init<double, const Vec3 &, const Mat3 &, const Vec3 &, double, double, const Vec3 &, const Mat3 &,
                       const Vec3 &, double, const Mat3 &, std::optional<double>, const std::optional<Vec3> &,
                       const std::optional<Mat3> &, const std::optional<Mat3> &>(),
-             nb::kw_only(), nb::arg("acc_scale"), nb::arg("acc_bias"), nb::arg("acc_correction"),
-             nb::arg("acc_tempco"), nb::arg("acc_t_ref_c"), nb::arg("gyr_scale"), nb::arg("gyr_bias"),
-             nb::arg("gyr_correction"), nb::arg("gyr_tempco"), nb::arg("gyr_t_ref_c"), nb::arg("gyr_g_sensitivity"),
+             nb::kw_only(), nb::arg("acc_scale"), nb::arg("acc_bias"), nb::arg("acc_correction"), nb::arg("acc_tempco"),
+             nb::arg("acc_t_ref_c"), nb::arg("gyr_scale"), nb::arg("gyr_bias"), nb::arg("gyr_correction"),
+             nb::arg("gyr_tempco"), nb::arg("gyr_t_ref_c"), nb::arg("gyr_g_sensitivity"),
              nb::arg("mag_scale").none() = nb::none(), nb::arg("mag_hard_iron_ut").none() = nb::none(),
              nb::arg("mag_correction").none() = nb::none(), nb::arg("mount").none() = nb::none(),
              "Scales per LSB (counts_to_si), biases, corrections K^-1 (mag: R K_m^-1), tempcos, T_ref, the gyro's "

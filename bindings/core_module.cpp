@@ -62,7 +62,8 @@ nb::bytes frame_encode(uint8_t version, uint8_t type, uint16_t seq, uint32_t t_u
     int32_t n = imu_frame_encode(&h, bytes_ptr(payload), payload.size(), out, sizeof out);
     if (n < 0) {
         throw nb::value_error(("payload of " + std::to_string(payload.size()) + " bytes exceeds the protocol's " +
-                               std::to_string(IMU_MAX_PAYLOAD)).c_str());
+                               std::to_string(IMU_MAX_PAYLOAD))
+                                  .c_str());
     }
     return to_bytes(out, static_cast<size_t>(n));
 }
@@ -108,13 +109,14 @@ nb::tuple unpack_sample(const nb::bytes &payload) {
     ImuMsgSample s;
     if (imu_msg_sample_unpack(bytes_ptr(payload), payload.size(), &s) != IMU_MSG_OK) {
         throw nb::value_error(("SAMPLE payload of " + std::to_string(payload.size()) + " bytes, expected " +
-                               std::to_string(IMU_MSG_SAMPLE_LEN)).c_str());
+                               std::to_string(IMU_MSG_SAMPLE_LEN))
+                                  .c_str());
     }
     return nb::make_tuple(nb::make_tuple(s.acc[0], s.acc[1], s.acc[2]), nb::make_tuple(s.gyr[0], s.gyr[1], s.gyr[2]),
                           nb::make_tuple(s.mag[0], s.mag[1], s.mag[2]), s.temp, s.flags);
 }
 
-}  // namespace
+} // namespace
 
 NB_MODULE(_core, m) {
     m.doc() = "The C core of imuarm (frames, messages), compiled with the firmware's flags.";

@@ -26,14 +26,12 @@ using Column = nb::ndarray<const double, nb::shape<-1>, nb::c_contig, nb::device
 using Matrix6 = nb::ndarray<const double, nb::shape<6, 6>, nb::c_contig, nb::device::cpu>;
 
 // A new NumPy array of the given shape that owns data (allocated with new[]).
-template <typename T>
-nb::ndarray<nb::numpy, T> owned_array(T *data, std::initializer_list<size_t> shape) {
+template <typename T> nb::ndarray<nb::numpy, T> owned_array(T *data, std::initializer_list<size_t> shape) {
     nb::capsule owner(data, [](void *p) noexcept { delete[] static_cast<T *>(p); });
     return nb::ndarray<nb::numpy, T>(data, shape, owner);
 }
 
-template <typename T>
-nb::ndarray<nb::numpy, double> copy_array(const T *src, std::initializer_list<size_t> shape) {
+template <typename T> nb::ndarray<nb::numpy, double> copy_array(const T *src, std::initializer_list<size_t> shape) {
     size_t n = 1;
     for (size_t s : shape) n *= s;
     double *out = new double[n];
@@ -159,7 +157,7 @@ std::array<double, 4> euler_to_quaternion(const Vec3 &euler) {
     return q;
 }
 
-}  // namespace
+} // namespace
 
 void register_ekf6(nb::module_ &m) {
     m.attr("EKF6_OK") = IMU_EKF6_OK;
@@ -181,8 +179,9 @@ void register_ekf6(nb::module_ &m) {
         "ekf6_measure_heading",
         [](const Vec3 &mag, double roll, double pitch, double decl) {
             return imu_ekf6_measure_heading(mag.data(), roll, pitch, decl);
-        }, nb::arg("mag"), nb::arg("roll"), nb::arg("pitch"),
-          nb::arg("declination_rad"), "Yaw [rad] from mag de-rotated by roll and pitch (0: body x east).");
+        },
+        nb::arg("mag"), nb::arg("roll"), nb::arg("pitch"), nb::arg("declination_rad"),
+        "Yaw [rad] from mag de-rotated by roll and pitch (0: body x east).");
     m.def("ekf6_euler_to_quaternion", &euler_to_quaternion, nb::arg("euler"),
           "(w, x, y, z) body->earth of Z-Y-X Euler angles (roll, pitch, yaw).");
     m.def("ekf6_wrap_pi", &imu_ekf6_wrap_pi, nb::arg("x"), "x wrapped into (-pi, pi].");
@@ -190,8 +189,8 @@ void register_ekf6(nb::module_ &m) {
     nb::class_<Ekf6>(m, "Ekf6", "The report's 6-state Euler EKF (core/ekf6.c); see imuarm.attitude.Ekf6.")
         .def(nb::init<const Vec6 &, const Vec6 &, double, double>(), nb::arg("r_diag"), nb::arg("q_diag"),
              nb::arg("mag_declination_rad"), nb::arg("gimbal_margin_rad"))
-        .def("set_settings", &Ekf6::set_settings, nb::arg("r_diag"), nb::arg("q_diag"),
-             nb::arg("mag_declination_rad"), nb::arg("gimbal_margin_rad"))
+        .def("set_settings", &Ekf6::set_settings, nb::arg("r_diag"), nb::arg("q_diag"), nb::arg("mag_declination_rad"),
+             nb::arg("gimbal_margin_rad"))
         .def("update", &Ekf6::update, nb::arg("gyr"), nb::arg("acc"), nb::arg("mag").none(), nb::arg("dt_s"),
              "One step (imu_ekf6_update); returns the status bits.")
         .def("initialise", &Ekf6::initialise, nb::arg("gyr"), nb::arg("acc"), nb::arg("mag").none())

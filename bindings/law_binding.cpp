@@ -19,8 +19,7 @@ using Vec3 = std::array<double, 3>;
 using Quat = nb::ndarray<const double, nb::shape<4>, nb::device::cpu>;
 using Rows4 = nb::ndarray<const double, nb::shape<-1, 4>, nb::c_contig, nb::device::cpu>;
 
-template <typename T>
-nb::ndarray<nb::numpy, T> owned_array(T *data, std::initializer_list<size_t> shape) {
+template <typename T> nb::ndarray<nb::numpy, T> owned_array(T *data, std::initializer_list<size_t> shape) {
     nb::capsule owner(data, [](void *p) noexcept { delete[] static_cast<T *>(p); });
     return nb::ndarray<nb::numpy, T>(data, shape, owner);
 }
@@ -34,9 +33,14 @@ ImuLawMode mode_from(const std::string &name) {
 }
 
 // The scalar (double) fields of ImuLawSettings, in declaration order.
-#define IMU_LAW_REAL_FIELDS(X)                                                                                    \
-    X(full_speed_angle_rad) X(max_speed_m_s) X(tie_hysteresis_rad) X(curve_exponent) X(accel_limit_m_s2)         \
-    X(max_angular_speed_rad_s) X(angular_accel_limit_rad_s2)
+#define IMU_LAW_REAL_FIELDS(X)                                                                                         \
+    X(full_speed_angle_rad)                                                                                            \
+    X(max_speed_m_s)                                                                                                   \
+    X(tie_hysteresis_rad)                                                                                              \
+    X(curve_exponent)                                                                                                  \
+    X(accel_limit_m_s2)                                                                                                \
+    X(max_angular_speed_rad_s)                                                                                         \
+    X(angular_accel_limit_rad_s2)
 
 nb::dict settings_dict(const ImuLawSettings &s) {
     nb::dict d;
@@ -74,10 +78,10 @@ ImuLawSettings settings_from(const nb::dict &d) {
         for (size_t j = 0; j < 3; j++) s.deadband_rad[j] = a[j];
         n++;
     }
-#define X(name)                                                                                                   \
-    if (d.contains(#name)) {                                                                                      \
-        s.name = nb::cast<double>(d[#name]);                                                                      \
-        n++;                                                                                                      \
+#define X(name)                                                                                                        \
+    if (d.contains(#name)) {                                                                                           \
+        s.name = nb::cast<double>(d[#name]);                                                                           \
+        n++;                                                                                                           \
     }
     IMU_LAW_REAL_FIELDS(X)
 #undef X
@@ -188,11 +192,12 @@ nb::ndarray<nb::numpy, double> angles(const Quat &q, double yaw_ref_rad) {
     return out;
 }
 
-}  // namespace
+} // namespace
 
 void register_law(nb::module_ &m) {
-    m.def("law_default_settings", []() { return settings_dict(imu_law_settings_default); },
-          "imu_law_settings_default as a dict.");
+    m.def(
+        "law_default_settings", []() { return settings_dict(imu_law_settings_default); },
+        "imu_law_settings_default as a dict.");
     m.def("law_batch", &batch, nb::arg("quat_wxyz"), nb::arg("dt_s"), nb::arg("settings"),
           "imu_law_batch: the law engaged at the first of (n, 4) attitudes, one step each dt_s: (n, 3) m/s.");
     m.def("law_euler", &euler, nb::arg("quat_wxyz"), "imu_law_euler of (n, 4) quaternions: (n, 3) rad.");
@@ -209,8 +214,7 @@ void register_law(nb::module_ &m) {
              "imu_law_step: (rows (5, 3) = [angles, v, omega, v, omega], axis); q a numpy array of shape (4,).")
         .def_prop_ro("engaged", [](const Law &l) { return l.law.engaged != 0; })
         .def_prop_ro("yaw_ref_rad", [](const Law &l) { return l.law.yaw_ref_rad; })
-        .def_prop_ro("target", [](const Law &l) {
-            return l.law.target == IMU_LAW_ORIENTATION ? "orientation" : "translation";
-        })
+        .def_prop_ro("target",
+                     [](const Law &l) { return l.law.target == IMU_LAW_ORIENTATION ? "orientation" : "translation"; })
         .def_prop_ro("settings", [](const Law &l) { return settings_dict(l.law.settings); });
 }

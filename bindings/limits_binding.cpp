@@ -23,18 +23,23 @@ using Vec3 = std::array<double, 3>;
 using Vec6 = std::array<double, IMU_LIMITS_N_JOINTS>;
 
 // The scalar and the array fields of ImuLimitsSettings.
-#define IMU_LIMITS_SCALAR_FIELDS(X)                                                                               \
-    X(speed_limit_m_s) X(angular_speed_limit_rad_s) X(brake_decel_m_s2) X(reaction_time_s) X(horizon_s)          \
-    X(joint_margin_rad) X(wrist_singularity_rad) X(elbow_singularity_rad) X(shoulder_singularity_m)
+#define IMU_LIMITS_SCALAR_FIELDS(X)                                                                                    \
+    X(speed_limit_m_s)                                                                                                 \
+    X(angular_speed_limit_rad_s)                                                                                       \
+    X(brake_decel_m_s2)                                                                                                \
+    X(reaction_time_s)                                                                                                 \
+    X(horizon_s)                                                                                                       \
+    X(joint_margin_rad)                                                                                                \
+    X(wrist_singularity_rad)                                                                                           \
+    X(elbow_singularity_rad)                                                                                           \
+    X(shoulder_singularity_m)
 #define IMU_LIMITS_ARRAY_FIELDS(X) X(workspace_min_m) X(workspace_max_m) X(joint_min_rad) X(joint_max_rad)
 
-template <typename T, size_t N>
-void copy_to(double (&dst)[N], const T &src) {
+template <typename T, size_t N> void copy_to(double (&dst)[N], const T &src) {
     for (size_t i = 0; i < N; i++) dst[i] = src[i];
 }
 
-template <size_t N>
-nb::tuple to_tuple(const double (&a)[N]) {
+template <size_t N> nb::tuple to_tuple(const double (&a)[N]) {
     nb::list l;
     for (size_t i = 0; i < N; i++) l.append(a[i]);
     return nb::tuple(l);
@@ -48,13 +53,13 @@ ImuLimitsSettings settings_from(const nb::dict &d) {
         if (!d.contains(key)) throw nb::value_error((std::string("limits settings: missing ") + key).c_str());
         return nb::object(d[key]);
     };
-#define X(name)                                                                                                   \
-    s.name = nb::cast<double>(need(#name));                                                                       \
+#define X(name)                                                                                                        \
+    s.name = nb::cast<double>(need(#name));                                                                            \
     n++;
     IMU_LIMITS_SCALAR_FIELDS(X)
 #undef X
-#define X(name)                                                                                                   \
-    copy_to(s.name, nb::cast<std::array<double, sizeof s.name / sizeof s.name[0]>>(need(#name)));                 \
+#define X(name)                                                                                                        \
+    copy_to(s.name, nb::cast<std::array<double, sizeof s.name / sizeof s.name[0]>>(need(#name)));                      \
     n++;
     IMU_LIMITS_ARRAY_FIELDS(X)
 #undef X
@@ -122,7 +127,7 @@ struct Limits {
     }
 };
 
-}  // namespace
+} // namespace
 
 void register_limits(nb::module_ &m) {
     m.attr("LIMITS_SPEED") = IMU_LIMITS_SPEED;
@@ -134,7 +139,8 @@ void register_limits(nb::module_ &m) {
     m.attr("LIMITS_WRIST") = IMU_LIMITS_WRIST;
     m.attr("LIMITS_MARGIN_EPS") = IMU_LIMITS_MARGIN_EPS;
     m.def("limits_braking_speed", &imu_limits_braking_speed, nb::arg("distance_m"), nb::arg("decel_m_s2"),
-          nb::arg("reaction_time_s"), "imu_limits_braking_speed: v with v·t_r + v²/(2a) = d; 0 for d <= 0 or not "
+          nb::arg("reaction_time_s"),
+          "imu_limits_braking_speed: v with v·t_r + v²/(2a) = d; 0 for d <= 0 or not "
           "finite.");
 
     nb::class_<Limits>(m, "Limits", "The supervisor's limit stage (core/limits.c); see imuarm.teleop.supervisor.")

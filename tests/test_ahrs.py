@@ -24,8 +24,9 @@ ROOT = Path(__file__).resolve().parents[1]
 BROAD_02 = default_data_dir() / "02_undisturbed_slow_rotation_B.mat"
 
 
-def simulate(rates, q0=(1.0, 0.0, 0.0, 0.0), lin_acc=None, bias=(0.0, 0.0, 0.0), noise=(0.0, 0.0, 0.0),
-             mag_offset=None, seed=0):
+def simulate(
+    rates, q0=(1.0, 0.0, 0.0, 0.0), lin_acc=None, bias=(0.0, 0.0, 0.0), noise=(0.0, 0.0, 0.0), mag_offset=None, seed=0
+):
     """Truth and ideal-plus-noise sensors of a body turning at rates (N, 3) [rad/s, body frame] from q0.
 
     The truth is the exact integral of the piecewise-constant rates; lin_acc (N, 3) [m/s², earth frame] adds to
@@ -66,6 +67,7 @@ def split_deg(q_est, q_true):
 
 # --- settings and API --------------------------------------------------------------------------------------------
 
+
 def test_default_settings_come_from_the_c_core_and_are_valid():
     s = AhrsSettings()
     assert s.tau_acc_s == 3.0 and s.tau_mag_s == 9.0 and s.mag_delay_auto is True
@@ -91,6 +93,7 @@ def test_a_new_filter_is_initialising_at_identity():
 
 # --- synthetic motions with a known truth -----------------------------------------------------------------------
 
+
 def test_constant_rate_without_corrections_is_the_closed_form_rotation():
     w = np.array([0.3, -0.2, 0.5])
     f = Ahrs(RATE_HZ, AhrsSettings(tau_acc_s=0.0, tau_mag_s=0.0))
@@ -105,8 +108,9 @@ def test_rest_with_a_gyro_bias_converges_to_the_bias_and_does_not_drift():
     # 0.17 deg/s noise per sample; the bias Kalman filter averages about 3 s (300 samples): sigma 0.01 deg/s,
     # so 0.05 deg/s is a 5-sigma bound. 6D, so only the bias keeps the heading from drifting.
     bias = np.radians([0.8, -0.5, 0.3])
-    truth, gyr, acc, mag = simulate(np.zeros((4000, 3)), q0=quat.from_rotvec([0.2, 0.1, 0.3]), bias=bias,
-                                    noise=(0.003, 0.02, 0.2), seed=3)
+    truth, gyr, acc, mag = simulate(
+        np.zeros((4000, 3)), q0=quat.from_rotvec([0.2, 0.1, 0.3]), bias=bias, noise=(0.003, 0.02, 0.2), seed=3
+    )
     out = Ahrs(RATE_HZ).batch(gyr, acc, None)
     assert out.status[1000] & AhrsStatus.AT_REST
     np.testing.assert_allclose(out.bias[-1], bias, atol=math.radians(0.05))
@@ -135,8 +139,9 @@ def test_translational_shaking_keeps_the_inclination():
     w = 2 * np.pi
     lin = np.zeros((n, 3))
     lin[500:, 0] = 0.15 * w * w * np.cos(w * t[500:])
-    truth, gyr, acc, mag = simulate(np.zeros((n, 3)), q0=quat.from_rotvec([0.3, -0.2, 0.4]), lin_acc=lin,
-                                    noise=(0, 0.05, 0), seed=5)
+    truth, gyr, acc, mag = simulate(
+        np.zeros((n, 3)), q0=quat.from_rotvec([0.3, -0.2, 0.4]), lin_acc=lin, noise=(0, 0.05, 0), seed=5
+    )
     _, incl = split_deg(Ahrs(RATE_HZ).batch(gyr, acc, mag).quaternion, truth)
     assert incl.max() < 1.0
 
@@ -159,11 +164,13 @@ def test_six_d_keeps_the_inclination_and_takes_heading_from_the_gyro_only():
 
 # --- streaming object, C batch, estimate() -----------------------------------------------------------------------
 
+
 def noisy_recording(n=3000, mag_every=3):
     t = np.arange(n) * DT
     rates = np.column_stack([np.sin(1.1 * t), 0.8 * np.sin(0.7 * t + 1), 1.2 * np.sin(0.4 * t)]) * (t > 3)[:, None]
-    truth, gyr, acc, mag = simulate(rates, q0=quat.from_rotvec([0.3, 0.2, 1.0]), bias=(0.01, 0, -0.008),
-                                    noise=(0.002, 0.03, 0.3), seed=7)
+    truth, gyr, acc, mag = simulate(
+        rates, q0=quat.from_rotvec([0.3, 0.2, 1.0]), bias=(0.01, 0, -0.008), noise=(0.002, 0.03, 0.3), seed=7
+    )
     mag[np.arange(n) % mag_every != 0] = np.nan  # magnetometer at a third of the rate
     return truth, gyr, acc, mag
 
@@ -215,6 +222,7 @@ def test_a_broad_slice_is_within_twice_the_benchmark_figure():
 
 # --- the float build ---------------------------------------------------------------------------------------------
 
+
 def c_compiler():
     return shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
 
@@ -224,11 +232,26 @@ def test_the_float_build_compiles_cleanly_and_passes_the_c_tests(tmp_path):
     # The MCU build: imu_real = float (-DIMU_REAL_FLOAT), the core's flags with -Werror; core/test/test_ahrs.c
     # switches its exact-comparison tolerance to single precision.
     exe = tmp_path / "test_ahrs_float"
-    flags = ["-std=c99", "-O2", "-ffp-contract=off", "-fno-fast-math", "-Wall", "-Wextra", "-Wpedantic", "-Wshadow",
-             "-Wconversion", "-Werror", "-DIMU_REAL_FLOAT"]
+    flags = [
+        "-std=c99",
+        "-O2",
+        "-ffp-contract=off",
+        "-fno-fast-math",
+        "-Wall",
+        "-Wextra",
+        "-Wpedantic",
+        "-Wshadow",
+        "-Wconversion",
+        "-Werror",
+        "-DIMU_REAL_FLOAT",
+    ]
     sources = [ROOT / "core/src/ahrs.c", ROOT / "core/test/test_ahrs.c", ROOT / "core/test/check.c"]
-    subprocess.run([c_compiler(), *flags, "-I", str(ROOT / "core/include"), *map(str, sources), "-o", str(exe),
-                    "-lm"], check=True, capture_output=True, text=True)
+    subprocess.run(
+        [c_compiler(), *flags, "-I", str(ROOT / "core/include"), *map(str, sources), "-o", str(exe), "-lm"],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     result = subprocess.run([str(exe)], capture_output=True, text=True)
     assert result.returncode == 0, result.stdout
     assert " 0 failed" in result.stdout

@@ -44,8 +44,9 @@ def test_ekf6_with_sample_times_steps_by_each_interval():
 def test_steady_sample_times_give_ekf6_the_steady_rate_result():
     gyr, acc, mag = _turning()
     t = 5.0 + np.arange(len(gyr)) / RATE_HZ
-    np.testing.assert_allclose(estimate(gyr, acc, mag, RATE_HZ, "ekf6", t_s=t),
-                               estimate(gyr, acc, mag, RATE_HZ, "ekf6"), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        estimate(gyr, acc, mag, RATE_HZ, "ekf6", t_s=t), estimate(gyr, acc, mag, RATE_HZ, "ekf6"), rtol=0, atol=1e-12
+    )
 
 
 @pytest.mark.parametrize("method", sorted(set(METHODS) - set(INTERVAL_METHODS)))
@@ -82,7 +83,9 @@ def test_check_method_names_the_known_methods():
 
 def test_attitude_on_a_lossy_recording_runs_ekf6_on_the_device_intervals(tmp_path, capsys):
     path, out = tmp_path / "lossy.mcap", tmp_path / "q.csv"
-    link = DeviceLink(SimLink(make_handheld(seed=2, faults=LinkFaults(seed=4, schedule=[Fault("drop", probability=0.1)]))))
+    link = DeviceLink(
+        SimLink(make_handheld(seed=2, faults=LinkFaults(seed=4, schedule=[Fault("drop", probability=0.1)])))
+    )
     with Recorder(path, source="test") as rec:
         rec.attach(link)
         link.identify()

@@ -39,28 +39,48 @@ def _rotation(rng):
 
 def _random_calibration(rng, mag=True, mount=True) -> Calibration:
     """Every term of the model switched on, at sizes a real device might show (and scales away from nominal)."""
+
     def triad(bias_sd, gyro):
-        return SensorCal(bias=rng.normal(0, bias_sd, 3), matrix=np.eye(3) + rng.normal(0, 0.03, (3, 3)),
-                         bias_std=Z3, matrix_std=Z33, tempco=rng.normal(0, 0.1 * bias_sd, 3),
-                         t_ref_c=rng.uniform(15.0, 35.0), g_sensitivity=rng.normal(0, 3e-4, (3, 3)) if gyro else Z33)
+        return SensorCal(
+            bias=rng.normal(0, bias_sd, 3),
+            matrix=np.eye(3) + rng.normal(0, 0.03, (3, 3)),
+            bias_std=Z3,
+            matrix_std=Z33,
+            tempco=rng.normal(0, 0.1 * bias_sd, 3),
+            t_ref_c=rng.uniform(15.0, 35.0),
+            g_sensitivity=rng.normal(0, 3e-4, (3, 3)) if gyro else Z33,
+        )
+
     mag_cal = None
     if mag:
-        mag_cal = MagCal(hard_iron_ut=rng.normal(0, 20, 3), matrix=np.eye(3) + rng.normal(0, 0.05, (3, 3)),
-                         rotation_to_acc=_rotation(rng), field_ut=50.0, dip_deg=60.0)
+        mag_cal = MagCal(
+            hard_iron_ut=rng.normal(0, 20, 3),
+            matrix=np.eye(3) + rng.normal(0, 0.05, (3, 3)),
+            rotation_to_acc=_rotation(rng),
+            field_ut=50.0,
+            dip_deg=60.0,
+        )
     scales = nominal_counts_to_si("HMC5883L", int(rng.integers(0, 8)))
     scales["acc_m_s2_per_lsb"] *= rng.uniform(0.9, 1.1)
     scales["gyr_rad_s_per_lsb"] *= rng.uniform(0.9, 1.1)
-    return Calibration(version=1, device_id=None, created_utc="2026-01-01T00:00:00Z", method="full",
-                       counts_to_si=scales, acc=triad(0.3, False), gyr=triad(0.05, True), mag=mag_cal,
-                       mounting_rotation=_rotation(rng) if mount else None)
+    return Calibration(
+        version=1,
+        device_id=None,
+        created_utc="2026-01-01T00:00:00Z",
+        method="full",
+        counts_to_si=scales,
+        acc=triad(0.3, False),
+        gyr=triad(0.05, True),
+        mag=mag_cal,
+        mounting_rotation=_rotation(rng) if mount else None,
+    )
 
 
 def _random_counts(rng, n):
     """n samples of raw counts over the chips' ranges, half of the gyro's near rest (where bias matters most)."""
     gyr = rng.integers(-32768, 32768, (n, 3))
     gyr[::2] = rng.integers(-60, 60, (len(gyr[::2]), 3))
-    return (rng.integers(-4096, 4096, (n, 3)), gyr, rng.integers(-2048, 2048, (n, 3)),
-            rng.integers(-20000, -6000, n))
+    return (rng.integers(-4096, 4096, (n, 3)), gyr, rng.integers(-2048, 2048, (n, 3)), rng.integers(-20000, -6000, n))
 
 
 def _tuples(a):
@@ -84,8 +104,9 @@ def _twin(cal, acc_counts, gyr_counts, mag_counts, temp_counts, to_mount):
     off = offset(cal.acc)
     f = _rows(cal.acc.correction.tolist(), [acc_counts[i] * c["acc_m_s2_per_lsb"] - off[i] for i in range(3)])
     gf, off = _rows(cal.gyr.g_sensitivity.tolist(), f), offset(cal.gyr)
-    w = _rows(cal.gyr.correction.tolist(),
-              [gyr_counts[i] * c["gyr_rad_s_per_lsb"] - (off[i] + gf[i]) for i in range(3)])
+    w = _rows(
+        cal.gyr.correction.tolist(), [gyr_counts[i] * c["gyr_rad_s_per_lsb"] - (off[i] + gf[i]) for i in range(3)]
+    )
     m = None
     if mag_counts is not None:
         h = cal.mag.hard_iron_ut.tolist()
@@ -107,8 +128,9 @@ def _assert_near(got, want, what):
     err = np.max(np.abs(got - want), axis=1)
     size = np.max(np.abs(want), axis=1)
     worst = int(np.argmax(err / size))
-    assert np.all(err <= REL_TOL * size), (f"{what}: sample {worst} differs by {err[worst]:.3g} at size "
-                                           f"{size[worst]:.3g}: {got[worst]} vs {want[worst]}")
+    assert np.all(err <= REL_TOL * size), (
+        f"{what}: sample {worst} differs by {err[worst]:.3g} at size {size[worst]:.3g}: {got[worst]} vs {want[worst]}"
+    )
 
 
 _CASES = list(itertools.product((False, True), repeat=3))  # (temperature, magnetometer, mount)
@@ -133,8 +155,7 @@ def test_the_c_conversion_is_the_models_operations_bit_for_bit(with_temp, with_m
 
 
 @pytest.mark.parametrize("with_temp, with_mag, with_mount", _CASES, ids=_CASE_IDS)
-def test_the_c_conversion_agrees_with_the_numpy_model_to_the_rounding_of_its_products(with_temp, with_mag,
-                                                                                      with_mount):
+def test_the_c_conversion_agrees_with_the_numpy_model_to_the_rounding_of_its_products(with_temp, with_mag, with_mount):
     rng = np.random.default_rng([2, with_temp, with_mag, with_mount])
     for _ in range(20):
         cal = _random_calibration(rng, mag=with_mag, mount=with_mount)
@@ -143,8 +164,15 @@ def test_the_c_conversion_agrees_with_the_numpy_model_to_the_rounding_of_its_pro
         mag, temp = (mag if with_mag else None), (temp if with_temp else None)
         for to_mount, apply in ((True, conv.apply), (False, conv.apply_sensor)):
             want = _numpy_model(cal, acc, gyr, mag, temp, to_mount)
-            got = [apply(tuple(acc[i]), tuple(gyr[i]), None if mag is None else tuple(mag[i]),
-                         None if temp is None else int(temp[i])) for i in range(len(acc))]
+            got = [
+                apply(
+                    tuple(acc[i]),
+                    tuple(gyr[i]),
+                    None if mag is None else tuple(mag[i]),
+                    None if temp is None else int(temp[i]),
+                )
+                for i in range(len(acc))
+            ]
             for k, name in enumerate(("acc", "gyr", "mag")):
                 if want[k] is None:
                     assert all(g[k] is None for g in got)
@@ -157,13 +185,26 @@ def test_where_every_product_is_exact_c_and_numpy_give_the_same_bits():
     rng = np.random.default_rng(3)
     for _ in range(10):
         diag = lambda sd: np.diag(1.0 + rng.normal(0, sd, 3))  # noqa: E731
-        acc = SensorCal(bias=rng.normal(0, 0.3, 3), matrix=diag(0.03), bias_std=Z3, matrix_std=Z33,
-                        tempco=rng.normal(0, 0.03, 3), t_ref_c=rng.uniform(15, 35))
-        gyr = SensorCal(bias=rng.normal(0, 0.05, 3), matrix=diag(0.03), bias_std=Z3, matrix_std=Z33,
-                        tempco=rng.normal(0, 0.005, 3), t_ref_c=rng.uniform(15, 35),
-                        g_sensitivity=np.diag(rng.normal(0, 3e-4, 3)))
-        mag = MagCal(hard_iron_ut=rng.normal(0, 20, 3), matrix=diag(0.05), rotation_to_acc=np.eye(3), field_ut=50.0,
-                     dip_deg=60.0)
+        acc = SensorCal(
+            bias=rng.normal(0, 0.3, 3),
+            matrix=diag(0.03),
+            bias_std=Z3,
+            matrix_std=Z33,
+            tempco=rng.normal(0, 0.03, 3),
+            t_ref_c=rng.uniform(15, 35),
+        )
+        gyr = SensorCal(
+            bias=rng.normal(0, 0.05, 3),
+            matrix=diag(0.03),
+            bias_std=Z3,
+            matrix_std=Z33,
+            tempco=rng.normal(0, 0.005, 3),
+            t_ref_c=rng.uniform(15, 35),
+            g_sensitivity=np.diag(rng.normal(0, 3e-4, 3)),
+        )
+        mag = MagCal(
+            hard_iron_ut=rng.normal(0, 20, 3), matrix=diag(0.05), rotation_to_acc=np.eye(3), field_ut=50.0, dip_deg=60.0
+        )
         cal = Calibration.nominal().replace(acc=acc, gyr=gyr, mag=mag, mounting_rotation=RX90)
         a, g, m, t = _random_counts(rng, 50)
         for to_mount, apply in ((True, cal.sample_converter().apply), (False, cal.sample_converter().apply_sensor)):
@@ -177,8 +218,9 @@ def test_no_temperature_is_the_calibration_at_its_reference_temperature():
     rng = np.random.default_rng(4)
     cal = _random_calibration(rng)
     at_ref = chips.temp_counts_to_c(-13000.0)  # both triads' T_ref set to the temperature of TEMP_OUT -13000
-    cal = cal.replace(acc=dataclasses.replace(cal.acc, t_ref_c=at_ref),
-                      gyr=dataclasses.replace(cal.gyr, t_ref_c=at_ref))
+    cal = cal.replace(
+        acc=dataclasses.replace(cal.acc, t_ref_c=at_ref), gyr=dataclasses.replace(cal.gyr, t_ref_c=at_ref)
+    )
     conv = cal.sample_converter()
     sample = ((100, -2000, 250), (5, -3, 12), (100, 200, -300))
     none, ref, warm = conv.apply(*sample, None), conv.apply(*sample, -13000), conv.apply(*sample, -10000)
@@ -243,22 +285,26 @@ def test_counts_as_tuples_lists_or_arrays_give_the_same_bits():
     as_floats = np.array([[12, -40, 251], [3, -7, 11], [210, -95, -380]], dtype=float)
     strided = np.zeros((3, 6))
     strided[:, ::2] = as_floats
-    for args in [([12, -40, 251], [3, -7, 11], [210, -95, -380], -13000.0),
-                 (as_floats[0], as_floats[1], as_floats[2], -13000),
-                 (as_floats[0].astype(np.int16), as_floats[1].astype(np.int32), (210.0, -95.0, -380.0),
-                  np.int16(-13000)),
-                 (strided[0, ::2], strided[1, ::2], strided[2, ::2], np.float64(-13000.0))]:
+    for args in [
+        ([12, -40, 251], [3, -7, 11], [210, -95, -380], -13000.0),
+        (as_floats[0], as_floats[1], as_floats[2], -13000),
+        (as_floats[0].astype(np.int16), as_floats[1].astype(np.int32), (210.0, -95.0, -380.0), np.int16(-13000)),
+        (strided[0, ::2], strided[1, ::2], strided[2, ::2], np.float64(-13000.0)),
+    ]:
         for got, w in zip(conv.apply(*args), want):
             np.testing.assert_array_equal(got, w)
 
 
-@pytest.mark.parametrize("args, error, message", [
-    (((1, 2), (1, 2, 3)), ValueError, "acc_counts: expected 3 numbers"),
-    (((1, 2, 3), np.zeros((4, 3))), ValueError, r"gyr_counts: expected 3 numbers .*got shape \(4, 3\)"),
-    (((1, 2, 3), (1, 2, 3), (1, 2, 3, 4)), ValueError, "mag_counts: expected 3 numbers"),
-    (((1, 2, 3), (1, "x", 3)), TypeError, "gyr_counts: expected numbers"),
-    (((1, 2, 3), (1, 2, 3), None, "hot"), TypeError, "temp_counts: expected numbers"),
-])
+@pytest.mark.parametrize(
+    "args, error, message",
+    [
+        (((1, 2), (1, 2, 3)), ValueError, "acc_counts: expected 3 numbers"),
+        (((1, 2, 3), np.zeros((4, 3))), ValueError, r"gyr_counts: expected 3 numbers .*got shape \(4, 3\)"),
+        (((1, 2, 3), (1, 2, 3), (1, 2, 3, 4)), ValueError, "mag_counts: expected 3 numbers"),
+        (((1, 2, 3), (1, "x", 3)), TypeError, "gyr_counts: expected numbers"),
+        (((1, 2, 3), (1, 2, 3), None, "hot"), TypeError, "temp_counts: expected numbers"),
+    ],
+)
 def test_bad_counts_are_refused_with_the_argument_named(args, error, message):
     conv = _random_calibration(np.random.default_rng(8)).sample_converter()
     with pytest.raises(error, match=message):
@@ -286,9 +332,19 @@ def test_the_die_temperature_is_converted_as_the_data_sheet_says():
 
 
 def test_a_converter_with_a_bad_number_or_half_a_magnetometer_is_refused():
-    good = dict(acc_scale=0.04, acc_bias=Z3, acc_correction=np.eye(3), acc_tempco=Z3, acc_t_ref_c=25.0,
-                gyr_scale=0.001, gyr_bias=Z3, gyr_correction=np.eye(3), gyr_tempco=Z3, gyr_t_ref_c=25.0,
-                gyr_g_sensitivity=Z33)
+    good = dict(
+        acc_scale=0.04,
+        acc_bias=Z3,
+        acc_correction=np.eye(3),
+        acc_tempco=Z3,
+        acc_t_ref_c=25.0,
+        gyr_scale=0.001,
+        gyr_bias=Z3,
+        gyr_correction=np.eye(3),
+        gyr_tempco=Z3,
+        gyr_t_ref_c=25.0,
+        gyr_g_sensitivity=Z33,
+    )
     assert _core.Cal(**good).apply((0, 0, 1), (0, 0, 0))[0].tolist() == [0.0, 0.0, 0.04]
     with pytest.raises(ValueError, match="finite"):
         _core.Cal(**{**good, "acc_bias": [0.0, np.nan, 0.0]})
@@ -303,9 +359,26 @@ def test_the_core_header_and_an_exported_calibration_header_go_into_one_file(tmp
     # imu_cal_ / ImuCal* must not collide with the names export.to_c_header writes (ImuCalData, ImuCalTriad, …)
     cal = _random_calibration(np.random.default_rng(10))
     (tmp_path / "cal.h").write_text(export.to_c_header(cal))
-    (tmp_path / "both.c").write_text('#include "imuarm/calib.h"\n#include "cal.h"\n'
-                                     "double first_bias(void) { ImuCal c; c.acc.bias[0] = IMU_CAL_DATA.acc.bias[0]; "
-                                     "return c.acc.bias[0]; }\n")
+    (tmp_path / "both.c").write_text(
+        '#include "imuarm/calib.h"\n#include "cal.h"\n'
+        "double first_bias(void) { ImuCal c; c.acc.bias[0] = IMU_CAL_DATA.acc.bias[0]; "
+        "return c.acc.bias[0]; }\n"
+    )
     include = Path(__file__).resolve().parents[1] / "core" / "include"
-    subprocess.run(["cc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-I", str(include), "-c",
-                    "-o", str(tmp_path / "both.o"), str(tmp_path / "both.c")], check=True)
+    subprocess.run(
+        [
+            "cc",
+            "-std=c99",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-pedantic",
+            "-I",
+            str(include),
+            "-c",
+            "-o",
+            str(tmp_path / "both.o"),
+            str(tmp_path / "both.c"),
+        ],
+        check=True,
+    )

@@ -14,8 +14,17 @@ import math
 import numpy as np
 import pytest
 
-from imuarm.calibration.noise import (BIAS_INSTABILITY_FACTOR, allan_curve, allan_deviation, ekf6_r, load_noise,
-                                      noise_from_arrays, noise_from_recording, save_noise, static_covariance)
+from imuarm.calibration.noise import (
+    BIAS_INSTABILITY_FACTOR,
+    allan_curve,
+    allan_deviation,
+    ekf6_r,
+    load_noise,
+    noise_from_arrays,
+    noise_from_recording,
+    save_noise,
+    static_covariance,
+)
 from imuarm.device import DeviceLink
 from imuarm.record import Recorder
 from imuarm import chips
@@ -84,7 +93,7 @@ def test_static_covariance_recovers_cross_axis_terms():
     n = 100_000
     x = np.random.default_rng(8).standard_normal((n, 3)) @ sigma.T
     est = static_covariance(x, FS)
-    tol = 5.0 * np.sqrt((np.outer(np.diag(cov), np.diag(cov)) + cov ** 2) / n)  # 5σ of a sample covariance
+    tol = 5.0 * np.sqrt((np.outer(np.diag(cov), np.diag(cov)) + cov**2) / n)  # 5σ of a sample covariance
     assert np.all(np.abs(est - cov) < tol)
     assert est[1, 0] < 0  # the negative correlation of x and y is kept
 
@@ -109,7 +118,7 @@ def test_ekf6_r_matches_first_order_propagation_when_level():
     gyr = np.array([1e-3, 2e-3, 3e-3]) * rng.standard_normal((n, 3))
     r = ekf6_r(acc, gyr, FS, yaw_var_rad2=0.5)
     tol = 5.0 * math.sqrt(2.0 / n)  # 5σ of a sample variance
-    np.testing.assert_allclose(r[:2], [sd[1] ** 2 / g ** 2, sd[0] ** 2 / g ** 2], rtol=tol + 1e-3)
+    np.testing.assert_allclose(r[:2], [sd[1] ** 2 / g**2, sd[0] ** 2 / g**2], rtol=tol + 1e-3)
     assert r[2] == 0.5  # yaw is a setting
     np.testing.assert_allclose(r[3:], [1e-6, 4e-6, 9e-6], rtol=tol)
 
@@ -142,9 +151,9 @@ def test_noise_of_a_simulated_device_recording_matches_its_data_sheet_densities(
     # The simulator adds its white noise after the gain, so in nominal units the density is the model's; rounding
     # to counts adds LSB²/12 per sample (0.3 % of the gyro's variance, 15 % of the accelerometer's).
     lsb_g, lsb_a = chips.gyr_counts_to_rad_s(1.0), chips.acc_counts_to_m_s2(1.0)
-    gyr_expected = math.sqrt(N_GYR ** 2 + lsb_g ** 2 / (12 * FS))
+    gyr_expected = math.sqrt(N_GYR**2 + lsb_g**2 / (12 * FS))
     acc_nd = np.array(DeviceModel.default().accel.noise_density_m_s2_sqrt_hz)
-    acc_expected = np.sqrt(acc_nd ** 2 + lsb_a ** 2 / (12 * FS))
+    acc_expected = np.sqrt(acc_nd**2 + lsb_a**2 / (12 * FS))
     np.testing.assert_allclose(nm.gyr_noise_density, gyr_expected, rtol=0.05)
     np.testing.assert_allclose(nm.acc_noise_density, acc_expected, rtol=0.05)
     np.testing.assert_allclose(np.sqrt(np.diag(nm.mag_cov)), 0.2, rtol=0.1)  # σ_m of one HMC reading

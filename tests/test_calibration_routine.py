@@ -14,8 +14,13 @@ from imuarm.calibration import plans
 from imuarm.calibration.cli import solve_recording, solve_session
 from imuarm.calibration.plans import DEG, Plan, Static, make_sweep, with_joint
 from imuarm.calibration.routine import run_plan
-from imuarm.calibration.segment import (CalibrationError, coarse_clock_offset, flange_rates, rotation_chain,
-                                        segment_session)
+from imuarm.calibration.segment import (
+    CalibrationError,
+    coarse_clock_offset,
+    flange_rates,
+    rotation_chain,
+    segment_session,
+)
 from imuarm.calibration.session import read_session
 from imuarm.record import Recorder
 from imuarm.sim.cell import SimCell, flange_mount
@@ -193,8 +198,12 @@ def test_segmentation_refuses_a_device_that_moved_on_the_plate_during_a_static_p
     def hand_takes_it(p):  # after the sweep someone picks the device up and tilts it by 5° and back
         if p.index == 1:
             world = holder["cell"].world
-            world.take_in_hand(ScriptedMotion([Hold(0.5), Rotate((1, 0, 0), 5 * DEG, 20 * DEG, 0.1),
-                                               Rotate((1, 0, 0), -5 * DEG, 20 * DEG, 0.1)], t0_s=world.now()))
+            world.take_in_hand(
+                ScriptedMotion(
+                    [Hold(0.5), Rotate((1, 0, 0), 5 * DEG, 20 * DEG, 0.1), Rotate((1, 0, 0), -5 * DEG, 20 * DEG, 0.1)],
+                    t0_s=world.now(),
+                )
+            )
 
     cell = SimCell.create(seed=3)
     holder["cell"] = cell

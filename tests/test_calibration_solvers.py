@@ -43,10 +43,14 @@ def integer_count_device() -> DeviceModel:
     """No noise, misalignment or g-sensitivity, level and axis-aligned: the seed method's assumptions hold. Offsets are
     whole counts and gains give whole counts at 1 g and at the sweeps' 30 °/s, so rounding loses nothing."""
     ideal = DeviceModel.ideal()
-    acc = dataclasses.replace(ideal.accel, bias_m_s2=tuple(C_ACC * np.array([2.0, -3.0, 5.0])),
-                              scale_error=(4 / 256, -2 / 256, 6 / 256))           # 260, 254, 262 LSB/g
-    gyr = dataclasses.replace(ideal.gyro, bias_rad_s=tuple(C_GYR * np.array([-16.0, 48.0, -36.0])),
-                              scale_error=(0.75 / 431.25, -1.25 / 431.25, 2.75 / 431.25))  # 432, 430, 434 LSB at 30 °/s
+    acc = dataclasses.replace(
+        ideal.accel, bias_m_s2=tuple(C_ACC * np.array([2.0, -3.0, 5.0])), scale_error=(4 / 256, -2 / 256, 6 / 256)
+    )  # 260, 254, 262 LSB/g
+    gyr = dataclasses.replace(
+        ideal.gyro,
+        bias_rad_s=tuple(C_GYR * np.array([-16.0, 48.0, -36.0])),
+        scale_error=(0.75 / 431.25, -1.25 / 431.25, 2.75 / 431.25),
+    )  # 432, 430, 434 LSB at 30 °/s
     return dataclasses.replace(ideal, accel=acc, gyro=gyr)
 
 
@@ -65,8 +69,9 @@ def test_the_seed_method_recovers_a_noise_free_devices_offsets_and_gains_in_coun
     np.testing.assert_allclose(nums.acc_offset_lsb, [2, -3, 5], atol=1e-9)
     np.testing.assert_allclose(nums.acc_gain_g_per_lsb, [1 / 260, 1 / 254, 1 / 262], rtol=1e-12)
     np.testing.assert_allclose(nums.gyr_offset_lsb, [-16, 48, -36], atol=1e-9)
-    np.testing.assert_allclose(nums.gyr_gain_rad_s_per_lsb, np.array([1 / 432, 1 / 430, 1 / 434]) * 30 * DEG,
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        nums.gyr_gain_rad_s_per_lsb, np.array([1 / 432, 1 / 430, 1 / 434]) * 30 * DEG, rtol=1e-12
+    )
 
 
 def test_the_seed_calibration_is_the_devices_truth_in_the_files_model(seed_session):
@@ -102,9 +107,11 @@ def mini_full_plan() -> Plan:
     for k, up in enumerate(ups):
         q = plans.pose_near_heading(up, k * plans.GOLDEN_ANGLE_RAD, q)
         statics.append(Static(f"pose {k}", tuple(q), 1.0))
-    blocks = (sweep_block("z", with_joint(plans.Q_Z_DOWN, 6, -180 * DEG), 6, [(70.0, 360.0)], 0.7)
-              + sweep_block("x", with_joint(plans.Q_X_UP, 4, -135 * DEG), 4, [(55.0, 270.0)], 0.7)
-              + sweep_block("y", with_joint(plans.Q_Y_DOWN, 4, -135 * DEG), 4, [(55.0, 270.0)], 0.7))
+    blocks = (
+        sweep_block("z", with_joint(plans.Q_Z_DOWN, 6, -180 * DEG), 6, [(70.0, 360.0)], 0.7)
+        + sweep_block("x", with_joint(plans.Q_X_UP, 4, -135 * DEG), 4, [(55.0, 270.0)], 0.7)
+        + sweep_block("y", with_joint(plans.Q_Y_DOWN, 4, -135 * DEG), 4, [(55.0, 270.0)], 0.7)
+    )
     return Plan("mini", "full", tuple(statics[:5] + blocks + statics[5:]))
 
 
@@ -112,8 +119,10 @@ def noisy_device_without_bias_walk(seed: int) -> DeviceModel:
     """A random device, its bias random walks off: what is left is white noise, so the errors must follow the σ."""
     m = DeviceModel.random(seed)
     return dataclasses.replace(
-        m, accel=dataclasses.replace(m.accel, bias_random_walk_m_s2_per_sqrt_s=(0.0, 0.0, 0.0)),
-        gyro=dataclasses.replace(m.gyro, bias_random_walk_rad_s_per_sqrt_s=(0.0, 0.0, 0.0)))
+        m,
+        accel=dataclasses.replace(m.accel, bias_random_walk_m_s2_per_sqrt_s=(0.0, 0.0, 0.0)),
+        gyro=dataclasses.replace(m.gyro, bias_random_walk_rad_s_per_sqrt_s=(0.0, 0.0, 0.0)),
+    )
 
 
 @pytest.fixture(scope="module")

@@ -140,9 +140,14 @@ def test_integrate_rotation_of_a_constant_rate_is_the_exact_rotation():
 
 def _ferraris_session(model):
     """Six axis-aligned holds and three 360° turns about x, y, z from the x_p, y_p, z_p poses."""
-    q_up = {"z_p": (1, 0, 0, 0), "z_a": (0, 1, 0, 0), "x_p": (math.sqrt(.5), 0, -math.sqrt(.5), 0),
-            "x_a": (math.sqrt(.5), 0, math.sqrt(.5), 0), "y_p": (math.sqrt(.5), math.sqrt(.5), 0, 0),
-            "y_a": (math.sqrt(.5), -math.sqrt(.5), 0, 0)}
+    q_up = {
+        "z_p": (1, 0, 0, 0),
+        "z_a": (0, 1, 0, 0),
+        "x_p": (math.sqrt(0.5), 0, -math.sqrt(0.5), 0),
+        "x_a": (math.sqrt(0.5), 0, math.sqrt(0.5), 0),
+        "y_p": (math.sqrt(0.5), math.sqrt(0.5), 0, 0),
+        "y_a": (math.sqrt(0.5), -math.sqrt(0.5), 0, 0),
+    }
     sections, pieces, t0 = {}, [], 0.0
     for name in tb.FERRARIS_POSES:
         m = ScriptedMotion([Hold(3.0)], q0_wxyz=q_up[name], t0_s=t0)
@@ -150,8 +155,9 @@ def _ferraris_session(model):
         sections[name] = (t0 + 0.5, t0 + 2.5)
         t0 += 3.0
     for axis, name in zip(np.eye(3), tb.FERRARIS_TURNS):
-        m = ScriptedMotion([Hold(1.0), Rotate(axis, -2 * math.pi, 3.0, ramp_s=0.5), Hold(1.0)],
-                           q0_wxyz=q_up[name[0] + "_p"], t0_s=t0)
+        m = ScriptedMotion(
+            [Hold(1.0), Rotate(axis, -2 * math.pi, 3.0, ramp_s=0.5), Hold(1.0)], q0_wxyz=q_up[name[0] + "_p"], t0_s=t0
+        )
         pieces.append((m, t0, m.t_end_s))
         sections[name] = (t0 + 0.5, m.t_end_s - 0.5)
         t0 = m.t_end_s
@@ -160,11 +166,22 @@ def _ferraris_session(model):
 
 def test_ferraris_recovers_the_simulated_parameters_exactly_without_noise():
     base = DeviceModel.default()
-    model = dataclasses.replace(DeviceModel.ideal(), accel=dataclasses.replace(
-        DeviceModel.ideal().accel, bias_m_s2=base.accel.bias_m_s2, scale_error=base.accel.scale_error,
-        misalignment_deg=base.accel.misalignment_deg), gyro=dataclasses.replace(
-        DeviceModel.ideal().gyro, bias_rad_s=base.gyro.bias_rad_s, scale_error=base.gyro.scale_error,
-        misalignment_deg=base.gyro.misalignment_deg, simulate_dlpf=False))
+    model = dataclasses.replace(
+        DeviceModel.ideal(),
+        accel=dataclasses.replace(
+            DeviceModel.ideal().accel,
+            bias_m_s2=base.accel.bias_m_s2,
+            scale_error=base.accel.scale_error,
+            misalignment_deg=base.accel.misalignment_deg,
+        ),
+        gyro=dataclasses.replace(
+            DeviceModel.ideal().gyro,
+            bias_rad_s=base.gyro.bias_rad_s,
+            scale_error=base.gyro.scale_error,
+            misalignment_deg=base.gyro.misalignment_deg,
+            simulate_dlpf=False,
+        ),
+    )
     pieces, sec_t = _ferraris_session(model)
     sim = ImuSimulator(model, seed=0, rate_hz=FS)
     rows = []
@@ -199,8 +216,15 @@ def test_read_sections_names_a_missing_section(tmp_path):
 def test_tables_read_named_columns_with_units(tmp_path):
     path = tmp_path / "a.csv"
     path.write_text("# a comment\nt_ms;gz;gy;gx;az;ay;ax\n0;0;0;90;1;0;0\n10;0;0;90;1;0;0\n20;0;0;90;1;0;0\n")
-    table = read_table(path, acc_columns="ax,ay,az", gyr_columns=["gx", "gy", "gz"], time_column="t_ms",
-                       time_unit="ms", acc_unit="g", gyr_unit="deg/s")
+    table = read_table(
+        path,
+        acc_columns="ax,ay,az",
+        gyr_columns=["gx", "gy", "gz"],
+        time_column="t_ms",
+        time_unit="ms",
+        acc_unit="g",
+        gyr_unit="deg/s",
+    )
     assert table.rate_hz == pytest.approx(100.0)
     np.testing.assert_allclose(table.acc_m_s2[0], [0, 0, G])
     np.testing.assert_allclose(table.gyr_rad_s[0], [math.pi / 2, 0, 0])
@@ -210,8 +234,15 @@ def test_tables_read_named_columns_with_units(tmp_path):
 def test_tables_read_positional_columns_in_counts_with_a_scale(tmp_path):
     path = tmp_path / "a.txt"
     path.write_text("1 2 256 14 0 0\n1 2 256 14 0 0\n")
-    table = read_table(path, acc_columns=[0, 1, 2], gyr_columns="3,4,5", rate_hz=50.0, acc_unit="counts",
-                       gyr_unit="counts", gyr_scale=0.001)
+    table = read_table(
+        path,
+        acc_columns=[0, 1, 2],
+        gyr_columns="3,4,5",
+        rate_hz=50.0,
+        acc_unit="counts",
+        gyr_unit="counts",
+        gyr_scale=0.001,
+    )
     np.testing.assert_allclose(table.acc_m_s2[0], np.array([1, 2, 256]) * chips.acc_counts_to_m_s2(1.0))
     np.testing.assert_allclose(table.gyr_rad_s[0], [0.014, 0, 0])
     np.testing.assert_allclose(table.t_s, [0.0, 0.02])
@@ -273,8 +304,14 @@ def test_imucal_session_calibrates_and_its_turns_come_closer_to_360_degrees(imuc
 @needs_imucal
 def test_imucal_session_with_known_turns_agrees_with_ferraris(imucal_table):
     tumble = tb.calibrate_table(imucal_table, turn_angle_deg=360.0).calibration
-    ferraris = tb.ferraris(imucal_table.acc_m_s2, imucal_table.gyr_rad_s, imucal_table.rate_hz,
-                           tb.read_sections(IMUCAL_SECTIONS), -360.0, G)
+    ferraris = tb.ferraris(
+        imucal_table.acc_m_s2,
+        imucal_table.gyr_rad_s,
+        imucal_table.rate_hz,
+        tb.read_sections(IMUCAL_SECTIONS),
+        -360.0,
+        G,
+    )
     np.testing.assert_allclose(np.diag(tumble.gyr.matrix), np.diag(ferraris.gyr.matrix), atol=0.003)
     np.testing.assert_allclose(tumble.gyr.bias, ferraris.gyr.bias, atol=math.radians(0.02))
 
@@ -282,8 +319,22 @@ def test_imucal_session_with_known_turns_agrees_with_ferraris(imucal_table):
 @needs_imucal
 def test_command_line_writes_a_calibration_file_that_loads(tmp_path, capsys):
     out = tmp_path / "cal.yaml"
-    assert tb.main([str(IMUCAL_CSV), "--rate-hz", "102.4", "--gyr-unit", "deg/s", "--out", str(out),
-                    "--report-dir", str(tmp_path / "report")]) == 0
+    assert (
+        tb.main(
+            [
+                str(IMUCAL_CSV),
+                "--rate-hz",
+                "102.4",
+                "--gyr-unit",
+                "deg/s",
+                "--out",
+                str(out),
+                "--report-dir",
+                str(tmp_path / "report"),
+            ]
+        )
+        == 0
+    )
     cal = calfile.load(out)
     assert cal.method == "tumble" and cal.counts_to_si["gyr_rad_s_per_lsb"] == pytest.approx(math.pi / 180)
     assert (tmp_path / "report" / "acc_gravity_norm.png").stat().st_size > 1000

@@ -20,9 +20,27 @@ def sim_device(tmp_path):
     port = tmp_path / "imuarm-dev"
     faults = tmp_path / "faults.yaml"
     faults.write_text("- {kind: drop, start_s: 0.0, probability: 0.0}\n")
-    proc = subprocess.Popen([sys.executable, "-m", "imuarm.cli", "sim", "device", "--link", str(port), "--seed", "7",
-                             "--speed", "4", "--seconds", "60", "--faults", str(faults)],
-                            stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "imuarm.cli",
+            "sim",
+            "device",
+            "--link",
+            str(port),
+            "--seed",
+            "7",
+            "--speed",
+            "4",
+            "--seconds",
+            "60",
+            "--faults",
+            str(faults),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     first = proc.stdout.readline()  # printed once the port exists
     assert "virtual handheld on" in first
     yield str(port)
@@ -68,6 +86,7 @@ _SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
 def test_attitude_on_a_broad_trial_writes_unit_quaternions_and_reports_the_error(tmp_path, capsys):
     import numpy as np
     from pathlib import Path
+
     out = tmp_path / "q.csv"
     trial = str(Path(__file__).resolve().parents[2] / "shared/data/broad/02_undisturbed_slow_rotation_B.mat")
     assert cli.main(["attitude", "--input", trial, "--method", "ekf6", "--out", str(out)]) == 0
@@ -79,6 +98,7 @@ def test_attitude_on_a_broad_trial_writes_unit_quaternions_and_reports_the_error
 
 def test_attitude_refuses_an_unknown_method_by_name(tmp_path, capsys):
     from pathlib import Path
+
     trial = str(Path(__file__).resolve().parents[2] / "shared/data/broad/02_undisturbed_slow_rotation_B.mat")
     assert cli.main(["attitude", "--input", trial, "--method", "kalman9000"]) == 2
     assert "unknown attitude method 'kalman9000'" in capsys.readouterr().err
@@ -86,8 +106,26 @@ def test_attitude_refuses_an_unknown_method_by_name(tmp_path, capsys):
 
 def test_teleop_runs_against_imuarm_sim_and_engages_the_level_handheld(tmp_path):
     port = tmp_path / "dev"
-    sim = subprocess.Popen([sys.executable, "-m", "imuarm.cli", "sim", "--port", "0", "--monitor-port", "0",
-                            "--link", str(port), "--seed", "4", "--seconds", "60"], stdout=subprocess.PIPE, text=True)
+    sim = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "imuarm.cli",
+            "sim",
+            "--port",
+            "0",
+            "--monitor-port",
+            "0",
+            "--link",
+            str(port),
+            "--seed",
+            "4",
+            "--seconds",
+            "60",
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         sim.stdout.readline()
         address = sim.stdout.readline().split(" on ")[1].split(" ")[0]
@@ -96,9 +134,29 @@ def test_teleop_runs_against_imuarm_sim_and_engages_the_level_handheld(tmp_path)
         # accepts (100 ms) before the supervisor latches a stale-stream fault (that rule has its own tests)
         cfg = tmp_path / "teleop.yaml"
         cfg.write_text("stale_timeout_s: 0.1\nrobot_state_timeout_s: 1.0\n")
-        out = subprocess.run([sys.executable, "-m", "imuarm.cli", "teleop", "--port", str(port), "--robot", address,
-                              "--engage", "--seconds", "4", "--record", str(rec), "--config", str(cfg)],
-                             capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL)
+        out = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "imuarm.cli",
+                "teleop",
+                "--port",
+                str(port),
+                "--robot",
+                address,
+                "--engage",
+                "--seconds",
+                "4",
+                "--record",
+                str(rec),
+                "--config",
+                str(cfg),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            stdin=subprocess.DEVNULL,
+        )
     finally:
         sim.terminate()
         sim.wait(timeout=10)
@@ -115,10 +173,27 @@ def test_calibrate_tumble_calibrates_the_imucal_session(tmp_path, capsys):
     from pathlib import Path
 
     from imuarm.calibration import file as calfile
+
     session = Path(__file__).resolve().parents[2] / "shared/data/imucal/example_ferraris_session.csv"
     out = tmp_path / "cal.yaml"
-    assert cli.main(["calibrate", "--plan", "tumble", "--input", str(session), "--rate-hz", "102.4",
-                     "--gyr-unit", "deg/s", "--out", str(out)]) == 0
+    assert (
+        cli.main(
+            [
+                "calibrate",
+                "--plan",
+                "tumble",
+                "--input",
+                str(session),
+                "--rate-hz",
+                "102.4",
+                "--gyr-unit",
+                "deg/s",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     cal = calfile.load(out)
     assert cal.method == "tumble"
     # a vendor-scaled accelerometer: the fit's scales stay within a few % of one
@@ -131,8 +206,9 @@ def test_calibrate_without_port_or_recording_says_what_to_give(capsys):
 
 
 def test_calibrate_with_an_output_named_tumble_stays_on_the_arm_plan_and_keeps_it(capsys):
-    args = cli.build_parser().parse_args(["calibrate", "--plan", "full", "--port", "/dev/x", "--robot", "h:1",
-                                          "--out", "tumble"])
+    args = cli.build_parser().parse_args(
+        ["calibrate", "--plan", "full", "--port", "/dev/x", "--robot", "h:1", "--out", "tumble"]
+    )
     assert (args.plan, args.out, args.port, args.func) == ("full", "tumble", "/dev/x", cli.cmd_calibrate)
     assert cli.main(["calibrate", "--plan", "full", "--out", "tumble"]) == 2
     assert "give --port" in capsys.readouterr().err  # the arm's plan asked for its links, not tumble for a table
@@ -163,8 +239,25 @@ def test_calibrate_tumble_reads_a_table_named_tumble(tmp_path, monkeypatch, caps
     import shutil
 
     from imuarm.calibration import file as calfile
+
     shutil.copy(_SHARED / "imucal/example_ferraris_session.csv", tmp_path / "tumble")
     monkeypatch.chdir(tmp_path)
-    assert cli.main(["calibrate", "--plan", "tumble", "--input", "tumble", "--rate-hz", "102.4", "--gyr-unit",
-                     "deg/s", "--out", "cal.yaml"]) == 0
+    assert (
+        cli.main(
+            [
+                "calibrate",
+                "--plan",
+                "tumble",
+                "--input",
+                "tumble",
+                "--rate-hz",
+                "102.4",
+                "--gyr-unit",
+                "deg/s",
+                "--out",
+                "cal.yaml",
+            ]
+        )
+        == 0
+    )
     assert calfile.load(tmp_path / "cal.yaml").method == "tumble"

@@ -111,12 +111,12 @@ def test_decoder_returns_other_versions_and_counts_them():
 
 def test_pack_sample_writes_little_endian_twos_complement():
     payload = _core.pack_sample((-32768, -1, 32767), (1, 0, -2), (256, 0, 0), -13200, 0x01)
-    want = bytes.fromhex("0080" "ffff" "ff7f" "0100" "0000" "feff" "0001" "0000" "0000" "70cc" "01")
+    want = bytes.fromhex("0080ffffff7f01000000feff00010000000070cc01")
     assert payload == want
 
 
 def test_unpack_sample_reads_the_sign_of_0x8000_0xffff_0x7fff():
-    payload = bytes.fromhex("0080ffffff7f" "0080ffffff7f" "0080ffffff7f" "ffff" "1e")
+    payload = bytes.fromhex("0080ffffff7f0080ffffff7f0080ffffff7fffff1e")
     assert _core.unpack_sample(payload) == ((-32768, -1, 32767),) * 3 + (-1, 0x1E)
 
 
@@ -146,5 +146,6 @@ def test_every_sample_frame_decodes_to_what_was_encoded(seq, t_us, payload):
     assert wire.index(0) == len(wire) - 1
     assert len(wire) <= _core.MAX_ENCODED + 1
     assert struct.unpack("<H", _core.cobs_decode(wire[:-1])[-2:])[0] == binascii.crc_hqx(
-        bytes([1, 1]) + struct.pack("<HI", seq, t_us) + payload, 0xFFFF)
+        bytes([1, 1]) + struct.pack("<HI", seq, t_us) + payload, 0xFFFF
+    )
     assert _core.FrameDecoder().push(wire) == [(1, 0x01, seq, t_us, payload)]

@@ -61,8 +61,9 @@ def test_magnetometer_is_flagged_fresh_at_its_own_rate():
 
 def test_scheduled_faults_give_exactly_the_expected_statistics():
     # windows sit half a period off the 100 Hz sample instants, so the counts are exact
-    faults = LinkFaults(seed=1, schedule=[Fault("drop", 0.995, 1.495), Fault("corrupt", 1.995, 2.195),
-                                          Fault("silence", 2.995, 3.245)])
+    faults = LinkFaults(
+        seed=1, schedule=[Fault("drop", 0.995, 1.495), Fault("corrupt", 1.995, 2.195), Fault("silence", 2.995, 3.245)]
+    )
     link, device = _link(faults)
     _stream(link, 4.0)
     truth = device.faults.counts
@@ -240,17 +241,21 @@ def test_each_kind_of_received_frame_is_delivered_or_counted_once():
     sample = m.Sample((1, -2, 3), (-400, 500, -600), (7, 8, -9), -13200, int(m.SampleFlag.MAG_FRESH))
     bad_crc = bytearray(fr.cobs_decode(m.encode(sample, 4, 40_000)[:-1]))
     bad_crc[-1] ^= 0x01
-    device_end.write(m.encode(sample, 0, 10_000)
-                     + fr.encode_frame(int(m.MsgType.SAMPLE), 1, 20_000, sample.pack()[:20])  # payload error
-                     + fr.encode_frame(int(m.MsgType.SAMPLE), 2, 30_000, sample.pack(), version=2)  # version
-                     + fr.encode_frame(0x3F, 3, 35_000, b"")  # unknown type: a payload (message) error
-                     + fr.cobs_encode(bytes(bad_crc)) + b"\x00"  # CRC: a corrupt frame
-                     + m.encode(sample, 5, 50_000))
+    device_end.write(
+        m.encode(sample, 0, 10_000)
+        + fr.encode_frame(int(m.MsgType.SAMPLE), 1, 20_000, sample.pack()[:20])  # payload error
+        + fr.encode_frame(int(m.MsgType.SAMPLE), 2, 30_000, sample.pack(), version=2)  # version
+        + fr.encode_frame(0x3F, 3, 35_000, b"")  # unknown type: a payload (message) error
+        + fr.cobs_encode(bytes(bad_crc))
+        + b"\x00"  # CRC: a corrupt frame
+        + m.encode(sample, 5, 50_000)
+    )
     link.poll(0.0)
     got = link.pending()
     assert [(s.seq, s.t_dev_s, s.acc, s.gyr, s.mag, s.temp, s.mag_fresh) for s in got] == [
         (0, 10_000 * 1e-6, (1, -2, 3), (-400, 500, -600), (7, 8, -9), -13200, True),
-        (5, 50_000 * 1e-6, (1, -2, 3), (-400, 500, -600), (7, 8, -9), -13200, True)]
+        (5, 50_000 * 1e-6, (1, -2, 3), (-400, 500, -600), (7, 8, -9), -13200, True),
+    ]
     st = link.stats
     # frames_ok: the two samples and the frames whose message layer failed after an intact frame (0, 5)…
     assert (st.samples, st.frames_ok, st.version_mismatch, st.frames_corrupt) == (2, 2, 1, 3)

@@ -133,8 +133,9 @@ def test_the_c_pieces_equal_the_python_reference_pieces():
         mag = rng.normal(size=3)
         acc = rng.normal(size=3)
         assert np.allclose(_core.ekf6_euler_rate(e, w, 1e-3)[0], py.euler_rate(e, w, 1e-3)[0], rtol=0, atol=1e-13)
-        assert np.allclose(_core.ekf6_euler_rate_jacobian(e, w, 1e-3), py.euler_rate_jacobian(e, w, 1e-3),
-                           rtol=0, atol=1e-13)
+        assert np.allclose(
+            _core.ekf6_euler_rate_jacobian(e, w, 1e-3), py.euler_rate_jacobian(e, w, 1e-3), rtol=0, atol=1e-13
+        )
         assert _core.ekf6_measure_tilt(acc) == py.measure_tilt(acc)
         assert _core.ekf6_measure_heading(mag, e[0], e[1], 0.1) == py.measure_heading(mag, e[0], e[1], 0.1)
         assert np.allclose(_core.ekf6_euler_to_quaternion(e), quat.euler_to_quaternion(e), rtol=0, atol=1e-15)
@@ -143,11 +144,14 @@ def test_the_c_pieces_equal_the_python_reference_pieces():
 # --- synthetic motions with a known truth ---------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("omega, duration_s", [
-    ((1.0, 0.0, 0.0), 8.0),  # roll through ±180° more than once
-    ((0.0, 1.0, 0.0), 1.0),  # pitch to 57°, well short of 90°
-    ((0.0, 0.0, -1.0), 8.0),  # yaw through ±180°
-])
+@pytest.mark.parametrize(
+    "omega, duration_s",
+    [
+        ((1.0, 0.0, 0.0), 8.0),  # roll through ±180° more than once
+        ((0.0, 1.0, 0.0), 1.0),  # pitch to 57°, well short of 90°
+        ((0.0, 0.0, -1.0), 8.0),  # yaw through ±180°
+    ],
+)
 def test_a_constant_rate_about_one_axis_follows_the_closed_form_truth_to_rounding(impl, omega, duration_s):
     # From identity, a rotation about one body axis changes one Euler angle at the constant rate: the first-order
     # time update (Eq. 3) is then exact and the ideal measurements agree with it, so only rounding remains.
@@ -184,8 +188,9 @@ def test_at_rest_with_a_gyro_bias_the_measurements_hold_the_angles_at_a_small_co
     f = impl(s)
     f.run(np.tile(bias, (n, 1)), acc, mag, np.full(n, dt))
     euler_60s = f.euler
-    offset = [(1.0 - k) / k * b * dt for k, b in
-              ((steady_gain(s.q_diag[i], s.r_diag[i], dt), bias[i]) for i in range(3))]
+    offset = [
+        (1.0 - k) / k * b * dt for k, b in ((steady_gain(s.q_diag[i], s.r_diag[i], dt), bias[i]) for i in range(3))
+    ]
     assert euler_60s[0] == pytest.approx(offset[0], rel=0.02)
     assert euler_60s[1] == pytest.approx(offset[1], rel=0.02)
     # Yaw also sees the a-priori pitch error θ⁻ = offset_θ + b_q Δt: the magnetometer is de-rotated with it
@@ -301,13 +306,16 @@ def test_the_settings_defaults_are_the_c_defaults_and_those_documented():
         assert text in doc
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    (dict(r_diag=(0.0,) * 6), "r_diag: measurement variances must be > 0"),
-    (dict(q_diag=(1.0,) * 5), r"q_diag: expected 6 numbers"),
-    (dict(q_diag=(-1.0,) + (1.0,) * 5), "q_diag: process noise densities must be >= 0"),
-    (dict(gimbal_margin_rad=2.0), r"gimbal_margin_rad: must be in \(0, pi/2\)"),
-    (dict(mag_declination_rad=math.nan), "mag_declination_rad: must be finite"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(r_diag=(0.0,) * 6), "r_diag: measurement variances must be > 0"),
+        (dict(q_diag=(1.0,) * 5), r"q_diag: expected 6 numbers"),
+        (dict(q_diag=(-1.0,) + (1.0,) * 5), "q_diag: process noise densities must be >= 0"),
+        (dict(gimbal_margin_rad=2.0), r"gimbal_margin_rad: must be in \(0, pi/2\)"),
+        (dict(mag_declination_rad=math.nan), "mag_declination_rad: must be finite"),
+    ],
+)
 def test_invalid_settings_are_refused_with_a_message_naming_the_field(kwargs, message):
     with pytest.raises(ValueError, match=message):
         Ekf6Settings(**kwargs)

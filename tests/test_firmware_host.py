@@ -34,14 +34,16 @@ HOST_BUILD = REPO / "build" / "fw-host"
 
 # ---- building and running the firmware -------------------------------------------------------------------------
 
+
 def cmake_build(build_dir: Path, target: str, *configure_args: str) -> None:
     """Configure (once) and build `target` of the stand-alone firmware project; fails the test with the log."""
     if shutil.which("cmake") is None:
         pytest.skip("cmake is not installed: the firmware cannot be built (apt-get install -y cmake)")
     if not (build_dir / "CMakeCache.txt").exists():
         gen = ["-G", "Ninja"] if shutil.which("ninja") else []
-        run = subprocess.run(["cmake", "-S", str(FW_DIR), "-B", str(build_dir), *gen, *configure_args],
-                             capture_output=True, text=True)
+        run = subprocess.run(
+            ["cmake", "-S", str(FW_DIR), "-B", str(build_dir), *gen, *configure_args], capture_output=True, text=True
+        )
         if run.returncode != 0:
             pytest.fail(f"configuring the firmware failed:\n{run.stdout}\n{run.stderr}")
     run = subprocess.run(["cmake", "--build", str(build_dir), "--target", target], capture_output=True, text=True)
@@ -81,8 +83,9 @@ class HostFirmware:
     """One run of imuarm_fw_host: its pseudo-terminal opened by a DeviceLink, its stdin for fault injection."""
 
     def __init__(self, exe: Path, args: tuple[str, ...]) -> None:
-        self.proc = subprocess.Popen([str(exe), *args], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE)
+        self.proc = subprocess.Popen(
+            [str(exe), *args], stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE
+        )
         self.out = LineReader(self.proc.stdout.fileno())
         line = self.out.readline()
         assert line.startswith("PTY "), line
@@ -127,6 +130,7 @@ def start_firmware(fw_host_exe):
 
 # ---- what the host expects of the on-board filter (shared with test_firmware_qemu.py) ---------------------------
 
+
 def wait_for(predicate, link: DeviceLink, timeout_s: float = 3.0, what: str = "data"):
     """Poll the link until predicate() is true."""
     end = time.monotonic() + timeout_s
@@ -164,8 +168,11 @@ def stream_both(link: DeviceLink, count: int, rate_hz: int = 100):
 
 def nominal_si(s, mag_part: str, mag_gain: int):
     """The firmware's nominal conversion (the same data-sheet constants as imuarm.chips)."""
-    return ([chips.acc_counts_to_m_s2(c) for c in s.acc], [chips.gyr_counts_to_rad_s(c) for c in s.gyr],
-            [chips.mag_counts_to_ut(c, mag_part, mag_gain) for c in s.mag])
+    return (
+        [chips.acc_counts_to_m_s2(c) for c in s.acc],
+        [chips.gyr_counts_to_rad_s(c) for c in s.gyr],
+        [chips.mag_counts_to_ut(c, mag_part, mag_gain) for c in s.mag],
+    )
 
 
 def replay_attitude(pairs, rate_hz: int, convert):
@@ -232,6 +239,7 @@ def as_doubles(rows) -> np.ndarray:
 
 # ---- calibration blob: the firmware's conversion, op for op (app/calblob.c, core/src/calib.c) ----------------------
 
+
 @dataclasses.dataclass
 class BlobConversion:
     """Python twin of the firmware's calibration for a parsed blob: the blob read as app/calblob.c reads it (float32,
@@ -247,9 +255,11 @@ class BlobConversion:
         c01 = k[1][2] * k[2][0] - k[1][0] * k[2][2]
         c02 = k[1][0] * k[2][1] - k[1][1] * k[2][0]
         det = k[0][0] * c00 + k[0][1] * c01 + k[0][2] * c02
-        return ((c00 / det, (k[0][2] * k[2][1] - k[0][1] * k[2][2]) / det, (k[0][1] * k[1][2] - k[0][2] * k[1][1]) / det),
-                (c01 / det, (k[0][0] * k[2][2] - k[0][2] * k[2][0]) / det, (k[0][2] * k[1][0] - k[0][0] * k[1][2]) / det),
-                (c02 / det, (k[0][1] * k[2][0] - k[0][0] * k[2][1]) / det, (k[0][0] * k[1][1] - k[0][1] * k[1][0]) / det))
+        return (
+            (c00 / det, (k[0][2] * k[2][1] - k[0][1] * k[2][2]) / det, (k[0][1] * k[1][2] - k[0][2] * k[1][1]) / det),
+            (c01 / det, (k[0][0] * k[2][2] - k[0][2] * k[2][0]) / det, (k[0][2] * k[1][0] - k[0][0] * k[1][2]) / det),
+            (c02 / det, (k[0][1] * k[2][0] - k[0][0] * k[2][1]) / det, (k[0][0] * k[1][1] - k[0][1] * k[1][0]) / det),
+        )
 
     @staticmethod
     def matvec(a, v):
@@ -278,8 +288,10 @@ class BlobConversion:
         if blob[5] & 1:
             s, h, k, r = take(1)[0], take(3), mat(take(9)), mat(take(9))
             kinv = cls.inverse(k)
-            corr = tuple(tuple(r[i][0] * kinv[0][j] + r[i][1] * kinv[1][j] + r[i][2] * kinv[2][j] for j in range(3))
-                         for i in range(3))
+            corr = tuple(
+                tuple(r[i][0] * kinv[0][j] + r[i][1] * kinv[1][j] + r[i][2] * kinv[2][j] for j in range(3))
+                for i in range(3)
+            )
             mag = (s, h, corr)
         return cls(acc, gyr, mag)
 
@@ -305,15 +317,21 @@ def example_blob(device_id=None) -> bytes:
     except ImportError as exc:  # the calibration package is another issue's work
         pytest.skip(f"imuarm.calibration is not available ({exc}): cannot build a calibration blob")
     cal = Calibration.nominal(device_id=device_id)
-    acc = dataclasses.replace(cal.acc, bias=np.array([0.1, -0.2, 0.3]), tempco=np.array([0.001, 0.0, -0.002]),
-                              matrix=np.array([[1.02, 0.01, 0.0], [0.0, 0.98, 0.02], [0.01, 0.0, 1.01]]))
-    gyr = dataclasses.replace(cal.gyr, bias=np.array([0.01, -0.02, 0.005]), matrix=np.eye(3) * 1.01,
-                              g_sensitivity=np.full((3, 3), 1e-4))
+    acc = dataclasses.replace(
+        cal.acc,
+        bias=np.array([0.1, -0.2, 0.3]),
+        tempco=np.array([0.001, 0.0, -0.002]),
+        matrix=np.array([[1.02, 0.01, 0.0], [0.0, 0.98, 0.02], [0.01, 0.0, 1.01]]),
+    )
+    gyr = dataclasses.replace(
+        cal.gyr, bias=np.array([0.01, -0.02, 0.005]), matrix=np.eye(3) * 1.01, g_sensitivity=np.full((3, 3), 1e-4)
+    )
     mag = dataclasses.replace(cal.mag, hard_iron_ut=np.array([5.0, -3.0, 2.0]), matrix=np.diag([1.1, 0.9, 1.0]))
     return to_blob(cal.replace(acc=acc, gyr=gyr, mag=mag))
 
 
 # ---- raw frames (for what DeviceLink itself never sends) --------------------------------------------------------
+
 
 def raw_command(link: DeviceLink, wire: bytes, type_: int, seq: int, timeout_s: float = 1.0) -> m.Ack | None:
     """Write raw wire bytes; return the ACK that echoes (type_, seq), or None if none came within timeout_s."""
@@ -339,6 +357,7 @@ def raw_command(link: DeviceLink, wire: bytes, type_: int, seq: int, timeout_s: 
 
 # ---- tests -------------------------------------------------------------------------------------------------------
 
+
 def test_identify_reports_the_firmware_and_the_shared_schema(start_firmware):
     fw = start_firmware("--device-id", "0x1234ABCD")
     info = fw.link.identify()
@@ -347,8 +366,14 @@ def test_identify_reports_the_firmware_and_the_shared_schema(start_firmware):
     assert (info.fw_major, info.fw_minor, info.fw_patch) == (0, 1, 0)
     assert (info.acc_part, info.gyr_part, info.mag_part) == (1, 1, m.MagPart.HMC5883L)
     assert info.capabilities == 0x03 and info.calib_size == 512
-    assert (info.rate_hz, info.acc_range_g, info.gyr_dlpf, info.mag_gain, info.mag_rate, info.streaming) == \
-        (100, 16, 3, 1, 6, 0)
+    assert (info.rate_hz, info.acc_range_g, info.gyr_dlpf, info.mag_gain, info.mag_rate, info.streaming) == (
+        100,
+        16,
+        3,
+        1,
+        6,
+        0,
+    )
     assert fw.link.get_status() == m.Status(0, 0, 0, 0, 0)
 
 
@@ -394,8 +419,11 @@ def test_rate_and_ranges_reach_the_chips(start_firmware):
     span_s = samples[-1].t_dev_s - samples[5].t_dev_s
     assert 0.8 * 30 * span_s < len(fresh) < 1.2 * 30 * span_s + 1  # a 30 Hz magnetometer
     # the field at gain 3: 20 uT north, 44 down, seen tilted by 10 deg, at 660 LSB/Ga
-    assert fresh[-1].mag == (0, round(0.20 * np.cos(np.radians(10)) * 660 - 0.44 * np.sin(np.radians(10)) * 660),
-                             round(-0.20 * np.sin(np.radians(10)) * 660 - 0.44 * np.cos(np.radians(10)) * 660))
+    assert fresh[-1].mag == (
+        0,
+        round(0.20 * np.cos(np.radians(10)) * 660 - 0.44 * np.sin(np.radians(10)) * 660),
+        round(-0.20 * np.sin(np.radians(10)) * 660 - 0.44 * np.cos(np.radians(10)) * 660),
+    )
 
 
 def test_settings_and_self_test_are_refused_while_streaming(start_firmware):
@@ -418,12 +446,20 @@ def test_settings_and_self_test_are_refused_while_streaming(start_firmware):
 def test_bad_and_corrupted_frames_are_answered_or_counted(start_firmware):
     link = start_firmware().link
     assert raw_command(link, fr.encode_frame(0x5A, 40, 0), 0x5A, 40).status == m.AckStatus.UNKNOWN_COMMAND
-    assert raw_command(link, fr.encode_frame(m.MsgType.SAMPLE, 41, 0, bytes(21)), m.MsgType.SAMPLE, 41).status \
+    assert (
+        raw_command(link, fr.encode_frame(m.MsgType.SAMPLE, 41, 0, bytes(21)), m.MsgType.SAMPLE, 41).status
         == m.AckStatus.UNKNOWN_COMMAND
-    assert raw_command(link, fr.encode_frame(m.MsgType.PING, 42, 0, b"\x01\x02"), m.MsgType.PING, 42).status \
+    )
+    assert (
+        raw_command(link, fr.encode_frame(m.MsgType.PING, 42, 0, b"\x01\x02"), m.MsgType.PING, 42).status
         == m.AckStatus.BAD_LENGTH
-    assert raw_command(link, fr.encode_frame(m.MsgType.WRITE_CALIB, 43, 0, b"\x00\x00\x05\x01"),
-                       m.MsgType.WRITE_CALIB, 43).status == m.AckStatus.BAD_LENGTH
+    )
+    assert (
+        raw_command(
+            link, fr.encode_frame(m.MsgType.WRITE_CALIB, 43, 0, b"\x00\x00\x05\x01"), m.MsgType.WRITE_CALIB, 43
+        ).status
+        == m.AckStatus.BAD_LENGTH
+    )
     ack = raw_command(link, fr.encode_frame(m.MsgType.IDENTIFY, 44, 0, version=9), m.MsgType.IDENTIFY, 44)
     assert ack.status == m.AckStatus.VERSION_MISMATCH
     wire = bytearray(fr.encode_frame(m.MsgType.IDENTIFY, 45, 0))

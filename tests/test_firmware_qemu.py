@@ -17,8 +17,19 @@ import pytest
 
 from imuarm.device import DeviceLink
 from imuarm.protocol import messages as m
-from test_firmware_host import (FW_DIR, REPO, LineReader, as_doubles, assert_on_the_grid, cmake_build, nominal_si,
-                                parse_vector_output, reference_vectors, replay_attitude, stream_both)
+from test_firmware_host import (
+    FW_DIR,
+    REPO,
+    LineReader,
+    as_doubles,
+    assert_on_the_grid,
+    cmake_build,
+    nominal_si,
+    parse_vector_output,
+    reference_vectors,
+    replay_attitude,
+    stream_both,
+)
 
 INSTALL = "apt-get install -y gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm"
 MPS2_BUILD = REPO / "build" / "fw-mps2"
@@ -27,7 +38,8 @@ MACHINE = ["-M", "mps2-an385", "-display", "none", "-monitor", "none"]
 
 pytestmark = pytest.mark.skipif(
     shutil.which("arm-none-eabi-gcc") is None or QEMU is None,
-    reason=f"Cortex-M build and QEMU not available: {INSTALL}")
+    reason=f"Cortex-M build and QEMU not available: {INSTALL}",
+)
 
 # SysTick counts the mps2's 25 MHz clock; with -icount shift=0 one instruction is 1 ns, so 40 per tick.
 INSTRUCTIONS_PER_TICK = 40
@@ -59,8 +71,9 @@ class QemuFirmware:
     """The firmware image in QEMU with UART0 on a pseudo-terminal that DeviceLink opens like a serial port."""
 
     def __init__(self, elf: Path) -> None:
-        self.proc = subprocess.Popen([QEMU, *MACHINE, "-serial", "pty", "-kernel", str(elf)],
-                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        self.proc = subprocess.Popen(
+            [QEMU, *MACHINE, "-serial", "pty", "-kernel", str(elf)], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+        )
         line = LineReader(self.proc.stdout.fileno()).readline(timeout_s=10.0)
         found = re.search(r"(/dev/pts/\d+)", line)
         assert found, f"QEMU did not report its serial pty: {line!r}"
@@ -134,10 +147,13 @@ def test_the_9d_filter_on_the_mcu_differs_from_the_host_only_by_libm_rounding(ve
     assert np.abs(got - ref).max() <= 4.5e-16  # a few ulp of 1: the last bit of atan2/asin, never more
 
 
-@pytest.mark.xfail(reason="360 of 1500 9D doubles still differ by 1 ulp (first at update 735). Not libm any more: "
-                          "the filter's atan2/asin/sin/cos/exp are core/src/imu_math.c, identical on host and MCU, "
-                          "and the image links only sqrt from newlib; the cause is not found yet "
-                          "(docs/firmware.md, 'Bit-exactness')", strict=False)
+@pytest.mark.xfail(
+    reason="360 of 1500 9D doubles still differ by 1 ulp (first at update 735). Not libm any more: "
+    "the filter's atan2/asin/sin/cos/exp are core/src/imu_math.c, identical on host and MCU, "
+    "and the image links only sqrt from newlib; the cause is not found yet "
+    "(docs/firmware.md, 'Bit-exactness')",
+    strict=False,
+)
 def test_the_9d_filter_on_the_mcu_equals_the_host_bit_for_bit_in_double(vectors_on_qemu):
     assert vectors_on_qemu["9d"] == reference_vectors(True)
 

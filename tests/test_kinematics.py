@@ -411,14 +411,16 @@ def test_model_carries_the_manual_joint_speeds_in_rad_per_s():
 
 
 def test_dh_table_is_the_reference_table():
-    expected = np.array([
-        [0.320, 0.100, -90 * DEG, 0.0],
-        [0.0, 0.250, 0.0, -90 * DEG],
-        [0.0, 0.0, 90 * DEG, 180 * DEG],
-        [0.250, 0.0, -90 * DEG, 0.0],
-        [0.0, 0.0, 90 * DEG, 0.0],
-        [0.065, 0.0, 0.0, 0.0],
-    ])
+    expected = np.array(
+        [
+            [0.320, 0.100, -90 * DEG, 0.0],
+            [0.0, 0.250, 0.0, -90 * DEG],
+            [0.0, 0.0, 90 * DEG, 180 * DEG],
+            [0.250, 0.0, -90 * DEG, 0.0],
+            [0.0, 0.0, 90 * DEG, 0.0],
+            [0.065, 0.0, 0.0, 0.0],
+        ]
+    )
     np.testing.assert_allclose(MODEL.dh_table(), expected, atol=1e-15)
 
 

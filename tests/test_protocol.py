@@ -44,15 +44,18 @@ def test_crc_agrees_with_the_bitwise_definition(data):
     assert fr.crc16(data) == _crc_bitwise(data)
 
 
-@pytest.mark.parametrize("raw, encoded", [
-    (b"\x00", b"\x01\x01"),
-    (b"\x00\x00", b"\x01\x01\x01"),
-    (b"\x11\x22\x00\x33", b"\x03\x11\x22\x02\x33"),
-    (b"\x11\x22\x33\x44", b"\x05\x11\x22\x33\x44"),
-    (b"\x11\x00\x00\x00", b"\x02\x11\x01\x01\x01"),
-    (bytes(range(1, 255)), b"\xff" + bytes(range(1, 255))),
-    (bytes(range(1, 256)), b"\xff" + bytes(range(1, 255)) + b"\x02\xff"),
-])
+@pytest.mark.parametrize(
+    "raw, encoded",
+    [
+        (b"\x00", b"\x01\x01"),
+        (b"\x00\x00", b"\x01\x01\x01"),
+        (b"\x11\x22\x00\x33", b"\x03\x11\x22\x02\x33"),
+        (b"\x11\x22\x33\x44", b"\x05\x11\x22\x33\x44"),
+        (b"\x11\x00\x00\x00", b"\x02\x11\x01\x01\x01"),
+        (bytes(range(1, 255)), b"\xff" + bytes(range(1, 255))),
+        (bytes(range(1, 256)), b"\xff" + bytes(range(1, 255)) + b"\x02\xff"),
+    ],
+)
 def test_cobs_matches_hand_worked_examples(raw, encoded):
     assert fr.cobs_encode(raw) == encoded
     assert fr.cobs_decode(encoded) == raw
@@ -152,7 +155,7 @@ def test_every_single_byte_deletion_is_rejected_and_the_next_frame_survives():
     wire, nxt = _sample_wire(1), _sample_wire(2)
     for i in range(len(wire) - 1):
         dec = fr.FrameDecoder()
-        frames = dec.push(wire[:i] + wire[i + 1:] + nxt)
+        frames = dec.push(wire[:i] + wire[i + 1 :] + nxt)
         assert [f.seq for f in frames] == [2]
         assert dec.stats.frames_corrupt == 1
 
@@ -168,7 +171,7 @@ def test_decoder_resynchronises_after_garbage_fed_in_random_chunks():
     dec, got, i = fr.FrameDecoder(), [], 0
     while i < len(stream):
         n = rng.randrange(1, 50)
-        got += [f.seq for f in dec.push(stream[i:i + n])]
+        got += [f.seq for f in dec.push(stream[i : i + n])]
         i += n
     assert got == expected
     assert dec.stats.frames_corrupt == 1 + 4

@@ -11,8 +11,11 @@ from imuarm.protocol import messages as m
 
 
 def test_both_implementations_carry_the_same_constants():
-    assert (_core.PROTOCOL_VERSION, _core.MAX_PAYLOAD, _core.MAX_ENCODED) == \
-        (fr.PROTOCOL_VERSION, fr.MAX_PAYLOAD, fr.MAX_ENCODED)
+    assert (_core.PROTOCOL_VERSION, _core.MAX_PAYLOAD, _core.MAX_ENCODED) == (
+        fr.PROTOCOL_VERSION,
+        fr.MAX_PAYLOAD,
+        fr.MAX_ENCODED,
+    )
     assert _core.SCHEMA_HASH == m.SCHEMA_HASH
 
 
@@ -22,15 +25,25 @@ def test_crc_and_cobs_agree_on_any_bytes(data):
     assert _core.cobs_encode(data) == fr.cobs_encode(data)
 
 
-@given(st.integers(0, 255), st.integers(0, 255), st.integers(0, 65535), st.integers(0, 2**32 - 1),
-       st.binary(max_size=fr.MAX_PAYLOAD))
+@given(
+    st.integers(0, 255),
+    st.integers(0, 255),
+    st.integers(0, 65535),
+    st.integers(0, 2**32 - 1),
+    st.binary(max_size=fr.MAX_PAYLOAD),
+)
 def test_frame_encoding_is_byte_identical(version, type_, seq, t_us, payload):
-    assert _core.frame_encode(version, type_, seq, t_us, payload) == \
-        fr.encode_frame(type_, seq, t_us, payload, version=version)
+    assert _core.frame_encode(version, type_, seq, t_us, payload) == fr.encode_frame(
+        type_, seq, t_us, payload, version=version
+    )
 
 
-_frames = st.builds(lambda t, s, p: fr.encode_frame(t, s, 0, p), st.integers(0, 255), st.integers(0, 65535),
-                    st.binary(max_size=fr.MAX_PAYLOAD))
+_frames = st.builds(
+    lambda t, s, p: fr.encode_frame(t, s, 0, p),
+    st.integers(0, 255),
+    st.integers(0, 65535),
+    st.binary(max_size=fr.MAX_PAYLOAD),
+)
 _streams = st.lists(st.one_of(_frames, st.binary(max_size=120)), max_size=12).map(b"".join)
 
 
@@ -40,8 +53,8 @@ def test_stream_decoders_agree_on_frames_and_counts_for_any_stream(stream, chunk
     py, c = fr.FrameDecoder(), _core.FrameDecoder()
     got_py, got_c = [], []
     for i in range(0, len(stream), chunk):
-        got_py += [(f.version, f.type, f.seq, f.t_us, f.payload) for f in py.push(stream[i:i + chunk])]
-        got_c += c.push(stream[i:i + chunk])
+        got_py += [(f.version, f.type, f.seq, f.t_us, f.payload) for f in py.push(stream[i : i + chunk])]
+        got_c += c.push(stream[i : i + chunk])
     assert got_c == got_py
     assert (c.frames_corrupt, c.bytes_discarded) == (py.stats.frames_corrupt, py.stats.bytes_discarded)
 

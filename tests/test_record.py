@@ -12,8 +12,16 @@ from imuarm import cli
 from imuarm.device import DeviceLink
 from imuarm.protocol import messages as m
 from imuarm.protocol.frame import FrameDecoder
-from imuarm.record import (TOPIC_RX, TOPIC_SAMPLE, TOPIC_TX, Recorder, open_replay, read_metadata, read_samples,
-                           same_samples)
+from imuarm.record import (
+    TOPIC_RX,
+    TOPIC_SAMPLE,
+    TOPIC_TX,
+    Recorder,
+    open_replay,
+    read_metadata,
+    read_samples,
+    same_samples,
+)
 from imuarm.sim.faults import Fault, LinkFaults
 from imuarm.sim.handheld import make_handheld
 from imuarm.sim.link import SimLink

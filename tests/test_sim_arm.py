@@ -13,8 +13,8 @@ from imuarm.sim.arm import ArmSim, MotionRejected
 from imuarm.quaternion import to_matrix as quat_to_matrix
 
 DEG = math.pi / 180.0
-READY = np.array([0.0, 0.0, 0.0, 0.0, -90.0, 0.0]) * DEG   # flange straight down at (0, 350, 505) mm
-SIDE = np.array([0.0, -20.0, 10.0, 0.0, 0.0, 0.0]) * DEG    # forearm forward, J5 set per test
+READY = np.array([0.0, 0.0, 0.0, 0.0, -90.0, 0.0]) * DEG  # flange straight down at (0, 350, 505) mm
+SIDE = np.array([0.0, -20.0, 10.0, 0.0, 0.0, 0.0]) * DEG  # forearm forward, J5 set per test
 
 
 def side(q5_deg: float) -> np.ndarray:
@@ -66,7 +66,7 @@ def test_go_joints_reaches_the_target_with_every_joint_arriving_together():
     moving = np.abs(qd) > 1e-9
     first = [t[np.argmax(moving[:, j])] for j in range(6)]
     last = [t[len(t) - 1 - np.argmax(moving[::-1, j])] for j in range(6)]
-    assert np.ptp(first) < 1e-9 and np.ptp(last) < 1e-9   # synchronised: one path parameter for all joints
+    assert np.ptp(first) < 1e-9 and np.ptp(last) < 1e-9  # synchronised: one path parameter for all joints
 
 
 def test_ptp_at_full_speed_keeps_every_joint_within_its_maximum_speed_and_acceleration():
@@ -79,7 +79,7 @@ def test_ptp_at_full_speed_keeps_every_joint_within_its_maximum_speed_and_accele
     speed = np.abs(qd).max(axis=0) / np.array(arm.model.joint_speed_max_rad_s)
     accel = np.abs(qdd).max(axis=0) / np.array(arm.model.joint_accel_max_rad_s2)
     assert speed.max() <= 1.0 + 1e-9 and accel.max() <= 1.0 + 1e-9
-    assert speed[5] == pytest.approx(1.0, abs=1e-9)                  # the slowest-to-finish joint runs at its max
+    assert speed[5] == pytest.approx(1.0, abs=1e-9)  # the slowest-to-finish joint runs at its max
 
 
 def test_ptp_in_power_low_keeps_the_tcp_below_250_mm_s():
@@ -128,7 +128,7 @@ def test_linear_move_turns_the_orientation_along_the_slerp():
     run_until_rest(arm)
     t, q, _, _ = arm.history()
     poses = kin.fk(q)
-    s = (poses[:, 0, 3] - start[0, 3]) / 0.1                       # progress along the line
+    s = (poses[:, 0, 3] - start[0, 3]) / 0.1  # progress along the line
     expected = start[:3, :3] @ Rotation.from_rotvec(s[:, None] * [0.0, 0.3, 0.2]).as_matrix()
     assert np.abs(poses[:, :3, :3] - expected).max() < 1e-9
 
@@ -139,9 +139,9 @@ def test_cp_chain_keeps_moving_through_every_junction():
     chain(arm, [shifted(start, 0.02 * (k + 1)) for k in range(5)], cp=True)
     t, _, speed = tcp_track(arm)
     cruising = np.flatnonzero(speed > 0.099)
-    between = speed[cruising[0]:cruising[-1]]
-    assert between.min() > 0.8 * 0.1                              # the junction dip, no stop
-    assert between.min() < 0.099                                  # ... but a dip there is
+    between = speed[cruising[0] : cruising[-1]]
+    assert between.min() > 0.8 * 0.1  # the junction dip, no stop
+    assert between.min() < 0.099  # ... but a dip there is
 
 
 def test_without_cp_the_arm_stops_at_every_junction():
@@ -150,7 +150,7 @@ def test_without_cp_the_arm_stops_at_every_junction():
     chain(arm, [shifted(start, 0.02 * (k + 1)) for k in range(5)], cp=False)
     t, _, speed = tcp_track(arm)
     cruising = np.flatnonzero(speed > 0.099)
-    rests = np.flatnonzero(speed[cruising[0]:cruising[-1]] < 1e-9)
+    rests = np.flatnonzero(speed[cruising[0] : cruising[-1]] < 1e-9)
     assert len(rests) >= 4
 
 
@@ -169,7 +169,7 @@ def test_a_move_followed_by_a_go_stops_fully_between_them():
     arm = ArmSim(q0_rad=READY, history_s=10.0)
     start = arm.commanded_target()
     arm.move_linear(shifted(start, 0.05), cp=True)
-    arm.go_pose(shifted(start, 0.10))                              # queued: PTP after CP
+    arm.go_pose(shifted(start, 0.10))  # queued: PTP after CP
     run_until_rest(arm)
     t, p, speed = tcp_track(arm)
     at_junction = np.argmin(np.linalg.norm(p - shifted(start, 0.05)[:3, 3], axis=1))
@@ -211,13 +211,13 @@ def test_a_cp_move_that_reverses_direction_stops_first():
 def test_a_cp_segment_queued_during_the_deceleration_still_blends():
     arm = ArmSim(q0_rad=READY, history_s=10.0)
     start = arm.commanded_target()
-    arm.move_linear(shifted(start, 0.04), cp=True)                # decelerates from t = 0.4 s to 0.5 s
+    arm.move_linear(shifted(start, 0.04), cp=True)  # decelerates from t = 0.4 s to 0.5 s
     arm.advance(0.43)
     arm.move_linear(shifted(start, 0.08), cp=True)
     run_until_rest(arm)
     t, _, speed = tcp_track(arm)
     between = speed[(t > 0.2) & (t < 0.7)]
-    assert 0.02 < between.min() < 0.07                             # a deep dip, but no stop
+    assert 0.02 < between.min() < 0.07  # a deep dip, but no stop
 
 
 def test_the_tcp_of_a_tool_follows_the_line():
@@ -229,7 +229,7 @@ def test_the_tcp_of_a_tool_follows_the_line():
     target[:3, :3] = start[:3, :3] @ Rotation.from_rotvec([0.0, 0.0, 0.4]).as_matrix()
     arm.move_linear(target)
     run_until_rest(arm)
-    t, p, speed = tcp_track(arm)                                  # arm.model carries the tool
+    t, p, speed = tcp_track(arm)  # arm.model carries the tool
     off_line = np.linalg.norm(np.cross(p - start[:3, 3], [math.sqrt(0.5), math.sqrt(0.5), 0.0]), axis=1)
     assert off_line.max() < 1e-6 and speed.max() == pytest.approx(0.1, abs=1e-9)
     assert np.allclose(arm.state.tcp_pose, target, atol=1e-9)
@@ -293,7 +293,7 @@ def test_sweep_rate_is_exact_in_its_constant_part_and_the_joint_ends_at_start_pl
     t, q, qd, _ = arm.history()
     inside = (t >= t_start) & (t <= t_end)
     assert inside.sum() > 2000 and np.abs(qd[inside, 5] + rate).max() < 1e-9
-    for t_probe in np.linspace(t_start, t_end, 37):                 # between the knots as well
+    for t_probe in np.linspace(t_start, t_end, 37):  # between the knots as well
         assert abs(arm.joints_at(t_probe)[1][5] + rate) < 1e-9
     assert arm.state.q_rad[5] == READY[5] + angle
 
@@ -313,7 +313,7 @@ def test_a_sweep_queued_behind_a_go_starts_when_the_go_has_ended():
 def test_sweep_in_power_low_refuses_a_rate_above_10_percent_of_the_joint_maximum():
     arm = ArmSim(q0_rad=READY)
     with pytest.raises(MotionRejected) as err:
-        arm.sweep(6, 80.0 * DEG, 180.0 * DEG)                      # J6: 10 % is 72 °/s
+        arm.sweep(6, 80.0 * DEG, 180.0 * DEG)  # J6: 10 % is 72 °/s
     assert err.value.code == 33
 
 
@@ -332,7 +332,7 @@ def test_stop_decelerates_to_rest_within_v_squared_over_twice_the_deceleration()
     arm.set_cartesian_speed(0.2, 1.0, 0.8)
     start = arm.commanded_target()
     arm.move_linear(shifted(start, 0.15, 0.0, -0.1))
-    arm.move_linear(shifted(start, 0.15, -0.1, -0.1))               # queued, to be dropped
+    arm.move_linear(shifted(start, 0.15, -0.1, -0.1))  # queued, to be dropped
     arm.advance(0.5)
     before = arm.state
     arm.stop("CMD")
@@ -349,7 +349,7 @@ def test_stop_during_a_cp_blend_stays_within_the_stopping_distance():
     start = arm.commanded_target()
     arm.move_linear(shifted(start, 0.03), cp=True)
     arm.move_linear(shifted(start, 0.06), cp=True)
-    arm.advance(0.27)                                               # both segments under way
+    arm.advance(0.27)  # both segments under way
     before = arm.state
     arm.stop("CMD")
     run_until_rest(arm)
@@ -358,8 +358,8 @@ def test_stop_during_a_cp_blend_stays_within_the_stopping_distance():
     assert v > 0.08 and distance <= v * v / (2 * 1.0) + 1e-6
 
 
-STREAM_T_SEG_S = 0.1     # the controller twin's velocity segment (imuarm.sim.controller.T_SEG_S)
-STREAM_TICK_S = 0.005    # ... and its task period
+STREAM_T_SEG_S = 0.1  # the controller twin's velocity segment (imuarm.sim.controller.T_SEG_S)
+STREAM_TICK_S = 0.005  # ... and its task period
 
 
 def stream_segments(arm: ArmSim, v_m_s: np.ndarray, until_s: float, decel_m_s2: float = 2.5) -> None:
@@ -387,8 +387,9 @@ def braking_track(arm: ArmSim, t_stop: float, dt_s: float = 0.0005):
 
 # 200 mm/s segments: one line cruises in [0.62, 0.65], decelerates alone (the junction dip) until 0.66, and blends
 # with the next until 0.73; the stop lands in each, and at seeded times within the blend
-STOP_TIMES_S = [0.64, 0.655, 0.662, 0.69, 0.725] + \
-    (0.66 + np.random.default_rng(5).uniform(0.0, 0.07, 3)).round(4).tolist()
+STOP_TIMES_S = [0.64, 0.655, 0.662, 0.69, 0.725] + (0.66 + np.random.default_rng(5).uniform(0.0, 0.07, 3)).round(
+    4
+).tolist()
 
 
 @pytest.mark.parametrize("t_stop", STOP_TIMES_S)
@@ -399,10 +400,10 @@ def test_a_stop_in_a_streamed_cp_blend_brakes_the_path_as_one_motion_at_the_set_
     arm.stop("CMD")
     t, p, speed = braking_track(arm, t_stop)
     assert arm.state.fault is None
-    assert np.all(np.diff(p[:, 0]) >= -1e-9)                        # never back along the path
+    assert np.all(np.diff(p[:, 0]) >= -1e-9)  # never back along the path
     assert np.abs(p[:, 1:] - before.tcp_pose[1:3, 3]).max() < 1e-6  # on the straight path
-    assert np.all(np.diff(speed) <= 1e-6)                           # the speed only falls ...
-    assert np.max(-np.diff(speed) / np.diff(t)) <= 2.5 * 1.001      # ... at most at the set deceleration
+    assert np.all(np.diff(speed) <= 1e-6)  # the speed only falls ...
+    assert np.max(-np.diff(speed) / np.diff(t)) <= 2.5 * 1.001  # ... at most at the set deceleration
     v0 = float(np.linalg.norm(before.tcp_vel_m_s))
     # one motion decelerating at 2.5 m/s²: rest after v0/decel, v0²/(2·decel) further on
     assert t[-1] - t_stop == pytest.approx(v0 / 2.5, abs=1.5e-3)
@@ -415,8 +416,8 @@ def test_a_stop_in_a_corner_blend_brakes_within_the_corner_at_the_set_decelerati
     arm.set_cartesian_speed(0.2, 2.5, 2.5)
     start = arm.commanded_target()
     arm.move_linear(shifted(start, 0.03), cp=True)
-    arm.move_linear(shifted(start, 0.03, -0.03), cp=True)           # a 90° corner, blended
-    t_stop = 0.19                                                   # inside the blend: both lines move
+    arm.move_linear(shifted(start, 0.03, -0.03), cp=True)  # a 90° corner, blended
+    t_stop = 0.19  # inside the blend: both lines move
     arm.advance(t_stop)
     before = arm.state
     assert before.tcp_vel_m_s[0] > 0.02 and before.tcp_vel_m_s[1] < -0.02
@@ -425,14 +426,14 @@ def test_a_stop_in_a_corner_blend_brakes_within_the_corner_at_the_set_decelerati
     assert arm.state.fault is None
     assert np.all(np.diff(speed) <= 1e-6)
     assert np.max(-np.diff(speed) / np.diff(t)) <= 2.5 * 1.001
-    assert np.all(np.diff(p[:, 0]) >= -1e-9) and np.all(np.diff(p[:, 1]) <= 1e-9)   # no step back on either axis
-    assert p[:, 0].max() <= start[0, 3] + 0.03 + 1e-9               # not past the corner's x
+    assert np.all(np.diff(p[:, 0]) >= -1e-9) and np.all(np.diff(p[:, 1]) <= 1e-9)  # no step back on either axis
+    assert p[:, 0].max() <= start[0, 3] + 0.03 + 1e-9  # not past the corner's x
     assert np.allclose(arm.commanded_target(), arm.state.tcp_pose, atol=1e-9)
 
 
 def test_a_second_stop_while_stopping_keeps_what_the_lines_travelled():
     arm = ArmSim(q0_rad=READY, history_s=10.0)
-    stream_segments(arm, np.array([0.2, 0.0, 0.0]), 0.675)           # in a blend of two segments
+    stream_segments(arm, np.array([0.2, 0.0, 0.0]), 0.675)  # in a blend of two segments
     arm.stop("CMD")
     arm.advance(0.695)
     x_before = arm.state.tcp_pose[0, 3]
@@ -447,7 +448,7 @@ def test_the_tcp_decelerates_from_the_instant_of_the_stop():
     arm = ArmSim(q0_rad=READY, history_s=10.0)
     arm.set_cartesian_speed(0.2, 1.0, 0.8)
     arm.move_linear(shifted(arm.commanded_target(), 0.15))
-    arm.advance(0.5)                                                # cruising
+    arm.advance(0.5)  # cruising
     arm.stop("CMD")
     run_until_rest(arm, step_s=0.001)
     # half a millisecond in: 0.8 m/s² × 0.5 ms slower, 0.8 m/s² × (0.5 ms)²/2 shorter than at the cruise speed
@@ -475,16 +476,19 @@ def _unaffected(arm: ArmSim, before, target_before):
     assert np.array_equal(arm.commanded_target(), target_before) and arm.queue_free()
 
 
-@pytest.mark.parametrize("command, code", [
-    (lambda arm: arm.go_joints(READY + np.array([0.0, 0.0, 0.0, 0.0, -50.0, 0.0]) * DEG), 30),   # J5 −140°
-    (lambda arm: arm.go_pose(shifted(arm.commanded_target(), 0.0, 0.5)), 32),                      # 850 mm out
-    (lambda arm: arm.go_pose(shifted(arm.commanded_target(), 0.0, 0.0, -0.45)), 31),               # below the box
-    (lambda arm: arm.move_linear(shifted(arm.commanded_target(), 0.0, 0.25)), 32),                 # line leaves reach
-    (lambda arm: arm.move_linear(shifted(arm.commanded_target(), 0.0, 0.0, -0.45)), 31),           # below the box
-    (lambda arm: arm.go_pose(arm.commanded_target(), flags="/L"), 32),                             # no lefty branch
-    (lambda arm: arm.set_cartesian_speed(0.3, 1.0, 1.0), 33),                                     # Power Low cap
-    (lambda arm: arm.set_joint_speed(0.5, 0.1, 0.1), 33),                                          # Power Low cap
-])
+@pytest.mark.parametrize(
+    "command, code",
+    [
+        (lambda arm: arm.go_joints(READY + np.array([0.0, 0.0, 0.0, 0.0, -50.0, 0.0]) * DEG), 30),  # J5 −140°
+        (lambda arm: arm.go_pose(shifted(arm.commanded_target(), 0.0, 0.5)), 32),  # 850 mm out
+        (lambda arm: arm.go_pose(shifted(arm.commanded_target(), 0.0, 0.0, -0.45)), 31),  # below the box
+        (lambda arm: arm.move_linear(shifted(arm.commanded_target(), 0.0, 0.25)), 32),  # line leaves reach
+        (lambda arm: arm.move_linear(shifted(arm.commanded_target(), 0.0, 0.0, -0.45)), 31),  # below the box
+        (lambda arm: arm.go_pose(arm.commanded_target(), flags="/L"), 32),  # no lefty branch
+        (lambda arm: arm.set_cartesian_speed(0.3, 1.0, 1.0), 33),  # Power Low cap
+        (lambda arm: arm.set_joint_speed(0.5, 0.1, 0.1), 33),  # Power Low cap
+    ],
+)
 def test_a_refused_command_raises_its_code_and_leaves_the_arm_unaffected(command, code):
     arm = ArmSim(q0_rad=READY)
     arm.set_workspace((-0.7, -0.7, 0.1), (0.7, 0.7, 0.8))
@@ -492,7 +496,7 @@ def test_a_refused_command_raises_its_code_and_leaves_the_arm_unaffected(command
     with pytest.raises(MotionRejected) as err:
         command(arm)
     assert err.value.code == code and len(str(err.value)) > 20
-    assert str(err.value).isascii() and "," not in str(err.value)     # ready for an ERR line
+    assert str(err.value).isascii() and "," not in str(err.value)  # ready for an ERR line
     arm.advance(0.5)
     _unaffected(arm, before, target)
 
@@ -501,7 +505,7 @@ def test_a_line_through_the_wrist_singularity_is_refused_before_it_starts():
     middle = kin.fk(side(-2.0))
     arm = ArmSim(q0_rad=kin.ik_nearest(shifted(middle, 0.0, -0.05), side(-2.0)).q_rad)
     with pytest.raises(MotionRejected) as err:
-        arm.move_linear(shifted(middle, 0.0, 0.05))                 # the J6 axis swings through the J4 axis
+        arm.move_linear(shifted(middle, 0.0, 0.05))  # the J6 axis swings through the J4 axis
     assert err.value.code == 34
 
 
@@ -549,13 +553,13 @@ def test_a_joint_overspeed_near_a_singularity_halts_the_arm_with_a_fault():
     arm = ArmSim(q0_rad=kin.ik_nearest(shifted(kin.fk(side(-2.0)), -0.05), side(-2.0)).q_rad)
     arm.set_power(True)
     arm.set_cartesian_speed(0.25, 1.0, 1.0)
-    arm.move_linear(shifted(kin.fk(side(-2.0)), 0.05))              # passes |J5| ≈ 2.5° at 250 mm/s
+    arm.move_linear(shifted(kin.fk(side(-2.0)), 0.05))  # passes |J5| ≈ 2.5° at 250 mm/s
     arm.advance(1.0)
     state = arm.state
     assert state.fault is not None and state.fault.code == 34 and state.fault.stop_reason == "SINGULARITY"
     assert not state.moving and not state.qd_rad_s.any()
     _, _, qd, _ = arm.history()
-    assert np.all(np.abs(qd) <= np.array(arm.model.joint_speed_max_rad_s))   # the overspeed never happened
+    assert np.all(np.abs(qd) <= np.array(arm.model.joint_speed_max_rad_s))  # the overspeed never happened
     with pytest.raises(MotionRejected) as err:
         arm.go_joints(READY)
     assert err.value.code == 21
@@ -599,10 +603,10 @@ def test_flange_motion_rates_and_accelerations_match_finite_differences_of_its_p
     for t in _smooth_times(arm, 0.01, arm.state.t_s - 0.01, 25):
         s, sp, sm = body.state(t), body.state(t + h), body.state(t - h)
         r, rp, rm = (quat_to_matrix(x.q_wxyz) for x in (s, sp, sm))
-        omega_fd = Rotation.from_matrix(rm.T @ rp).as_rotvec() / (2 * h)          # body frame
+        omega_fd = Rotation.from_matrix(rm.T @ rp).as_rotvec() / (2 * h)  # body frame
         assert np.allclose(s.omega_body_rad_s, omega_fd, atol=1e-5 * (1 + np.abs(omega_fd).max()))
         assert np.allclose(s.vel_earth_m_s, (sp.pos_earth_m - sm.pos_earth_m) / (2 * h), atol=1e-6)
-        acc_fd = (sp.pos_earth_m - 2 * s.pos_earth_m + sm.pos_earth_m) / h ** 2
+        acc_fd = (sp.pos_earth_m - 2 * s.pos_earth_m + sm.pos_earth_m) / h**2
         assert np.allclose(s.acc_earth_m_s2, acc_fd, atol=1e-4 * (1 + np.abs(acc_fd).max()))
         alpha_fd = (sp.omega_body_rad_s - sm.omega_body_rad_s) / (2 * h)
         assert np.allclose(s.alpha_body_rad_s2, alpha_fd, atol=1e-4 * (1 + np.abs(alpha_fd).max()))
@@ -626,18 +630,24 @@ def test_a_sweep_gives_an_offset_body_centripetal_and_tangential_acceleration():
     t_start, t_end = arm.sweep(6, rate, 120.0 * DEG)
     run_until_rest(arm)
     mount = np.eye(4)
-    mount[:3, 3] = (r, 0.0, 0.02)                                 # 50 mm off the J6 axis (flange z), 20 mm out
+    mount[:3, 3] = (r, 0.0, 0.02)  # 50 mm off the J6 axis (flange z), 20 mm out
     body, flange = arm.flange_motion(mount), arm.flange_motion()
     for t in np.linspace(t_start + 0.01, t_end - 0.01, 7):
         s, f = body.state(t), flange.state(t)
-        radial = s.pos_earth_m - f.pos_earth_m - 0.02 * quat_to_matrix(f.q_wxyz)[:, 2]   # from the axis
+        radial = s.pos_earth_m - f.pos_earth_m - 0.02 * quat_to_matrix(f.q_wxyz)[:, 2]  # from the axis
         assert np.linalg.norm(radial) == pytest.approx(r, abs=1e-12)
-        assert np.allclose(s.acc_earth_m_s2, -rate ** 2 * radial, atol=1e-9)            # ω² r, towards the axis
-    alpha = 0.1 * arm.model.joint_accel_max_rad_s2[5]             # the ramp: 10 % of J6's maximum
+        assert np.allclose(s.acc_earth_m_s2, -(rate**2) * radial, atol=1e-9)  # ω² r, towards the axis
+    alpha = 0.1 * arm.model.joint_accel_max_rad_s2[5]  # the ramp: 10 % of J6's maximum
     s = body.state(t_start / 2)
-    tangential = np.linalg.norm(s.acc_earth_m_s2 - (-(rate / 2) ** 2) * (s.pos_earth_m - flange.state(t_start / 2)
-                                                                        .pos_earth_m - 0.02 * quat_to_matrix(
-                                                                            flange.state(t_start / 2).q_wxyz)[:, 2]))
+    tangential = np.linalg.norm(
+        s.acc_earth_m_s2
+        - (-((rate / 2) ** 2))
+        * (
+            s.pos_earth_m
+            - flange.state(t_start / 2).pos_earth_m
+            - 0.02 * quat_to_matrix(flange.state(t_start / 2).q_wxyz)[:, 2]
+        )
+    )
     assert tangential == pytest.approx(alpha * r, rel=1e-6)
 
 
@@ -646,8 +656,12 @@ def test_quaternion_of_a_rotation_matrix_is_scipys_including_the_half_turns():
     from imuarm.quaternion import from_matrix as _quat_from_matrix
 
     rng = np.random.default_rng(5)
-    mats = list(Rotation.random(2000, random_state=rng).as_matrix()) + [np.eye(3), np.diag([1.0, -1, -1]),
-                                                                         np.diag([-1.0, 1, -1]), np.diag([-1.0, -1, 1])]
+    mats = list(Rotation.random(2000, random_state=rng).as_matrix()) + [
+        np.eye(3),
+        np.diag([1.0, -1, -1]),
+        np.diag([-1.0, 1, -1]),
+        np.diag([-1.0, -1, 1]),
+    ]
     for m in mats:
         x, y, z, w = Rotation.from_matrix(m).as_quat()
         np.testing.assert_allclose(_quat_from_matrix(m), [w, x, y, z], rtol=0, atol=1e-15)

@@ -45,9 +45,26 @@ def test_a_sweep_of_joint_6_reads_as_its_rate_on_the_device_gyro_in_lock_step():
 
 def test_imuarm_sim_serves_the_handheld_and_the_controller_in_real_time(tmp_path):
     port = tmp_path / "dev"
-    proc = subprocess.Popen([sys.executable, "-m", "imuarm.cli", "sim", "--port", "0", "--monitor-port", "0",
-                             "--link", str(port), "--seed", "3", "--seconds", "60"],
-                            stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "imuarm.cli",
+            "sim",
+            "--port",
+            "0",
+            "--monitor-port",
+            "0",
+            "--link",
+            str(port),
+            "--seed",
+            "3",
+            "--seconds",
+            "60",
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert "virtual handheld on" in proc.stdout.readline()
         address = proc.stdout.readline().split(" on ")[1].split(" ")[0]

@@ -43,7 +43,7 @@ def test_streaming_reaches_the_commanded_speed_with_teleop_accelerations(cell):
     client.speed(0.25, 2.5, 2.5)
     t, p = _stream(client, world, (0.0, 0.0, -0.25), 1.2)
     speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / np.diff(t)
-    steady = speed[len(speed) // 2:]
+    steady = speed[len(speed) // 2 :]
     # each 0.1 s segment loses the junction dip (10 ms, the RC180 without CP_Offset): mean v·T/(T + dip)
     assert np.mean(steady) == pytest.approx(0.25 * T_SEG_S / (T_SEG_S + world.arm.junction_dip_s), rel=0.02)
     assert steady.min() > 0.8 * 0.25  # junction dips stay small
@@ -57,7 +57,7 @@ def test_watchdog_stops_within_the_documented_distance(cell):
     p_last = world.arm.state.tcp_pose[:3, 3].copy()
     assert client.wait(5.0) == "IDLE"
     run_on = np.linalg.norm(world.arm.state.tcp_pose[:3, 3] - p_last)
-    bound = 0.25 * (0.2 + T_SEG_S) + 0.25 ** 2 / (2 * 2.5)  # docs/controller-protocol.md §3
+    bound = 0.25 * (0.2 + T_SEG_S) + 0.25**2 / (2 * 2.5)  # docs/controller-protocol.md §3
     assert program.stop_reason == "WATCHDOG" and 0.0 < run_on <= bound
 
 

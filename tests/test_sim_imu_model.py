@@ -167,11 +167,17 @@ def test_configure_changes_the_mag_gain_and_rate():
     assert sim.mag_rate_hz == 15.0
 
 
-@pytest.mark.parametrize("kwargs, field", [
-    (dict(acc_range_g=3), "acc_range_g"), (dict(gyr_dlpf=7), "gyr_dlpf"),
-    (dict(mag_gain=8), "mag_gain"), (dict(mag_rate=7), "mag_rate"), (dict(mag_gain=1.0), "mag_gain"),
-    (dict(acc_range_g=16.0), "acc_range_g"),
-])
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        (dict(acc_range_g=3), "acc_range_g"),
+        (dict(gyr_dlpf=7), "gyr_dlpf"),
+        (dict(mag_gain=8), "mag_gain"),
+        (dict(mag_rate=7), "mag_rate"),
+        (dict(mag_gain=1.0), "mag_gain"),
+        (dict(acc_range_g=16.0), "acc_range_g"),
+    ],
+)
 def test_configure_rejects_settings_the_chips_do_not_have(kwargs, field):
     sim = ImuSimulator(DeviceModel.ideal(), seed=1)
     settings = dict(acc_range_g=16, gyr_dlpf=3, mag_gain=1, mag_rate=6) | kwargs
@@ -279,7 +285,7 @@ def test_device_clock_counts_from_its_offset_at_power_on():
 def test_device_clock_wraps_at_2_to_the_32():
     sim = ImuSimulator(model_with(clock=dict(offset_s=4294.967, drift_ppm=0.0)), seed=1)
     assert sim.device_time_us(0.0) == 4_294_967_000
-    assert sim.device_time_us(0.001) == 4_294_968_000 - 2 ** 32
+    assert sim.device_time_us(0.001) == 4_294_968_000 - 2**32
 
 
 # --- time, seeds, validation of calls ---------------------------------------------------------------------------------
@@ -295,8 +301,12 @@ def test_measure_refuses_time_going_backwards():
 def run(model, seed, n=50):
     sim = ImuSimulator(model, seed=seed)
     motion = ConstantRateMotion((0.9, 0.1, -0.3, 0.2), (0.3, -0.2, 0.5))
-    return np.array([np.concatenate([c.acc, c.gyr, c.mag]) for c in
-                     (sim.measure(0.01 * k, motion.state(0.01 * k)) for k in range(n))])
+    return np.array(
+        [
+            np.concatenate([c.acc, c.gyr, c.mag])
+            for c in (sim.measure(0.01 * k, motion.state(0.01 * k)) for k in range(n))
+        ]
+    )
 
 
 def test_the_same_seed_gives_the_same_counts_and_another_seed_other_counts():
@@ -314,13 +324,16 @@ def test_white_noise_std_is_density_times_root_rate():
     model = model_with(
         accel=dict(noise_density_m_s2_sqrt_hz=(sigma_counts * ACC_LSB / math.sqrt(rate_hz),) * 3),
         gyro=dict(noise_density_rad_s_sqrt_hz=(sigma_counts * GYR_LSB / math.sqrt(rate_hz),) * 3),
-        mag=dict(noise_ut=(sigma_counts * 100.0 / 1090.0,) * 3))
+        mag=dict(noise_ut=(sigma_counts * 100.0 / 1090.0,) * 3),
+    )
     sim = ImuSimulator(model, seed=42, rate_hz=rate_hz)
     state = StaticMotion(FLAT).state(0.0)
-    samples = np.array([np.concatenate([c.acc, c.gyr, c.mag]) for c in
-                        (sim.measure(k / rate_hz, state) for k in range(20000))], dtype=float)
+    samples = np.array(
+        [np.concatenate([c.acc, c.gyr, c.mag]) for c in (sim.measure(k / rate_hz, state) for k in range(20000))],
+        dtype=float,
+    )
     # Rounding adds a uniform error of variance 1/12 count².
-    expected = math.sqrt(sigma_counts ** 2 + 1.0 / 12.0)
+    expected = math.sqrt(sigma_counts**2 + 1.0 / 12.0)
     assert np.allclose(samples.std(axis=0), expected, rtol=0.03)
 
 
@@ -336,8 +349,10 @@ def test_white_noise_follows_the_configured_rate_not_the_call_spacing():
 
 def test_bias_random_walk_variance_grows_linearly_with_time():
     sigma = 1e-3
-    model = model_with(gyro=dict(bias_random_walk_rad_s_per_sqrt_s=(sigma,) * 3),
-                       accel=dict(bias_random_walk_m_s2_per_sqrt_s=(sigma,) * 3))
+    model = model_with(
+        gyro=dict(bias_random_walk_rad_s_per_sqrt_s=(sigma,) * 3),
+        accel=dict(bias_random_walk_m_s2_per_sqrt_s=(sigma,) * 3),
+    )
     state = StaticMotion(FLAT).state(0.0)
     walks = {1.0: [], 4.0: []}
     for seed in range(2000):
@@ -347,7 +362,7 @@ def test_bias_random_walk_variance_grows_linearly_with_time():
             if t in walks:
                 walks[t].append(np.concatenate([sim.gyr_bias_walk_rad_s, sim.acc_bias_walk_m_s2]))
     for t, values in walks.items():
-        assert np.var(np.array(values)) == pytest.approx(sigma ** 2 * t, rel=0.06)
+        assert np.var(np.array(values)) == pytest.approx(sigma**2 * t, rel=0.06)
 
 
 def test_bias_random_walk_appears_in_the_counts():
@@ -362,11 +377,14 @@ def test_bias_random_walk_appears_in_the_counts():
 
 
 def noise_free(model):
-    return model_with(model,
-                      accel=dict(noise_density_m_s2_sqrt_hz=(0.0,) * 3, bias_random_walk_m_s2_per_sqrt_s=(0.0,) * 3),
-                      gyro=dict(noise_density_rad_s_sqrt_hz=(0.0,) * 3, bias_random_walk_rad_s_per_sqrt_s=(0.0,) * 3,
-                                simulate_dlpf=False),
-                      mag=dict(noise_ut=(0.0,) * 3))
+    return model_with(
+        model,
+        accel=dict(noise_density_m_s2_sqrt_hz=(0.0,) * 3, bias_random_walk_m_s2_per_sqrt_s=(0.0,) * 3),
+        gyro=dict(
+            noise_density_rad_s_sqrt_hz=(0.0,) * 3, bias_random_walk_rad_s_per_sqrt_s=(0.0,) * 3, simulate_dlpf=False
+        ),
+        mag=dict(noise_ut=(0.0,) * 3),
+    )
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
@@ -433,8 +451,9 @@ def test_nominal_mag_conversion_rejects_unknown_parts_and_gains():
 # --- YAML -------------------------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("model", [DeviceModel.default(), DeviceModel.ideal(), DeviceModel.random(3)],
-                         ids=["default", "ideal", "random"])
+@pytest.mark.parametrize(
+    "model", [DeviceModel.default(), DeviceModel.ideal(), DeviceModel.random(3)], ids=["default", "ideal", "random"]
+)
 def test_yaml_round_trip_gives_an_equal_model(model, tmp_path):
     path = tmp_path / "device.yaml"
     model.to_yaml(path)
@@ -456,6 +475,7 @@ def set_field(path, value):
     def mutate(d):
         section, key = path.split(".")
         d[section][key] = value
+
     return mutate
 
 
@@ -463,6 +483,7 @@ def delete(path):
     def mutate(d):
         section, key = path.split(".")
         del d[section][key]
+
     return mutate
 
 
@@ -471,8 +492,10 @@ BAD_FILES = [
     (set_field("gyro.bias_rad_s", "fast"), "gyro.bias_rad_s: expected 3 numbers, got str 'fast'"),
     (set_field("gyro.bias_deg_s", [1.0, 2.0, 3.0]), "gyro.bias_deg_s: unknown key"),
     (lambda d: d.update(magnetometer={}), "magnetometer: unknown key"),
-    (set_field("accel.noise_density_m_s2_sqrt_hz", [0.003, -0.003, 0.004]),
-     "accel.noise_density_m_s2_sqrt_hz[1]: must be >= 0"),
+    (
+        set_field("accel.noise_density_m_s2_sqrt_hz", [0.003, -0.003, 0.004]),
+        "accel.noise_density_m_s2_sqrt_hz[1]: must be >= 0",
+    ),
     (set_field("mag.part", "HMC5983"), "mag.part: must be one of 'HMC5843', 'HMC5883L', got 'HMC5983'"),
     (set_field("gyro.dlpf_code", "3"), "gyro.dlpf_code: expected an integer, got str"),
     (set_field("mag.gain_code", 9), "mag.gain_code: must be an integer 0..7, got 9"),
@@ -510,8 +533,14 @@ def test_a_yaml_syntax_error_names_the_file(tmp_path):
 
 
 def test_yaml_reads_exponent_floats_without_a_dot(tmp_path):
-    text = DeviceModel.ideal().to_yaml_text().replace(
-        "bias_random_walk_rad_s_per_sqrt_s: [0.0, 0.0, 0.0]", "bias_random_walk_rad_s_per_sqrt_s: [1e-5, 2E-5, 3e-05]")
+    text = (
+        DeviceModel.ideal()
+        .to_yaml_text()
+        .replace(
+            "bias_random_walk_rad_s_per_sqrt_s: [0.0, 0.0, 0.0]",
+            "bias_random_walk_rad_s_per_sqrt_s: [1e-5, 2E-5, 3e-05]",
+        )
+    )
     path = tmp_path / "exp.yaml"
     path.write_text(text, encoding="utf-8")
     assert DeviceModel.from_yaml(path).gyro.bias_random_walk_rad_s_per_sqrt_s == (1e-5, 2e-5, 3e-5)

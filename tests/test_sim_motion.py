@@ -101,7 +101,7 @@ def test_scripted_velocity_and_acceleration_are_derivatives_of_the_position():
         p_minus, p0, p_plus = (motion.state(t + d).pos_earth_m for d in (-h, 0.0, h))
         s = motion.state(t)
         assert np.allclose(s.vel_earth_m_s, (p_plus - p_minus) / (2 * h), atol=1e-7), t
-        assert np.allclose(s.acc_earth_m_s2, (p_plus - 2 * p0 + p_minus) / h ** 2, atol=1e-5), t
+        assert np.allclose(s.acc_earth_m_s2, (p_plus - 2 * p0 + p_minus) / h**2, atol=1e-5), t
 
 
 def test_scripted_state_is_continuous_across_segment_boundaries():
@@ -148,16 +148,19 @@ def test_scripted_motion_rests_before_its_start_and_after_its_end():
     assert not motion.state(100.0).omega_body_rad_s.any()
 
 
-@pytest.mark.parametrize("make, message", [
-    (lambda: Rotate((0, 0, 1), 0.1, 1.0, ramp_s=0.5), "too short"),
-    (lambda: Rotate((0, 0, 0), 1.0, 1.0), "Rotate.axis"),
-    (lambda: Rotate((0, 0, 1), 1.0, -1.0), "Rotate.rate_rad_s"),
-    (lambda: Rotate((0, 0, 1), 1.0, 1.0, frame="world"), "Rotate.frame"),
-    (lambda: Translate((0, 0), 1.0), "Translate.displacement_m: expected 3 numbers, got 2"),
-    (lambda: Hold(0.0), "Hold.duration_s"),
-    (lambda: ScriptedMotion([]), "segments"),
-    (lambda: ScriptedMotion([Hold(1.0), "spin"]), r"segments\[1\]"),
-])
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (lambda: Rotate((0, 0, 1), 0.1, 1.0, ramp_s=0.5), "too short"),
+        (lambda: Rotate((0, 0, 0), 1.0, 1.0), "Rotate.axis"),
+        (lambda: Rotate((0, 0, 1), 1.0, -1.0), "Rotate.rate_rad_s"),
+        (lambda: Rotate((0, 0, 1), 1.0, 1.0, frame="world"), "Rotate.frame"),
+        (lambda: Translate((0, 0), 1.0), "Translate.displacement_m: expected 3 numbers, got 2"),
+        (lambda: Hold(0.0), "Hold.duration_s"),
+        (lambda: ScriptedMotion([]), "segments"),
+        (lambda: ScriptedMotion([Hold(1.0), "spin"]), r"segments\[1\]"),
+    ],
+)
 def test_bad_segments_raise_errors_naming_the_field(make, message):
     with pytest.raises(ValueError, match=message):
         make()
@@ -198,7 +201,7 @@ def test_replay_does_not_mind_the_sign_of_its_quaternions():
 
 def test_replay_acceleration_comes_from_the_positions():
     t = np.linspace(0.0, 2.0, 41)
-    pos = np.stack([0.5 * 3.0 * t ** 2, 1.0 - t, np.zeros_like(t)], axis=1)  # 3 m/s² along x
+    pos = np.stack([0.5 * 3.0 * t**2, 1.0 - t, np.zeros_like(t)], axis=1)  # 3 m/s² along x
     motion = ReplayMotion(t, np.tile([1.0, 0, 0, 0], (t.size, 1)), pos_m=pos)
     s = motion.state(1.234)
     assert np.allclose(s.acc_earth_m_s2, [3.0, 0.0, 0.0])
@@ -217,12 +220,15 @@ def test_replay_outside_the_recording_raises():
         ReplayMotion(t, q).state(t[-1] + 0.1)
 
 
-@pytest.mark.parametrize("t, q, message", [
-    ([0.0, 1.0, 1.0], np.tile([1.0, 0, 0, 0], (3, 1)), "strictly increasing"),
-    ([0.0, 1.0], np.tile([1.0, 0, 0], (2, 1)), r"q_wxyz: expected 2×4"),
-    ([0.0], np.tile([1.0, 0, 0, 0], (1, 1)), "at least 2"),
-    ([0.0, 1.0], np.zeros((2, 4)), "non-zero"),
-])
+@pytest.mark.parametrize(
+    "t, q, message",
+    [
+        ([0.0, 1.0, 1.0], np.tile([1.0, 0, 0, 0], (3, 1)), "strictly increasing"),
+        ([0.0, 1.0], np.tile([1.0, 0, 0], (2, 1)), r"q_wxyz: expected 2×4"),
+        ([0.0], np.tile([1.0, 0, 0, 0], (1, 1)), "at least 2"),
+        ([0.0, 1.0], np.zeros((2, 4)), "non-zero"),
+    ],
+)
 def test_replay_rejects_bad_recordings(t, q, message):
     with pytest.raises(ValueError, match=message):
         ReplayMotion(t, q)

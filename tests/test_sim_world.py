@@ -43,7 +43,7 @@ def stream_gyro(world: World, seconds: float):
     link.start_stream()
     samples = list(link.samples(duration_s=seconds))
     link.stop_stream()
-    t = np.array([s.t_dev_s for s in samples])                    # ideal clock: device time = world time
+    t = np.array([s.t_dev_s for s in samples])  # ideal clock: device time = world time
     gyr = np.array([chips.gyr_counts_to_rad_s(np.array(s.gyr, dtype=float)) for s in samples])
     return t, gyr
 
@@ -57,17 +57,17 @@ def test_the_mounted_gyro_reads_the_sweep_rate_on_the_joint_axis(mount_rpy_deg):
     t_start, t_end = world.arm.sweep(6, rate, 90.0 * DEG)
     t, gyr = stream_gyro(world, t_end + 0.5)
     axis_body = mount[:3, :3].T @ joint_axis_in_flange(READY, 6)
-    inside = (t > t_start + 0.05) & (t < t_end)                   # past the gyro low-pass' settling
+    inside = (t > t_start + 0.05) & (t < t_end)  # past the gyro low-pass' settling
     assert inside.sum() > 150
-    assert np.abs(gyr[inside] - rate * axis_body).max() <= 1.5 * GYRO_LSB_RAD_S   # rounding of each axis
-    assert np.abs(gyr[t > t_end + 0.4]).max() <= 0.5 * GYRO_LSB_RAD_S             # at rest again
+    assert np.abs(gyr[inside] - rate * axis_body).max() <= 1.5 * GYRO_LSB_RAD_S  # rounding of each axis
+    assert np.abs(gyr[t > t_end + 0.4]).max() <= 0.5 * GYRO_LSB_RAD_S  # at rest again
 
 
 def test_the_accelerometer_on_a_tilted_base_sees_gravity_through_the_tilt():
     tilt = base_to_earth_transform(yaw_rad=10 * DEG, pitch_rad=1.5 * DEG, roll_rad=-2.0 * DEG)
     world = ideal_world(base_to_earth=tilt)
     state = world.device_state()
-    r_body = tilt[:3, :3] @ kin.fk(READY)[:3, :3]                 # flange → base → earth
+    r_body = tilt[:3, :3] @ kin.fk(READY)[:3, :3]  # flange → base → earth
     assert np.allclose(quat_to_matrix(state.q_wxyz), r_body, atol=1e-12)
     assert np.allclose(state.pos_earth_m, tilt[:3, :3] @ kin.fk(READY)[:3, 3], atol=1e-12)
     counts = world.device.sensor.measure(0.001, state).acc
@@ -92,7 +92,7 @@ def test_taking_the_device_in_hand_starts_from_where_it_is():
     assert np.allclose(now.pos_earth_m, on_flange.pos_earth_m, atol=1e-12)
     world.advance(1.7)
     later = world.device_state()
-    assert np.allclose(later.omega_body_rad_s, [0.0, 0.0, 0.5])   # the hand's body rate
+    assert np.allclose(later.omega_body_rad_s, [0.0, 0.0, 0.5])  # the hand's body rate
     turned = quat_to_matrix(now.q_wxyz).T @ quat_to_matrix(later.q_wxyz)
     assert np.allclose(Rotation.from_matrix(turned).as_rotvec(), [0.0, 0.0, 0.5], atol=1e-12)
     assert np.allclose(later.pos_earth_m, on_flange.pos_earth_m, atol=1e-12)

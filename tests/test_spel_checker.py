@@ -21,8 +21,6 @@ ROOT = Path(__file__).resolve().parents[1]
 SPEL_DIR = ROOT / "controller" / "spel"
 
 
-
-
 @pytest.fixture
 def program(tmp_path: Path) -> Path:
     """A copy of the program that a test may plant a mistake in."""
@@ -60,14 +58,19 @@ def test_the_checker_runs_as_a_command_and_fails_on_a_finding(program: Path):
 def test_a_planted_keyword_collision_is_reported_with_file_line_and_page(program: Path):
     line = _plant(program, "Text.prg", "Long intDigits, fracDigits, seenDot, bad", "    Double sw")
     hits = [f for f in _findings(program) if "keyword-collision" in f]
-    assert hits == [f"Text.prg:{line}: keyword-collision: variable 'sw' is the SPEL+ keyword Sw Function; "
-                    f"rename it (ref. p798)"]
+    assert hits == [
+        f"Text.prg:{line}: keyword-collision: variable 'sw' is the SPEL+ keyword Sw Function; rename it (ref. p798)"
+    ]
 
 
 def test_the_review_s_motion_prg_line_fails(program: Path):
     # Motion.prg:236 at the reviewed commit: cu, cv, cw are CU/CV/CW (p274-275), sw is Sw (p798)
-    line = _plant(program, "Motion.prg", "Function TurnNext",
-                  "    Double n, kx, ky, kz, a, c, s, t, u, v, w, cu, su, cv, sv, cw, sw")
+    line = _plant(
+        program,
+        "Motion.prg",
+        "Function TurnNext",
+        "    Double n, kx, ky, kz, a, c, s, t, u, v, w, cu, su, cv, sv, cw, sw",
+    )
     hits = {re.search(r"'(\w+)'", f).group(1): f for f in _findings(program) if "keyword-collision" in f}
     assert set(hits) >= {"cu", "cv", "cw", "sw"} and "su" not in hits and "sv" not in hits
     assert all(f.startswith(f"Motion.prg:{line}:") for f in hits.values())
@@ -84,12 +87,18 @@ def test_collisions_ignore_case_and_cover_functions_labels_and_defines(program: 
 
 
 def test_an_inline_memsw_till_on_a_motion_is_an_undocumented_form(program: Path):
-    line = _plant(program, "Motion.prg", "Call ApplyCartesian(g_speedS)", "        Move P(PT_TARGET) Till MemSw(MB_STOP) = On")
+    line = _plant(
+        program, "Motion.prg", "Call ApplyCartesian(g_speedS)", "        Move P(PT_TARGET) Till MemSw(MB_STOP) = On"
+    )
     hits = [f for f in _findings(program) if f.startswith(f"Motion.prg:{line}:")]
     assert len(hits) == 1 and "statement-form" in hits[0] and "(ref. p551)" in hits[0]
     # the documented inline form is accepted
-    (program / "Motion.prg").write_text((program / "Motion.prg").read_text().replace(
-        "Move P(PT_TARGET) Till MemSw(MB_STOP) = On", "Move P(PT_TARGET) CP Till Sw(3) = On"), encoding="ascii")
+    (program / "Motion.prg").write_text(
+        (program / "Motion.prg")
+        .read_text()
+        .replace("Move P(PT_TARGET) Till MemSw(MB_STOP) = On", "Move P(PT_TARGET) CP Till Sw(3) = On"),
+        encoding="ascii",
+    )
     assert not [f for f in _findings(program) if f.startswith(f"Motion.prg:{line}:")]
 
 
@@ -117,7 +126,9 @@ def test_a_real_that_takes_the_clock_is_reported(program: Path):
     assert len(hits) == 1 and "real-digits" in hits[0] and "p672" in hits[0]
 
 
-@pytest.mark.parametrize("decl,limit", [("Global Double g_big(10000)", "10000"), ("Global String g_strs$(1000)", "1000")])
+@pytest.mark.parametrize(
+    "decl,limit", [("Global Double g_big(10000)", "10000"), ("Global String g_strs$(1000)", "1000")]
+)
 def test_rc5_array_limits_are_checked(program: Path, decl: str, limit: str):
     line = _plant(program, "Main.prg", "Global Long g_state", decl)
     hits = [f for f in _findings(program) if f.startswith(f"Main.prg:{line}:")]
@@ -143,10 +154,12 @@ def test_the_generator_reads_contents_entries_as_the_reference_prints_them():
     module = importlib.util.module_from_spec(make)
     make.loader.exec_module(module)
     # a fragment laid out as spel_ref_clean.txt is: entry, page, and the contents' own page footer in between
-    text = ("Table of Contents\n3.7.78 CX, CY, CZ, CU, CV, CW, CR, CS, CT Statements\n\n274\n\n"
-            "3.5.7 AccelR Function\n\n73\n2\n\nEpson RC+ 8.0 Ver.8.0 SPEL+ Language Reference (RC800 series)\n\n"
-            "3.13.1 If…Then…Else…EndIf Statement\n\n419\n3.15.20 Line Input # Statement\n\n507\n"
-            "4. Appendix A: SPEL+ Command Use Condition List\n")
+    text = (
+        "Table of Contents\n3.7.78 CX, CY, CZ, CU, CV, CW, CR, CS, CT Statements\n\n274\n\n"
+        "3.5.7 AccelR Function\n\n73\n2\n\nEpson RC+ 8.0 Ver.8.0 SPEL+ Language Reference (RC800 series)\n\n"
+        "3.13.1 If…Then…Else…EndIf Statement\n\n419\n3.15.20 Line Input # Statement\n\n507\n"
+        "4. Appendix A: SPEL+ Command Use Condition List\n"
+    )
     rows = module.build(text)
     assert ("CU", "Statement", 274) in rows and ("AccelR", "Function", 73) in rows
     assert ("EndIf", "Statement", 419) in rows and ("Line Input", "Statement", 507) in rows

@@ -20,11 +20,27 @@ ROOT = Path(__file__).resolve().parents[1]
 SPEL_DIR = ROOT / "controller" / "spel"
 SPEC = ROOT / "docs" / "controller-protocol.md"
 
-MOTION_STATEMENTS = ("Go", "Move", "Jump3", "Jump3CP", "Arc", "Arc3", "TGo", "TMove", "BGo", "BMove", "Pass",
-                     "Pulse", "JTran", "PTran", "CVMove")
+MOTION_STATEMENTS = (
+    "Go",
+    "Move",
+    "Jump3",
+    "Jump3CP",
+    "Arc",
+    "Arc3",
+    "TGo",
+    "TMove",
+    "BGo",
+    "BMove",
+    "Pass",
+    "Pulse",
+    "JTran",
+    "PTran",
+    "CVMove",
+)
 
 
 # ---- reading the sources -----------------------------------------------------------------------------------------
+
 
 def _strip_comment(line: str) -> str:
     """The line without its ' comment (a ' inside a string literal is not a comment)."""
@@ -92,6 +108,7 @@ _split_args = spelcheck.split_top  # top-level comma-separated parts: the checke
 
 # ---- reading the spec --------------------------------------------------------------------------------------------
 
+
 @lru_cache(maxsize=None)
 def _spec() -> str:
     return SPEC.read_text(encoding="utf-8")
@@ -100,7 +117,7 @@ def _spec() -> str:
 def _spec_section(start: str, end: str) -> str:
     text = _spec()
     i = text.index(start)
-    return text[i:text.index(end, i)]
+    return text[i : text.index(end, i)]
 
 
 def _arity_of(cell: str) -> set[int]:
@@ -165,6 +182,7 @@ def _spec_number(pattern: str, group: int = 1) -> float:
 
 # ---- the command table -----------------------------------------------------------------------------------------
 
+
 def _dispatched_words() -> set[str]:
     return set(re.findall(r'g_cmd\$ = "([A-Z]+)"', "\n".join(_body("Dispatch"))))
 
@@ -182,8 +200,10 @@ def test_every_dispatched_command_calls_a_handler_that_exists():
 
 def test_the_field_counts_are_the_spec_s():
     body = "\n".join(_body("ArityCode"))
-    table = {w: {int(a), int(b)} for w, a, b in
-             re.findall(r'cmd\$ = "([A-Z]+)" Then\s+ArityCode = ArityIs\(n, (\d+), (\d+)\)', body)}
+    table = {
+        w: {int(a), int(b)}
+        for w, a, b in re.findall(r'cmd\$ = "([A-Z]+)" Then\s+ArityCode = ArityIs\(n, (\d+), (\d+)\)', body)
+    }
     assert table == _spec_commands()
 
 
@@ -195,6 +215,7 @@ def test_hello_names_the_rc180_dialect_and_the_robot_of_the_spec():
 
 
 # ---- error codes, states, stop reasons ---------------------------------------------------------------------------
+
 
 def test_the_error_codes_defined_are_exactly_the_spec_s():
     defined = {int(v) for k, v in _defines().items() if k.startswith("E_")}
@@ -212,7 +233,7 @@ def test_every_name_of_the_spec_is_spelled_by_the_program(kind, function, prefix
     names = _spec_states() if kind == "state" else _spec_stop_reasons()
     spelled = re.findall(r'= "([A-Z]+)"', "\n".join(_body(function)))
     assert sorted(spelled) == sorted(names)
-    defined = sorted(k[len(prefix):] for k in _defines() if k.startswith(prefix))
+    defined = sorted(k[len(prefix) :] for k in _defines() if k.startswith(prefix))
     assert defined == sorted(names), f"#define {prefix}* do not match the spec's {kind}s"
 
 
@@ -283,6 +304,7 @@ def test_power_high_is_reached_only_through_the_power_command():
 
 # ---- motion rules --------------------------------------------------------------------------------------------
 
+
 def _motion_lines() -> list[tuple[str, str]]:
     pattern = re.compile(rf"\s*({'|'.join(MOTION_STATEMENTS)})\s")
     return [(name, ln) for name, ln in _code_lines() if pattern.match(ln)]
@@ -326,8 +348,9 @@ def test_streaming_segments_chain_from_the_commanded_target():
 
 
 def test_streaming_segments_are_checked_at_the_spec_s_wrist_limit_before_they_start():
-    assert "NextSegment = CheckLineTarget(PT_CMD, PT_NEXT, WRIST_SINGULAR_DEG)" in \
-        [ln.strip() for ln in _body("NextSegment")]
+    assert "NextSegment = CheckLineTarget(PT_CMD, PT_NEXT, WRIST_SINGULAR_DEG)" in [
+        ln.strip() for ln in _body("NextSegment")
+    ]
     body = [ln.strip() for ln in _body("RunStream")]
     assert body.index("code = NextSegment") < body.index("Call MoveSegment")
 
@@ -347,16 +370,18 @@ def test_a_dropped_link_stops_the_arm_with_reason_link():
 def test_controller_errors_in_the_motion_task_map_to_error_state_and_code_40():
     body = [ln.strip() for ln in _body("MotionTask")]
     assert body[0] == "OnErr GoTo MotionErr"
-    handler = body[body.index("MotionErr:"):]
+    handler = body[body.index("MotionErr:") :]
     assert "g_error = E_FAULT" in handler and "g_state = ST_ERROR" in handler and "g_stopReason = SR_ERROR" in handler
     assert _define_number("E_FAULT") == 40
 
 
 # ---- replies -------------------------------------------------------------------------------------------------
 
+
 def _prints_to(port: int) -> list[tuple[str, str]]:
-    return [(f, ln.strip()) for f, (_, body) in _functions().items() for ln in body
-            if re.match(rf"\s*Print #{port}\b", ln)]
+    return [
+        (f, ln.strip()) for f, (_, body) in _functions().items() for ln in body if re.match(rf"\s*Print #{port}\b", ln)
+    ]
 
 
 def test_every_reply_on_the_command_port_starts_with_the_seq_and_ends_its_line():
@@ -369,7 +394,7 @@ def test_every_reply_on_the_command_port_starts_with_the_seq_and_ends_its_line()
                 continue
             text = ln.strip()
             assert text.endswith(","), f"{function}: Print #201 must end with ',' (CR LF is written out): {text}"
-            exprs = _split_args(text[len("Print #201,"):].rstrip(","))
+            exprs = _split_args(text[len("Print #201,") :].rstrip(","))
             if at_line_start:
                 assert exprs[0] == "g_seq$", f"{function}: a reply line must start with the seq: {text}"
             at_line_start = exprs[-1] == "g_eol$"
@@ -384,7 +409,7 @@ def test_the_only_writers_of_the_command_port_are_the_reply_functions():
 def test_error_texts_contain_no_comma():
     literals = []
     for _, ln in _code_lines():
-        for m in re.finditer(r'(?:ReplyErr\(\w+, |g_errText\$ = )(.*)$', ln):
+        for m in re.finditer(r"(?:ReplyErr\(\w+, |g_errText\$ = )(.*)$", ln):
             literals += re.findall(r'"([^"]*)"', m.group(1))
     assert literals
     with_comma = [s for s in literals if "," in s]
@@ -392,6 +417,7 @@ def test_error_texts_contain_no_comma():
 
 
 # ---- SPEL+ structure ---------------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("name", sorted(p.name for p in SPEL_DIR.glob("*.prg")))
 def test_function_and_fend_are_balanced(name):
@@ -445,8 +471,11 @@ def test_no_loop_is_left_other_than_by_exit_do_or_exit_for(function):
 
 def test_every_called_or_started_function_exists():
     code = "\n".join(ln for _, ln in _code_lines())
-    names = set(re.findall(r"\bCall (\w+\$?)", code)) | set(re.findall(r"\bXqt \w+, (\w+)", code)) | \
-        set(re.findall(r"\bQuit (\w+)", code))
+    names = (
+        set(re.findall(r"\bCall (\w+\$?)", code))
+        | set(re.findall(r"\bXqt \w+, (\w+)", code))
+        | set(re.findall(r"\bQuit (\w+)", code))
+    )
     missing = sorted(n for n in names if n not in _functions())
     assert not missing, f"called but not defined: {missing}"
 
@@ -472,6 +501,7 @@ def test_define_lines_carry_no_comment():
 
 # ---- EPSON RC+ 5.0 limits (SPEL+ ref. B-2 "Precaution of EPSON RC+ 5.0 Compatibility") ---------------------
 
+
 def _array_declarations() -> list[tuple[bool, str, str, int]]:
     """(is_global, type, name, elements) of every array declaration."""
     found = []
@@ -492,7 +522,8 @@ def test_arrays_fit_the_rc5_element_limits():
     assert any(g for g, *_ in decls)
     for is_global, kind, name, elements in decls:
         limit = {(True, False): 10_000, (True, True): 1_000, (False, False): 1_000, (False, True): 100}[
-            (is_global, kind == "String")]
+            (is_global, kind == "String")
+        ]
         assert elements <= limit, f"{name}: {elements} elements, RC+ 5.0 allows {limit}"
 
 
@@ -504,7 +535,9 @@ def test_the_log_ring_holds_log_cap_entries():
 
 def test_tcp_ports_timers_tasks_and_memory_bits_are_in_the_rc5_ranges():
     code = "\n".join(ln for _, ln in _code_lines())
-    ports = {int(p) for p in re.findall(r"#(\d{3})\b", code)} | {int(p) for p in re.findall(r"(?:ChkNet|Lof)\((\d+)\)", code)}
+    ports = {int(p) for p in re.findall(r"#(\d{3})\b", code)} | {
+        int(p) for p in re.findall(r"(?:ChkNet|Lof)\((\d+)\)", code)
+    }
     assert ports == {201, 202}
     assert all(201 <= p <= 208 for p in ports)
     assert 0 <= _define_number("CLOCK") <= 15 and 0 <= _define_number("WD_TIMER") <= 15
@@ -518,9 +551,23 @@ def test_tcp_ports_timers_tasks_and_memory_bits_are_in_the_rc5_ranges():
 def test_no_command_newer_than_rc5_is_used():
     # listed as added in EPSON RC+ 6/7/8 (SPEL+ ref. Appendix C). The FmtStr statement is in RC+ 5 (B-2 p971);
     # the FmtStr$ function came with 7.1.0 (C-3 p988)
-    newer = ("AbortMotion", "AvoidSingularity", "SingularityAngle", "SingularitySpeed", "SingularityDist",
-             "SpeedFactor", "CP_Offset", "XYLimMode", "AutoLJM", "FmtStr$", "GetRobotInsideBox", "PerformMode",
-             "SpeedRLimitation", "QPDecelS", "LimitTorque")
+    newer = (
+        "AbortMotion",
+        "AvoidSingularity",
+        "SingularityAngle",
+        "SingularitySpeed",
+        "SingularityDist",
+        "SpeedFactor",
+        "CP_Offset",
+        "XYLimMode",
+        "AutoLJM",
+        "FmtStr$",
+        "GetRobotInsideBox",
+        "PerformMode",
+        "SpeedRLimitation",
+        "QPDecelS",
+        "LimitTorque",
+    )
     code = "\n".join(ln for _, ln in _code_lines())
     used = [w for w in newer if re.search(rf"\b{re.escape(w)}(?![\w$])", code)]
     assert not used

@@ -18,8 +18,7 @@ from imuarm.attitude.broad import default_data_dir, load_trial
 from imuarm.quaternion import euler_to_quaternion
 from imuarm.teleop import laws
 from imuarm.teleop.config import TeleopConfig, parameter_table
-from imuarm.teleop.laws import (ControlLaw, _core_settings, law_angles, velocity_commands, within_deadbands,
-                                 wrap_angle)
+from imuarm.teleop.laws import ControlLaw, _core_settings, law_angles, velocity_commands, within_deadbands, wrap_angle
 
 from oracles import law as oracle
 
@@ -75,8 +74,9 @@ def test_seed_angles_beyond_90_deg_saturate_at_max_speed(impl):
 
 def test_seed_pitch_drives_y_and_yaw_relative_to_engage_drives_z(impl):
     np.testing.assert_allclose(engaged(impl).step(q_of(0.0, 45.0), DT), [0, VMAX / 2, 0], atol=1e-15)
-    np.testing.assert_allclose(engaged(impl, yaw_deg=50.0).step(q_of(0.0, 0.0, 50.0 - 60.0), DT),
-                               [0, 0, -VMAX * 60 / 90], rtol=1e-12)
+    np.testing.assert_allclose(
+        engaged(impl, yaw_deg=50.0).step(q_of(0.0, 0.0, 50.0 - 60.0), DT), [0, 0, -VMAX * 60 / 90], rtol=1e-12
+    )
 
 
 def test_seed_yaw_inside_its_20_deg_deadband_is_no_motion(impl):
@@ -91,8 +91,11 @@ def test_seed_yaw_relative_angle_wraps_through_180_deg(impl):
 
 
 def test_wrap_angle_maps_into_minus_pi_to_pi(impl):
-    np.testing.assert_allclose(impl.wrap_angle([math.radians(190.0), -math.radians(190.0), 0.0]),
-                               [math.radians(-170.0), math.radians(170.0), 0.0], atol=1e-12)
+    np.testing.assert_allclose(
+        impl.wrap_angle([math.radians(190.0), -math.radians(190.0), 0.0]),
+        [math.radians(-170.0), math.radians(170.0), 0.0],
+        atol=1e-12,
+    )
     assert impl.wrap_angle(math.pi) == -math.pi
 
 
@@ -266,8 +269,9 @@ def test_step_takes_one_quaternion_as_an_array_or_a_sequence(impl):
     law = engaged(impl)
     v = law.step([math.cos(math.radians(15.0)), math.sin(math.radians(15.0)), 0, 0], DT)  # roll 30°, as a list
     np.testing.assert_allclose(v, [VMAX / 3, 0, 0], rtol=1e-12)
-    np.testing.assert_array_equal(law.step(q_of(30.0).astype(np.float32), DT), law.step(q_of(30.0).astype(
-        np.float32).astype(float), DT))
+    np.testing.assert_array_equal(
+        law.step(q_of(30.0).astype(np.float32), DT), law.step(q_of(30.0).astype(np.float32).astype(float), DT)
+    )
     np.testing.assert_array_equal(law.step(np.repeat(q_of(30.0), 2)[::2], DT), law.step(q_of(30.0), DT))  # strided
     with pytest.raises(ValueError, match=r"one quaternion .* got shape \(2, 4\)"):
         law.step(np.stack([q_of(30.0), q_of(30.0)]), DT)
@@ -280,8 +284,10 @@ def test_step_twist_returns_copies_and_last_is_a_law_output(impl):
     v, w = law.step_twist(q_of(47.5), DT)
     out = law.last
     assert isinstance(out, impl.LawOutput) and out.axis is None
-    assert all(isinstance(x, np.ndarray) and x.shape == (3,) and x.dtype == float
-               for x in (v, w, out.angles_rad, out.v_m_s, out.omega_rad_s))
+    assert all(
+        isinstance(x, np.ndarray) and x.shape == (3,) and x.dtype == float
+        for x in (v, w, out.angles_rad, out.v_m_s, out.omega_rad_s)
+    )
     np.testing.assert_allclose(out.angles_rad, [math.radians(47.5), 0, 0], atol=1e-12)
     np.testing.assert_array_equal(out.v_m_s, v)
     v[:] = 9.0
@@ -333,7 +339,7 @@ def _attitude_walk(n: int, seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
     e = np.cumsum(rng.normal(0.0, 1.5, (n, 3)), axis=0) + [0.0, 0.0, 170.0]
     e[:, :2] = 60.0 * np.tanh(e[:, :2] / 60.0)
-    e[n // 3: n // 3 + 40, 1] = e[n // 3: n // 3 + 40, 0]  # roll == pitch for a while
+    e[n // 3 : n // 3 + 40, 1] = e[n // 3 : n // 3 + 40, 0]  # roll == pitch for a while
     return euler_to_quaternion(np.radians(e))
 
 
@@ -363,8 +369,9 @@ def test_batch_seed_walk_exercises_every_axis_and_the_hysteresis(impl):
 
 def test_batch_is_in_mm_per_s_and_engages_at_the_first_sample(impl):
     q = np.stack([q_of(0, 0, 100.0), q_of(-30.0, 0, 100.0), q_of(0, 0, 100.0 + 45.0)])
-    np.testing.assert_allclose(impl.velocity_commands(q, 50.0, "seed"),
-                               [[0, 0, 0], [-250 / 3, 0, 0], [0, 0, 125.0]], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(
+        impl.velocity_commands(q, 50.0, "seed"), [[0, 0, 0], [-250 / 3, 0, 0], [0, 0, 125.0]], rtol=1e-9, atol=1e-12
+    )
 
 
 def test_batch_refuses_bad_input(impl):
@@ -386,10 +393,15 @@ def test_batch_refuses_bad_input(impl):
 
 CONFIGS = {
     "default": {},
-    "mapped": dict(axis_roll="-y", axis_pitch="+z", axis_yaw="-x", max_speed_m_s=0.1,
-                   full_speed_angle_rad=math.radians(60.0)),
-    "unequal": dict(deadband_roll_rad=math.radians(9.0), deadband_pitch_rad=math.radians(3.0),
-                    deadband_yaw_rad=math.radians(10.0), tie_hysteresis_rad=math.radians(4.0)),
+    "mapped": dict(
+        axis_roll="-y", axis_pitch="+z", axis_yaw="-x", max_speed_m_s=0.1, full_speed_angle_rad=math.radians(60.0)
+    ),
+    "unequal": dict(
+        deadband_roll_rad=math.radians(9.0),
+        deadband_pitch_rad=math.radians(3.0),
+        deadband_yaw_rad=math.radians(10.0),
+        tie_hysteresis_rad=math.radians(4.0),
+    ),
     "curve 1.5": dict(curve_exponent=1.5, accel_limit_m_s2=2.0),
     "curve 2": dict(curve_exponent=2.0),
 }
@@ -407,7 +419,7 @@ def _hand_motion(n: int, seed: int, rate_hz: float = 100.0) -> np.ndarray:
     e[:, 2] = 2.5 * slow[:, 2] + 175.0
     e += 0.5 * np.sin(2 * np.pi * rng.uniform(8, 12, 3) * t[:, None] + rng.uniform(0, 2 * np.pi, 3))
     for k0 in rng.integers(0, n - 60, 4):
-        e[k0:k0 + 60, 1] = np.sign(e[k0:k0 + 60, 1] + 1e-9) * np.abs(e[k0:k0 + 60, 0]) + rng.normal(0, 0.3, 60)
+        e[k0 : k0 + 60, 1] = np.sign(e[k0 : k0 + 60, 1] + 1e-9) * np.abs(e[k0 : k0 + 60, 0]) + rng.normal(0, 0.3, 60)
     return euler_to_quaternion(np.radians(e))
 
 
@@ -421,8 +433,10 @@ def _tumbling(n: int, seed: int) -> np.ndarray:
 def _numpy_is_libm(q: np.ndarray, cfg: TeleopConfig) -> bool:
     """Whether numpy's arctan2, arcsin and power give libm's results (the C core's) on the law's inputs from q."""
     w, x, y, z = q.T
-    for a, b in ((2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
-                 (2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))):
+    for a, b in (
+        (2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
+        (2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)),
+    ):
         if not np.array_equal(np.arctan2(a, b), [math.atan2(i, j) for i, j in zip(a, b)]):
             return False
     s = np.clip(2.0 * (w * y - x * z), -1.0, 1.0)
@@ -433,7 +447,7 @@ def _numpy_is_libm(q: np.ndarray, cfg: TeleopConfig) -> bool:
         return True
     db = oracle._deadbands(cfg)
     u = np.clip((np.abs(oracle.law_angles(q, 0.0)) - db) / (cfg.full_speed_angle_rad - db), 0.0, 1.0).ravel()
-    return np.array_equal(u ** p, [math.pow(v, p) for v in u])  # (yaw_ref 0 is enough: a proxy of the same range)
+    return np.array_equal(u**p, [math.pow(v, p) for v in u])  # (yaw_ref 0 is enough: a proxy of the same range)
 
 
 def _same(got: np.ndarray, want: np.ndarray, exact: bool) -> None:
@@ -483,8 +497,7 @@ def test_the_c_law_equals_the_oracle_on_tumbling_attitudes(mode):
     q = _tumbling(3000, 5)
     c, ref = _stream_both(q, mode, cfg)
     _compare_streams(c, ref, _numpy_is_libm(q, cfg))
-    _same(velocity_commands(q, 100.0, mode, cfg), oracle.velocity_commands(q, 100.0, mode, cfg),
-          _numpy_is_libm(q, cfg))
+    _same(velocity_commands(q, 100.0, mode, cfg), oracle.velocity_commands(q, 100.0, mode, cfg), _numpy_is_libm(q, cfg))
 
 
 def test_the_c_law_equals_the_oracle_through_a_switch_to_orientation():
@@ -537,8 +550,10 @@ def test_law_angles_and_wrap_angle_equal_the_oracle():
         _same(law_angles(qk, -2.0), oracle.law_angles(qk, -2.0), exact)
     a = np.concatenate([np.linspace(-7.0, 7.0, 1001), [math.pi, -math.pi, 3 * math.pi, -math.pi - 4e-16, 0.0, -0.0]])
     np.testing.assert_array_equal([_core.law_wrap_angle(x) for x in a], wrap_angle(a))  # fmod: exact everywhere
-    assert np.all(within_deadbands(law_angles(q, 0.0), TeleopConfig()) == oracle.within_deadbands(
-        oracle.law_angles(q, 0.0), TeleopConfig()))
+    assert np.all(
+        within_deadbands(law_angles(q, 0.0), TeleopConfig())
+        == oracle.within_deadbands(oracle.law_angles(q, 0.0), TeleopConfig())
+    )
 
 
 # -------------------------------------------------------------------------------------------------- config
@@ -548,7 +563,8 @@ def test_config_defaults_are_the_reports_law_in_si():
     c = TeleopConfig()
     assert c.mode == "seed" and (c.axis_roll, c.axis_pitch, c.axis_yaw) == ("+x", "+y", "+z")
     assert c.deadband_roll_rad == pytest.approx(math.radians(5)) and c.deadband_yaw_rad == pytest.approx(
-        math.radians(20))
+        math.radians(20)
+    )
     assert c.full_speed_angle_rad == pytest.approx(math.pi / 2) and c.speed_limit_m_s == 0.25
 
 
@@ -567,18 +583,21 @@ def test_config_round_trips_through_its_dict():
     assert TeleopConfig.from_dict(c.to_dict()) == c
 
 
-@pytest.mark.parametrize("text, field", [
-    ("deadband_rol_deg: 5\n", "deadband_rol_deg"),
-    ("deadband_roll_deg: five\n", "deadband_roll_deg"),
-    ("deadband_roll_deg: -1\n", "deadband_roll_deg"),
-    ("deadband_yaw_deg: 95\n", "deadband_yaw_deg"),
-    ("mode: joystick\n", "mode"),
-    ("axis_roll: +y\n", "axis_roll"),
-    ("speed_limit_mm_s: 400\n", "speed_limit_mm_s"),
-    ("stale_timeout_s: 0.5\n", "stale_timeout_s"),
-    ("workspace_min_mm: [0, 0]\n", "workspace_min_mm"),
-    ("orientation_control: 1\n", "orientation_control"),
-])
+@pytest.mark.parametrize(
+    "text, field",
+    [
+        ("deadband_rol_deg: 5\n", "deadband_rol_deg"),
+        ("deadband_roll_deg: five\n", "deadband_roll_deg"),
+        ("deadband_roll_deg: -1\n", "deadband_roll_deg"),
+        ("deadband_yaw_deg: 95\n", "deadband_yaw_deg"),
+        ("mode: joystick\n", "mode"),
+        ("axis_roll: +y\n", "axis_roll"),
+        ("speed_limit_mm_s: 400\n", "speed_limit_mm_s"),
+        ("stale_timeout_s: 0.5\n", "stale_timeout_s"),
+        ("workspace_min_mm: [0, 0]\n", "workspace_min_mm"),
+        ("orientation_control: 1\n", "orientation_control"),
+    ],
+)
 def test_config_errors_name_the_file_and_the_setting(tmp_path, text, field):
     p = tmp_path / "bad.yaml"
     p.write_text(text)

@@ -68,8 +68,9 @@ def test_a_handheld_rolled_by_30_degrees_drives_x_at_a_third_of_the_maximum_spee
     cell = SimCell.create(seed=2)
     cell, session = _session(truth_calibration(cell), [1.0, 0.0, 0.0, 0.0], cell)
     t0 = cell.world.now()
-    roll = ScriptedMotion([Hold(1.0), Rotate((1, 0, 0), math.radians(30.0), math.radians(60.0), ramp_s=0.2),
-                           Hold(5.0)], t0_s=t0)
+    roll = ScriptedMotion(
+        [Hold(1.0), Rotate((1, 0, 0), math.radians(30.0), math.radians(60.0), ramp_s=0.2), Hold(5.0)], t0_s=t0
+    )
     cell.world.take_in_hand(roll)
     _run(cell, session, 2.5)
     assert session.engaged
@@ -84,8 +85,12 @@ def _taped_roll_session():
     cal = truth_calibration(cell)
     cell, session = _session(cal, [1.0, 0.0, 0.0, 0.0], cell, tape=Tape)
     tape = session.tape
-    cell.world.take_in_hand(ScriptedMotion([Hold(1.0), Rotate((0, 1, 0), math.radians(-20.0), math.radians(60.0),
-                                                                ramp_s=0.2), Hold(5.0)], t0_s=cell.world.now()))
+    cell.world.take_in_hand(
+        ScriptedMotion(
+            [Hold(1.0), Rotate((0, 1, 0), math.radians(-20.0), math.radians(60.0), ramp_s=0.2), Hold(5.0)],
+            t0_s=cell.world.now(),
+        )
+    )
     _run(cell, session, 2.0)
     tape.stop()
     return cell, session, cal, tape

@@ -35,10 +35,28 @@ class Teleop:
         cfg.write_text("stale_timeout_s: 0.1\nrobot_state_timeout_s: 1.0\n")
         self._keys, keyboard = os.openpty()
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "imuarm.cli", "teleop", "--port", rt.port_path, "--robot",
-             f"127.0.0.1:{rt.server.port}", "--engage", "--seconds", "60", "--record", str(self.recording),
-             "--config", str(cfg)],
-            stdin=keyboard, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            [
+                sys.executable,
+                "-m",
+                "imuarm.cli",
+                "teleop",
+                "--port",
+                rt.port_path,
+                "--robot",
+                f"127.0.0.1:{rt.server.port}",
+                "--engage",
+                "--seconds",
+                "60",
+                "--record",
+                str(self.recording),
+                "--config",
+                str(cfg),
+            ],
+            stdin=keyboard,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         os.close(keyboard)
         self.line = ""
 
@@ -73,6 +91,7 @@ def _samples_on_screen(line: str) -> int:
 def _commands_sent(path) -> list[str]:
     """The names of the device commands in a recording's transmitted bytes, in order."""
     from mcap.reader import make_reader
+
     with open(path, "rb") as f:
         tx = b"".join(msg.data for _s, _c, msg in make_reader(f).iter_messages(topics=[TOPIC_TX]))
     return [m.MsgType(frame.type).name for frame in FrameDecoder().push(tx)]
@@ -168,6 +187,7 @@ def test_a_stop_that_cannot_be_sent_ends_the_stream_quietly():
 def test_a_stop_the_controller_refuses_is_raised():
     def refuse_stop(seq: int, command: str) -> str:
         return cp.format_err(seq, 99, "no") if command == "STOP" else cp.format_ok(seq)
+
     with pytest.raises(RobotError, match="controller error 99"):
         with RobotClient(_ScriptedLines(refuse_stop)).velocity_stream() as robot:
             robot.vel((0.01, 0.0, 0.0))

@@ -17,8 +17,18 @@ from imuarm.quaternion import euler_to_quaternion
 from imuarm.robot import RobotStatus
 from imuarm.teleop import supervisor
 from imuarm.teleop.config import TeleopConfig
-from imuarm.teleop.supervisor import (Code, Command, CommandKind, State, Supervisor, SupervisorInputs,
-                                      SupervisorStatus, Teleop, braking_speed, send)
+from imuarm.teleop.supervisor import (
+    Code,
+    Command,
+    CommandKind,
+    State,
+    Supervisor,
+    SupervisorInputs,
+    SupervisorStatus,
+    Teleop,
+    braking_speed,
+    send,
+)
 
 from oracles import limits as oracle
 
@@ -111,12 +121,15 @@ def test_nothing_happens_without_an_engage_request():
         assert cmd.kind is CommandKind.NONE and st.state is State.IDLE
 
 
-@pytest.mark.parametrize("kw, words", [
-    (dict(sample_t_s=None), "no IMU sample"),
-    (dict(robot=None, robot_t_s=None), "no robot state"),
-    (dict(link_ok=False), "link"),
-    (dict(filter_ok=False), "divergence"),
-])
+@pytest.mark.parametrize(
+    "kw, words",
+    [
+        (dict(sample_t_s=None), "no IMU sample"),
+        (dict(robot=None, robot_t_s=None), "no robot state"),
+        (dict(link_ok=False), "link"),
+        (dict(filter_ok=False), "divergence"),
+    ],
+)
 def test_arming_waits_while_a_precondition_is_missing(kw, words):
     sup = Supervisor()
     sup.engage()
@@ -173,16 +186,19 @@ def test_a_latched_fault_refuses_to_engage_until_reset():
     assert st.engaged_now
 
 
-@pytest.mark.parametrize("kw, code", [
-    (dict(filter_ok=False), Code.FILTER_DIVERGED),
-    (dict(attitude_std_rad=math.radians(15.0)), Code.FILTER_DIVERGED),
-    (dict(q=np.array([np.nan, 0, 0, 0])), Code.FILTER_DIVERGED),
-    (dict(link_ok=False), Code.LINK_LOST),
-    (dict(v=(np.nan, 0.0, 0.0)), Code.BAD_COMMAND),
-    (dict(robot=robot_at(state="ERROR", stop_reason="WORKSPACE", error=31)), Code.CONTROLLER_FAULT),
-    (dict(robot=robot_at(state="OFF")), Code.CONTROLLER_FAULT),
-    (dict(robot=robot_at(state="IDLE", stop_reason="WATCHDOG")), Code.CONTROLLER_FAULT),
-])
+@pytest.mark.parametrize(
+    "kw, code",
+    [
+        (dict(filter_ok=False), Code.FILTER_DIVERGED),
+        (dict(attitude_std_rad=math.radians(15.0)), Code.FILTER_DIVERGED),
+        (dict(q=np.array([np.nan, 0, 0, 0])), Code.FILTER_DIVERGED),
+        (dict(link_ok=False), Code.LINK_LOST),
+        (dict(v=(np.nan, 0.0, 0.0)), Code.BAD_COMMAND),
+        (dict(robot=robot_at(state="ERROR", stop_reason="WORKSPACE", error=31)), Code.CONTROLLER_FAULT),
+        (dict(robot=robot_at(state="OFF")), Code.CONTROLLER_FAULT),
+        (dict(robot=robot_at(state="IDLE", stop_reason="WATCHDOG")), Code.CONTROLLER_FAULT),
+    ],
+)
 def test_each_health_fault_stops_the_arm_at_once_and_latches(kw, code):
     sup, t0 = engaged_supervisor()
     cmd, st = sup.step(inputs(0.51, **kw), 0.51)
@@ -329,8 +345,7 @@ def test_a_joint_approaching_its_limit_is_slowed_and_stops_at_the_margin(impl):
     np.testing.assert_allclose(cmd.v_m_s, -0.1 * tangent, rtol=1e-12)
     # at the margin (5° from the limit) the joint is held
     q[0] = math.radians(165.0)
-    cmd, st = sup.step(inputs(0.53, v=0.1 * np.array([-math.cos(q[0]), -math.sin(q[0]), 0.0]), robot=robot_at(q)),
-                       0.53)
+    cmd, st = sup.step(inputs(0.53, v=0.1 * np.array([-math.cos(q[0]), -math.sin(q[0]), 0.0]), robot=robot_at(q)), 0.53)
     assert np.all(cmd.v_m_s == 0.0) and st.code is Code.JOINT_LIMIT_HALT
 
 
@@ -473,13 +488,29 @@ def test_teleop_in_continuous_mode_with_orientation_control_sends_omega():
 
 _LIMIT_CONFIGS = [
     TeleopConfig(),
-    TeleopConfig(reaction_time_s=0.0, brake_decel_m_s2=2.5, horizon_s=0.3, joint_margin_rad=math.radians(2.0),
-                 wrist_singularity_rad=math.radians(15.0), elbow_singularity_rad=math.radians(8.0),
-                 shoulder_singularity_m=0.08, speed_limit_m_s=0.1, angular_speed_limit_rad_s=math.radians(20.0),
-                 workspace_min_m=(-0.4, -0.5, -0.1), workspace_max_m=(0.5, 0.45, 0.6)),
+    TeleopConfig(
+        reaction_time_s=0.0,
+        brake_decel_m_s2=2.5,
+        horizon_s=0.3,
+        joint_margin_rad=math.radians(2.0),
+        wrist_singularity_rad=math.radians(15.0),
+        elbow_singularity_rad=math.radians(8.0),
+        shoulder_singularity_m=0.08,
+        speed_limit_m_s=0.1,
+        angular_speed_limit_rad_s=math.radians(20.0),
+        workspace_min_m=(-0.4, -0.5, -0.1),
+        workspace_max_m=(0.5, 0.45, 0.6),
+    ),
 ]
-_LIMIT_CODES = {Code.SPEED_CLAMP, Code.WORKSPACE_SLOWDOWN, Code.WORKSPACE_HALT, Code.JOINT_LIMIT_SLOWDOWN,
-                Code.JOINT_LIMIT_HALT, Code.SINGULARITY_SLOWDOWN, Code.SINGULARITY_HALT}
+_LIMIT_CODES = {
+    Code.SPEED_CLAMP,
+    Code.WORKSPACE_SLOWDOWN,
+    Code.WORKSPACE_HALT,
+    Code.JOINT_LIMIT_SLOWDOWN,
+    Code.JOINT_LIMIT_HALT,
+    Code.SINGULARITY_SLOWDOWN,
+    Code.SINGULARITY_HALT,
+}
 
 
 def _random_q(rng: np.random.Generator, cfg: TeleopConfig, model: kin.C3Model) -> np.ndarray:
@@ -543,8 +574,9 @@ def test_the_c_limit_stage_equals_the_python_reference_on_random_inputs(cfg):
             case = f"q={q.tolist()} p={p.tolist()} v={v.tolist()} w={None if w is None else w.tolist()}"
             assert cmd.kind is CommandKind.VEL and st.state is State.ENGAGED, case
             assert [(i.code, i.reason) for i in st.interventions] == [(i.code, i.reason) for i in iv_ref], case
-            np.testing.assert_allclose([i.scale for i in st.interventions], [i.scale for i in iv_ref], rtol=0,
-                                       atol=1e-12, err_msg=case)
+            np.testing.assert_allclose(
+                [i.scale for i in st.interventions], [i.scale for i in iv_ref], rtol=0, atol=1e-12, err_msg=case
+            )
             np.testing.assert_allclose(cmd.v_m_s, v_ref, rtol=0, atol=1e-12, err_msg=case)
             assert (cmd.omega_rad_s is None) == (w_ref is None), case
             if w_ref is not None:
@@ -593,9 +625,11 @@ def test_every_status_and_command_of_a_step_carries_all_its_fields():
     built = [sup.step(inputs(0.0), 0.0)]  # arming
     for t in ticks(0.01, 0.5):
         built.append(sup.step(inputs(t), t))  # ... engaging
-    built += [sup.step(inputs(0.51, v=(0.0, 0.0, 0.0)), 0.51),  # engaged, no motion
-              sup.step(inputs(0.52, v=(0.4, 0.0, 0.0)), 0.52),  # engaged, clamped
-              sup.step(inputs(0.53, v=(0.1, 0.0, 0.0), omega_rad_s=(0.0, 0.1, 0.0)), 0.53)]
+    built += [
+        sup.step(inputs(0.51, v=(0.0, 0.0, 0.0)), 0.51),  # engaged, no motion
+        sup.step(inputs(0.52, v=(0.4, 0.0, 0.0)), 0.52),  # engaged, clamped
+        sup.step(inputs(0.53, v=(0.1, 0.0, 0.0), omega_rad_s=(0.0, 0.1, 0.0)), 0.53),
+    ]
     for cmd, st in built:
         assert vars(cmd).keys() == _field_names(Command) and vars(st).keys() == _field_names(SupervisorStatus)
         assert dataclasses.replace(st, hold_s=1.0).hold_s == 1.0 and st.law is None

@@ -168,12 +168,20 @@ static inline imu_real small_atan2(imu_real y, imu_real x) {
  * ------------------------------------------------------------------------------------------------------- */
 
 int imu_ahrs_settings_valid(const ImuAhrsSettings *s) {
-    const imu_real nonneg[] = {s->tau_acc_s, s->tau_mag_s, s->acc_rejection_m_s2, s->rest_filter_tau_s,
-                               s->bias_drift_rad_s_sqrt_s, s->bias_max_rad_s, s->mag_new_s, s->mag_new_min_gyr_rad_s,
-                               s->mag_max_rejection_s, s->mag_min_undisturbed_s, s->mag_delay_max_s};
-    const imu_real pos[] = {s->gravity_m_s2, s->rest_gyr_rad_s, s->rest_acc_m_s2, s->rest_min_s,
-                            s->bias_sigma_init_rad_s, s->bias_sigma_rest_rad_s_sqrt_s,
-                            s->bias_sigma_motion_rad_s_sqrt_s, s->mag_norm_rel, s->mag_dip_rad, s->mag_delay_memory_s};
+    const imu_real nonneg[] = {
+        s->tau_acc_s,      s->tau_mag_s, s->acc_rejection_m_s2,    s->rest_filter_tau_s,   s->bias_drift_rad_s_sqrt_s,
+        s->bias_max_rad_s, s->mag_new_s, s->mag_new_min_gyr_rad_s, s->mag_max_rejection_s, s->mag_min_undisturbed_s,
+        s->mag_delay_max_s};
+    const imu_real pos[] = {s->gravity_m_s2,
+                            s->rest_gyr_rad_s,
+                            s->rest_acc_m_s2,
+                            s->rest_min_s,
+                            s->bias_sigma_init_rad_s,
+                            s->bias_sigma_rest_rad_s_sqrt_s,
+                            s->bias_sigma_motion_rad_s_sqrt_s,
+                            s->mag_norm_rel,
+                            s->mag_dip_rad,
+                            s->mag_delay_memory_s};
     size_t i;
     for (i = 0; i < sizeof nonneg / sizeof nonneg[0]; i++) {
         if (!(nonneg[i] >= RL(0.0)) || nonneg[i] > RL(1e30)) return 0; /* also rejects NaN */
@@ -442,8 +450,7 @@ void imu_ahrs_update_mag(ImuAhrs *a, const imu_real mag[3]) {
     a->mag_dt_s = RL(0.0);
 }
 
-void imu_ahrs_update(ImuAhrs *a, const imu_real gyr[3], const imu_real acc[3], const imu_real mag[3],
-                     imu_real dt_s) {
+void imu_ahrs_update(ImuAhrs *a, const imu_real gyr[3], const imu_real acc[3], const imu_real mag[3], imu_real dt_s) {
     imu_ahrs_update_gyr(a, gyr, dt_s);
     if (acc != NULL) imu_ahrs_update_acc(a, acc);
     if (mag != NULL) imu_ahrs_update_mag(a, mag);
@@ -675,8 +682,8 @@ static void delay_step(ImuAhrs *a, imu_real t_s) {
     a->delay_rc = f * a->delay_rc + w->delay_rc / n2;
     a->delay_cc = f * a->delay_cc + cc;
     lam = RL(0.1) * (imu_real)w->n_mag / t_s;
-    a->delay_s = clamp((a->delay_rc + lam * s->mag_delay_s) / (a->delay_cc + lam), -s->mag_delay_max_s,
-                       s->mag_delay_max_s);
+    a->delay_s =
+        clamp((a->delay_rc + lam * s->mag_delay_s) / (a->delay_cc + lam), -s->mag_delay_max_s, s->mag_delay_max_s);
 }
 
 static void slow_step(ImuAhrs *a) {
@@ -761,8 +768,8 @@ static void batch_correct(ImuAhrs *a, const imu_real *acc, const imu_real *mag, 
     if (mag != NULL && row_valid(mag + 3 * k)) imu_ahrs_update_mag(a, mag + 3 * k);
 }
 
-ImuAhrsResult imu_ahrs_batch(ImuAhrs *a, const imu_real *gyr, const imu_real *acc, const imu_real *mag,
-                             size_t n, imu_real dt_s, imu_real *quat, uint8_t *status, imu_real *bias) {
+ImuAhrsResult imu_ahrs_batch(ImuAhrs *a, const imu_real *gyr, const imu_real *acc, const imu_real *mag, size_t n,
+                             imu_real dt_s, imu_real *quat, uint8_t *status, imu_real *bias) {
     size_t k;
     if (a == NULL || gyr == NULL || acc == NULL || !(dt_s > RL(0.0))) return IMU_AHRS_BAD_ARGUMENT;
     for (k = 0; k < n; k++) {
@@ -816,8 +823,8 @@ static void offline_backward(ImuAhrs *a, const imu_real *gyr, const imu_real *ac
 }
 
 /* Second forward pass, averaging with the backward estimate already in quat: q = normalise(q_f + q_b). */
-static void offline_forward_average(ImuAhrs *a, const imu_real *gyr, const imu_real *acc, const imu_real *mag,
-                                    size_t n, imu_real dt_s, imu_real *quat) {
+static void offline_forward_average(ImuAhrs *a, const imu_real *gyr, const imu_real *acc, const imu_real *mag, size_t n,
+                                    imu_real dt_s, imu_real *quat) {
     size_t k;
     int i;
     for (k = 0; k < n; k++) {

@@ -74,8 +74,7 @@ static void acc_apply(const ImuCalInertial *t, const double counts[3], const dou
 }
 
 /* w = K_g^-1 (s_g n_g - (b_g + c_g dT + G f)), f the calibrated specific force of the same sample */
-static void gyr_apply(const ImuCal *cal, const double counts[3], const double *temp_c, const double f[3],
-                      double w[3]) {
+static void gyr_apply(const ImuCal *cal, const double counts[3], const double *temp_c, const double f[3], double w[3]) {
     const ImuCalInertial *t = &cal->gyr;
     double off[3], gf[3], x[3];
     int i;

@@ -46,8 +46,7 @@ typedef struct {
 } Trig;
 
 /** 1 when all n values are finite. */
-static int all_finite(const imu_real *v, size_t n)
-{
+static int all_finite(const imu_real *v, size_t n) {
     size_t i;
     for (i = 0; i < n; i++) {
         if (!isfinite(v[i])) {
@@ -57,8 +56,7 @@ static int all_finite(const imu_real *v, size_t n)
     return 1;
 }
 
-imu_real imu_ekf6_wrap_pi(imu_real x)
-{
+imu_real imu_ekf6_wrap_pi(imu_real x) {
     if (x > PI_R || x <= -PI_R) {
         x -= TWO_PI_R * R_CEIL((x - PI_R) / TWO_PI_R);
     }
@@ -66,8 +64,7 @@ imu_real imu_ekf6_wrap_pi(imu_real x)
 }
 
 /** Trigonometry of roll and pitch for W and V; |cos theta| >= cos_min so that 1/cos stays finite. */
-static void euler_trig(const imu_real euler[3], imu_real cos_min, Trig *t)
-{
+static void euler_trig(const imu_real euler[3], imu_real cos_min, Trig *t) {
     imu_real ctheta = R_FABS(R_COS(euler[1]));
     t->sphi = R_SIN(euler[0]);
     t->cphi = R_COS(euler[0]);
@@ -80,8 +77,7 @@ static void euler_trig(const imu_real euler[3], imu_real cos_min, Trig *t)
 }
 
 /** Eq. 2: W(euler), the map from body rates to Euler rates (row-major). */
-static void w_matrix(const Trig *t, Mat3 *wm)
-{
+static void w_matrix(const Trig *t, Mat3 *wm) {
     imu_real(*w)[3] = wm->m;
     w[0][0] = RC(1.0);
     w[0][1] = t->sphi * t->tan_theta;
@@ -95,8 +91,7 @@ static void w_matrix(const Trig *t, Mat3 *wm)
 }
 
 /** Eq. 5: V = d(W omega)/d(euler); with a = q sphi + r cphi and b = q cphi - r sphi (docs/attitude.md). */
-static void v_matrix(const Trig *t, const imu_real omega[3], Mat3 *vm)
-{
+static void v_matrix(const Trig *t, const imu_real omega[3], Mat3 *vm) {
     imu_real(*v)[3] = vm->m;
     imu_real a = omega[1] * t->sphi + omega[2] * t->cphi;
     imu_real b = omega[1] * t->cphi - omega[2] * t->sphi;
@@ -112,16 +107,14 @@ static void v_matrix(const Trig *t, const imu_real omega[3], Mat3 *vm)
 }
 
 /** 3x3 matrix times vector. */
-static void mat3_vec(const Mat3 *m, const imu_real v[3], imu_real out[3])
-{
+static void mat3_vec(const Mat3 *m, const imu_real v[3], imu_real out[3]) {
     int i;
     for (i = 0; i < 3; i++) {
         out[i] = m->m[i][0] * v[0] + m->m[i][1] * v[1] + m->m[i][2] * v[2];
     }
 }
 
-int imu_ekf6_euler_rate(const imu_real euler_rad[3], const imu_real omega[3], imu_real cos_min, imu_real out[3])
-{
+int imu_ekf6_euler_rate(const imu_real euler_rad[3], const imu_real omega[3], imu_real cos_min, imu_real out[3]) {
     Trig t;
     Mat3 w;
     euler_trig(euler_rad, cos_min, &t);
@@ -131,8 +124,7 @@ int imu_ekf6_euler_rate(const imu_real euler_rad[3], const imu_real omega[3], im
 }
 
 void imu_ekf6_euler_rate_jacobian(const imu_real euler_rad[3], const imu_real omega[3], imu_real cos_min,
-                                  imu_real v[9])
-{
+                                  imu_real v[9]) {
     Trig t;
     Mat3 m;
     int i, j;
@@ -145,15 +137,13 @@ void imu_ekf6_euler_rate_jacobian(const imu_real euler_rad[3], const imu_real om
     }
 }
 
-void imu_ekf6_measure_tilt(const imu_real acc[3], imu_real roll_pitch[2])
-{
+void imu_ekf6_measure_tilt(const imu_real acc[3], imu_real roll_pitch[2]) {
     /* gravity only: acc = g [-s_theta, c_theta s_phi, c_theta c_phi] (reads +g on the axis pointing up) */
     roll_pitch[0] = R_ATAN2(acc[1], acc[2]);
     roll_pitch[1] = R_ATAN2(-acc[0], R_SQRT(acc[1] * acc[1] + acc[2] * acc[2]));
 }
 
-imu_real imu_ekf6_measure_heading(const imu_real mag[3], imu_real roll, imu_real pitch, imu_real declination_rad)
-{
+imu_real imu_ekf6_measure_heading(const imu_real mag[3], imu_real roll, imu_real pitch, imu_real declination_rad) {
     imu_real sphi = R_SIN(roll), cphi = R_COS(roll), stheta = R_SIN(pitch), ctheta = R_COS(pitch);
     /* m_h = Ry(theta) Rx(phi) m = Rz(psi)^T m_earth: the field in the frame turned by yaw only */
     imu_real mhx = ctheta * mag[0] + stheta * (sphi * mag[1] + cphi * mag[2]);
@@ -162,8 +152,7 @@ imu_real imu_ekf6_measure_heading(const imu_real mag[3], imu_real roll, imu_real
     return imu_ekf6_wrap_pi(R_ATAN2(mhx, mhy) - declination_rad);
 }
 
-void imu_ekf6_euler_to_quaternion(const imu_real euler_rad[3], imu_real q[4])
-{
+void imu_ekf6_euler_to_quaternion(const imu_real euler_rad[3], imu_real q[4]) {
     imu_real cr = R_COS(RC(0.5) * euler_rad[0]), sr = R_SIN(RC(0.5) * euler_rad[0]);
     imu_real cp = R_COS(RC(0.5) * euler_rad[1]), sp = R_SIN(RC(0.5) * euler_rad[1]);
     imu_real cy = R_COS(RC(0.5) * euler_rad[2]), sy = R_SIN(RC(0.5) * euler_rad[2]);
@@ -175,8 +164,7 @@ void imu_ekf6_euler_to_quaternion(const imu_real euler_rad[3], imu_real q[4])
 }
 
 /** Keep the Euler angles in the Z-Y-X ranges: theta in [-pi/2, pi/2], phi and psi in (-pi, pi]. */
-static void normalise_angles(ImuEkf6 *ekf)
-{
+static void normalise_angles(ImuEkf6 *ekf) {
     imu_real *x = ekf->x;
     int j;
     x[IMU_EKF6_PITCH] = imu_ekf6_wrap_pi(x[IMU_EKF6_PITCH]);
@@ -198,14 +186,12 @@ static void normalise_angles(ImuEkf6 *ekf)
 }
 
 /** After any change of x: normalise the angles and refresh the cached quaternion. */
-static void state_changed(ImuEkf6 *ekf)
-{
+static void state_changed(ImuEkf6 *ekf) {
     normalise_angles(ekf);
     imu_ekf6_euler_to_quaternion(ekf->x, ekf->quat);
 }
 
-int imu_ekf6_settings_valid(const ImuEkf6Settings *s)
-{
+int imu_ekf6_settings_valid(const ImuEkf6Settings *s) {
     int i;
     for (i = 0; i < N; i++) {
         if (!(s->r_diag[i] > RC(0.0)) || !isfinite(s->r_diag[i]) || !(s->q_diag[i] >= RC(0.0)) ||
@@ -216,8 +202,7 @@ int imu_ekf6_settings_valid(const ImuEkf6Settings *s)
     return isfinite(s->mag_declination_rad) && s->gimbal_margin_rad > RC(0.0) && s->gimbal_margin_rad < HALF_PI_R;
 }
 
-uint32_t imu_ekf6_set_settings(ImuEkf6 *ekf, const ImuEkf6Settings *settings)
-{
+uint32_t imu_ekf6_set_settings(ImuEkf6 *ekf, const ImuEkf6Settings *settings) {
     if (!imu_ekf6_settings_valid(settings)) {
         return IMU_EKF6_BAD_SETTINGS;
     }
@@ -226,8 +211,7 @@ uint32_t imu_ekf6_set_settings(ImuEkf6 *ekf, const ImuEkf6Settings *settings)
     return IMU_EKF6_OK;
 }
 
-uint32_t imu_ekf6_init(ImuEkf6 *ekf, const ImuEkf6Settings *settings)
-{
+uint32_t imu_ekf6_init(ImuEkf6 *ekf, const ImuEkf6Settings *settings) {
     int i, j;
     (void)imu_ekf6_set_settings(ekf, &IMU_EKF6_SETTINGS_DEFAULT);
     for (i = 0; i < N; i++) {
@@ -242,8 +226,7 @@ uint32_t imu_ekf6_init(ImuEkf6 *ekf, const ImuEkf6Settings *settings)
 }
 
 void imu_ekf6_set_state(ImuEkf6 *ekf, const imu_real euler_rad[3], const imu_real rates_rad_s[3],
-                        const imu_real cov[N * N])
-{
+                        const imu_real cov[N * N]) {
     int i, j;
     for (i = 0; i < 3; i++) {
         ekf->x[i] = euler_rad[i];
@@ -262,8 +245,7 @@ void imu_ekf6_set_state(ImuEkf6 *ekf, const imu_real euler_rad[3], const imu_rea
 
 /** Eq. 7: z = [roll_acc, pitch_acc, yaw_mag, p, q, r]; yaw from mag de-rotated by roll and pitch. */
 static void measure(const ImuEkf6 *ekf, const imu_real gyr[3], const imu_real acc[3], const imu_real mag[3],
-                    imu_real roll, imu_real pitch, imu_real z[N])
-{
+                    imu_real roll, imu_real pitch, imu_real z[N]) {
     imu_ekf6_measure_tilt(acc, z);
     z[IMU_EKF6_YAW] =
         mag != NULL ? imu_ekf6_measure_heading(mag, roll, pitch, ekf->settings.mag_declination_rad) : RC(0.0);
@@ -272,8 +254,7 @@ static void measure(const ImuEkf6 *ekf, const imu_real gyr[3], const imu_real ac
     z[IMU_EKF6_R] = gyr[2];
 }
 
-uint32_t imu_ekf6_initialise(ImuEkf6 *ekf, const imu_real gyr[3], const imu_real acc[3], const imu_real mag[3])
-{
+uint32_t imu_ekf6_initialise(ImuEkf6 *ekf, const imu_real gyr[3], const imu_real acc[3], const imu_real mag[3]) {
     imu_real z[N], tilt[2];
     if (!all_finite(gyr, 3) || !all_finite(acc, 3)) {
         return IMU_EKF6_BAD_INPUT;
@@ -289,8 +270,7 @@ uint32_t imu_ekf6_initialise(ImuEkf6 *ekf, const imu_real gyr[3], const imu_real
 }
 
 /** Eq. 6 with M = [[F, G], [0, I]] (F = I + V dt, G = W dt) on the blocks P = [[A, B], [B^T, C]]. */
-static void predict_covariance(imu_real p[N][N], const Mat3 *fm, const Mat3 *gm, const imu_real qk[N])
-{
+static void predict_covariance(imu_real p[N][N], const Mat3 *fm, const Mat3 *gm, const imu_real qk[N]) {
     const imu_real(*f)[3] = fm->m, (*g)[3] = gm->m;
     imu_real u[3][3], b[3][3], a;
     int i, j, k;
@@ -325,8 +305,7 @@ static void predict_covariance(imu_real p[N][N], const Mat3 *fm, const Mat3 *gm,
 }
 
 /** Time update, Eqs. 2-6: theta- = theta + W omega dt, omega- = omega, P- = M P M^T + Q dt. */
-static uint32_t predict(ImuEkf6 *ekf, imu_real dt)
-{
+static uint32_t predict(ImuEkf6 *ekf, imu_real dt) {
     Trig t;
     Mat3 w, v, f, g;
     imu_real rate[3], qk[N];
@@ -355,8 +334,7 @@ static uint32_t predict(ImuEkf6 *ekf, imu_real dt)
 }
 
 /** Eqs. 8-10 for the one row i of H = I (R diagonal, so rows can be taken one after the other). */
-static void correct_one(ImuEkf6 *ekf, int i, imu_real innovation)
-{
+static void correct_one(ImuEkf6 *ekf, int i, imu_real innovation) {
     imu_real pi[N], k;
     /* Eq. 8: K = P- H^T (H P- H^T + R)^-1, here the column P-[:, i] / (P-[i][i] + R_i) */
     imu_real s = ekf->p[i][i] + ekf->settings.r_diag[i];
@@ -377,8 +355,7 @@ static void correct_one(ImuEkf6 *ekf, int i, imu_real innovation)
 }
 
 /** Measurement update, Eqs. 7-10; without mag the yaw row of H is dropped. */
-static void correct(ImuEkf6 *ekf, const imu_real gyr[3], const imu_real acc[3], const imu_real mag[3])
-{
+static void correct(ImuEkf6 *ekf, const imu_real gyr[3], const imu_real acc[3], const imu_real mag[3]) {
     imu_real z[N], nu;
     int i;
     /* Eq. 7 with the a-priori roll and pitch for the magnetometer's de-rotation */
@@ -397,8 +374,7 @@ static void correct(ImuEkf6 *ekf, const imu_real gyr[3], const imu_real acc[3], 
 }
 
 uint32_t imu_ekf6_update(ImuEkf6 *ekf, const imu_real gyr[3], const imu_real acc[3], const imu_real mag[3],
-                         imu_real dt_s)
-{
+                         imu_real dt_s) {
     uint32_t status;
     if (!all_finite(gyr, 3) || !all_finite(acc, 3)) {
         return IMU_EKF6_BAD_INPUT;
@@ -422,8 +398,7 @@ uint32_t imu_ekf6_update(ImuEkf6 *ekf, const imu_real gyr[3], const imu_real acc
 }
 
 size_t imu_ekf6_run(ImuEkf6 *ekf, size_t n, const imu_real *gyr, const imu_real *acc, const imu_real *mag,
-                    const imu_real *dt_s, imu_real *quat_out, uint32_t *status_out)
-{
+                    const imu_real *dt_s, imu_real *quat_out, uint32_t *status_out) {
     size_t k, rejected = 0;
     uint32_t status;
     for (k = 0; k < n; k++) {
@@ -438,8 +413,7 @@ size_t imu_ekf6_run(ImuEkf6 *ekf, size_t n, const imu_real *gyr, const imu_real 
 }
 
 /** n copies of NaN, or of the values, depending on initialisation. */
-static void copy_or_nan(const ImuEkf6 *ekf, const imu_real *from, imu_real *to, int n)
-{
+static void copy_or_nan(const ImuEkf6 *ekf, const imu_real *from, imu_real *to, int n) {
     int i;
     for (i = 0; i < n; i++) {
         to[i] = ekf->initialised ? from[i] : (imu_real)NAN;
@@ -452,8 +426,7 @@ void imu_ekf6_get_state(const ImuEkf6 *ekf, imu_real x[N]) { copy_or_nan(ekf, ek
 
 void imu_ekf6_get_quaternion(const ImuEkf6 *ekf, imu_real q[4]) { copy_or_nan(ekf, ekf->quat, q, 4); }
 
-void imu_ekf6_get_covariance(const ImuEkf6 *ekf, imu_real cov[N * N])
-{
+void imu_ekf6_get_covariance(const ImuEkf6 *ekf, imu_real cov[N * N]) {
     int i, j;
     for (i = 0; i < N; i++) {
         for (j = 0; j < N; j++) {

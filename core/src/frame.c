@@ -4,10 +4,9 @@
 #include "imuarm/messages.h"
 #include "le.h"
 
-#define COBS_MAX_CODE 0xFFu  /* a code byte of 0xFF: 254 data bytes, no zero follows */
+#define COBS_MAX_CODE 0xFFu /* a code byte of 0xFF: 254 data bytes, no zero follows */
 
-uint16_t imu_crc16_ccitt(const uint8_t *data, size_t len, uint16_t crc)
-{
+uint16_t imu_crc16_ccitt(const uint8_t *data, size_t len, uint16_t crc) {
     size_t i;
     for (i = 0; i < len; i++) {
         int bit;
@@ -21,8 +20,7 @@ uint16_t imu_crc16_ccitt(const uint8_t *data, size_t len, uint16_t crc)
     return crc;
 }
 
-int32_t imu_cobs_encode(const uint8_t *in, size_t len, uint8_t *out, size_t out_cap)
-{
+int32_t imu_cobs_encode(const uint8_t *in, size_t len, uint8_t *out, size_t out_cap) {
     size_t code_pos = 0; /* where the code byte of the current block goes */
     size_t o = 1;        /* next output position */
     uint8_t code = 1;    /* 1 + data bytes in the current block */
@@ -52,8 +50,7 @@ int32_t imu_cobs_encode(const uint8_t *in, size_t len, uint8_t *out, size_t out_
     return (int32_t)o;
 }
 
-int32_t imu_cobs_decode(const uint8_t *in, size_t len, uint8_t *out, size_t out_cap)
-{
+int32_t imu_cobs_decode(const uint8_t *in, size_t len, uint8_t *out, size_t out_cap) {
     size_t i = 0; /* read position; always ahead of o, which makes decoding in place safe */
     size_t o = 0;
     while (i < len) {
@@ -82,9 +79,8 @@ int32_t imu_cobs_decode(const uint8_t *in, size_t len, uint8_t *out, size_t out_
     return (int32_t)o;
 }
 
-int32_t imu_frame_encode(const ImuFrameHeader *header, const uint8_t *payload, size_t len,
-                         uint8_t *out, size_t out_cap)
-{
+int32_t imu_frame_encode(const ImuFrameHeader *header, const uint8_t *payload, size_t len, uint8_t *out,
+                         size_t out_cap) {
     uint8_t raw[IMU_MAX_RAW];
     size_t n = IMU_FRAME_HEADER_LEN + len;
     int32_t encoded;
@@ -111,8 +107,7 @@ int32_t imu_frame_encode(const ImuFrameHeader *header, const uint8_t *payload, s
     return encoded + 1;
 }
 
-ImuFrameStatus imu_frame_parse(const uint8_t *raw, size_t len, ImuFrame *out)
-{
+ImuFrameStatus imu_frame_parse(const uint8_t *raw, size_t len, ImuFrame *out) {
     size_t payload_len;
     if (len < IMU_MIN_RAW || len > IMU_MAX_RAW) {
         return IMU_FRAME_ERR_LENGTH;
@@ -135,21 +130,18 @@ ImuFrameStatus imu_frame_parse(const uint8_t *raw, size_t len, ImuFrame *out)
     return raw[0] == IMU_PROTOCOL_VERSION ? IMU_FRAME_OK : IMU_FRAME_ERR_VERSION;
 }
 
-void imu_frame_decoder_init(ImuFrameDecoder *dec)
-{
+void imu_frame_decoder_init(ImuFrameDecoder *dec) {
     memset(dec, 0, sizeof *dec);
     dec->error = IMU_FRAME_OK;
 }
 
 /** Add n to a counter, stopping at its maximum. */
-static uint32_t saturating_add(uint32_t counter, size_t n)
-{
+static uint32_t saturating_add(uint32_t counter, size_t n) {
     return (n > (size_t)(UINT32_MAX - counter)) ? UINT32_MAX : counter + (uint32_t)n;
 }
 
 /** Count a dropped frame of `len` bytes and report it. */
-static ImuDecodeResult decoder_reject(ImuFrameDecoder *dec, ImuFrameStatus reason, size_t len)
-{
+static ImuDecodeResult decoder_reject(ImuFrameDecoder *dec, ImuFrameStatus reason, size_t len) {
     dec->error = reason;
     dec->frames_corrupt = saturating_add(dec->frames_corrupt, 1u);
     dec->bytes_discarded = saturating_add(dec->bytes_discarded, len);
@@ -157,8 +149,7 @@ static ImuDecodeResult decoder_reject(ImuFrameDecoder *dec, ImuFrameStatus reaso
 }
 
 /** Decode and check the bytes collected before a delimiter. */
-static ImuDecodeResult decoder_finish(ImuFrameDecoder *dec, ImuFrame *out)
-{
+static ImuDecodeResult decoder_finish(ImuFrameDecoder *dec, ImuFrame *out) {
     size_t len = dec->len;
     int32_t raw_len;
     ImuFrameStatus status;
@@ -186,8 +177,7 @@ static ImuDecodeResult decoder_finish(ImuFrameDecoder *dec, ImuFrame *out)
     return IMU_DECODE_FRAME;
 }
 
-ImuDecodeResult imu_frame_decoder_push(ImuFrameDecoder *dec, uint8_t byte, ImuFrame *out)
-{
+ImuDecodeResult imu_frame_decoder_push(ImuFrameDecoder *dec, uint8_t byte, ImuFrame *out) {
     if (byte == 0u) {
         return decoder_finish(dec, out);
     }
@@ -204,16 +194,15 @@ ImuDecodeResult imu_frame_decoder_push(ImuFrameDecoder *dec, uint8_t byte, ImuFr
     return IMU_DECODE_NONE;
 }
 
-const char *imu_frame_status_name(ImuFrameStatus status)
-{
+const char *imu_frame_status_name(ImuFrameStatus status) {
     switch (status) {
-    case IMU_FRAME_OK: return "ok";
-    case IMU_FRAME_ERR_COBS: return "cobs";
-    case IMU_FRAME_ERR_LENGTH: return "length";
-    case IMU_FRAME_ERR_CRC: return "crc";
-    case IMU_FRAME_ERR_VERSION: return "version";
-    case IMU_FRAME_ERR_SPACE: return "space";
-    case IMU_FRAME_ERR_ARG: return "arg";
+        case IMU_FRAME_OK: return "ok";
+        case IMU_FRAME_ERR_COBS: return "cobs";
+        case IMU_FRAME_ERR_LENGTH: return "length";
+        case IMU_FRAME_ERR_CRC: return "crc";
+        case IMU_FRAME_ERR_VERSION: return "version";
+        case IMU_FRAME_ERR_SPACE: return "space";
+        case IMU_FRAME_ERR_ARG: return "arg";
     }
     return "unknown";
 }

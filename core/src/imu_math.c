@@ -86,13 +86,14 @@ static double two_prod(double a, double b, double *e) {
 static void atan_unit(double r, double *hi, double *lo) {
     int k = r < 0.046875 ? 0 : (int)(r * 16.0 + 0.5);
     double c = (double)k * 0.0625;
-    double n = r - c;                                    /* exact: Sterbenz (c/2 <= r <= 2c) for k >= 1 */
-    double p = r * c, d = 1.0 + p, ed = (1.0 - d) + p;  /* d + ed = 1 + p exactly (Fast2Sum, p <= 1) */
-    double q = n / d, t = q - q * (ed / d);              /* n / (d + ed) = q (1 - ed/d) to first order */
+    double n = r - c;                                  /* exact: Sterbenz (c/2 <= r <= 2c) for k >= 1 */
+    double p = r * c, d = 1.0 + p, ed = (1.0 - d) + p; /* d + ed = 1 + p exactly (Fast2Sum, p <= 1) */
+    double q = n / d, t = q - q * (ed / d);            /* n / (d + ed) = q (1 - ed/d) to first order */
     double t2 = t * t;
     /* atan t = t - t^3/3 + t^5/5 - ... + t^13/13; the first term left out, t^15/15, is below 2^-65 t (|t| < 3/64) */
     double corr =
-        t * (t2 * (-1.0 / 3.0 + t2 * (1.0 / 5.0 + t2 * (-1.0 / 7.0 + t2 * (1.0 / 9.0 + t2 * (-1.0 / 11.0 + t2 / 13.0))))));
+        t *
+        (t2 * (-1.0 / 3.0 + t2 * (1.0 / 5.0 + t2 * (-1.0 / 7.0 + t2 * (1.0 / 9.0 + t2 * (-1.0 / 11.0 + t2 / 13.0))))));
     double s = atan_k16[k][0] + t, e = (atan_k16[k][0] - s) + t; /* Fast2Sum: |atan(k/16)| >= |t| for k >= 1 */
     *hi = s;
     *lo = e + (atan_k16[k][1] + corr);
@@ -123,7 +124,7 @@ static void atan2_hilo(double ay, double ax, int x_neg, double *hi, double *lo) 
     double r, r_lo;
     if (ay <= ax) {
         r = quotient(ay, ax, &r_lo);
-        atan_unit(r, hi, lo); /* first octant: atan(|y| / |x|) */
+        atan_unit(r, hi, lo);        /* first octant: atan(|y| / |x|) */
         *lo += r_lo / (1.0 + r * r); /* atan(r + r_lo) = atan r + r_lo / (1 + r^2) to first order */
     } else {
         r = quotient(ax, ay, &r_lo);
@@ -161,7 +162,7 @@ double imu_math_atan2(double y, double x) {
 double imu_math_asin(double x) {
     double ax = fabs(x), s, s_lo, c, cc, e, c_lo, hi, lo, a;
     if (!(ax <= 1.0)) return (x - x) / (x - x); /* NaN, also for a NaN x */
-    if (ax == 0.0) return x;                      /* +-0 */
+    if (ax == 0.0) return x;                    /* +-0 */
     if (ax < 0.5) {
         double px = two_prod(ax, ax, &e);
         s = 1.0 - px;
@@ -194,8 +195,8 @@ static double sin_poly(double r, double r_lo) {
     double p = 1.0 / 120.0 +
                z * (-1.0 / 5040.0 +
                     z * (1.0 / 362880.0 +
-                         z * (-1.0 / 39916800.0 +
-                              z * (1.0 / 6227020800.0 + z * (-1.0 / 1307674368000.0 + z * (1.0 / 355687428096000.0))))));
+                         z * (-1.0 / 39916800.0 + z * (1.0 / 6227020800.0 +
+                                                       z * (-1.0 / 1307674368000.0 + z * (1.0 / 355687428096000.0))))));
     return r + (r_lo * (1.0 - 0.5 * z) + r * (z * (-1.0 / 6.0 + z * p)));
 }
 
@@ -229,10 +230,10 @@ double imu_math_sin(double x) {
     if (!(fabs(x) <= IMU_MATH_TRIG_MAX)) return (x - x) / (x - x); /* NaN (x infinite, NaN or too large) */
     if (x == 0.0) return x; /* keeps the sign of -0, which r + r * (...) would not */
     switch (reduce_pio2(x, &r, &r_lo)) {
-    case 0: return sin_poly(r, r_lo);
-    case 1: return cos_poly(r, r_lo);
-    case 2: return -sin_poly(r, r_lo);
-    default: return -cos_poly(r, r_lo);
+        case 0: return sin_poly(r, r_lo);
+        case 1: return cos_poly(r, r_lo);
+        case 2: return -sin_poly(r, r_lo);
+        default: return -cos_poly(r, r_lo);
     }
 }
 
@@ -240,10 +241,10 @@ double imu_math_cos(double x) {
     double r, r_lo;
     if (!(fabs(x) <= IMU_MATH_TRIG_MAX)) return (x - x) / (x - x);
     switch (reduce_pio2(x, &r, &r_lo)) {
-    case 0: return cos_poly(r, r_lo);
-    case 1: return -sin_poly(r, r_lo);
-    case 2: return -cos_poly(r, r_lo);
-    default: return sin_poly(r, r_lo);
+        case 0: return cos_poly(r, r_lo);
+        case 1: return -sin_poly(r, r_lo);
+        case 2: return -cos_poly(r, r_lo);
+        default: return sin_poly(r, r_lo);
     }
 }
 
@@ -251,16 +252,16 @@ double imu_math_cos(double x) {
 
 /* e^r for |r| <= ln2/2 (+ rounding): 1 + r + r^2/2! + ... + r^13/13!; the left-out r^14/14! is below 2^-57. */
 static double exp_poly(double r) {
-    double p = 1.0 / 6.0 +
-               r * (1.0 / 24.0 +
-                    r * (1.0 / 120.0 +
-                         r * (1.0 / 720.0 +
-                              r * (1.0 / 5040.0 +
-                                   r * (1.0 / 40320.0 +
-                                        r * (1.0 / 362880.0 +
-                                             r * (1.0 / 3628800.0 +
-                                                  r * (1.0 / 39916800.0 +
-                                                       r * (1.0 / 479001600.0 + r * (1.0 / 6227020800.0))))))))));
+    double p =
+        1.0 / 6.0 +
+        r * (1.0 / 24.0 +
+             r * (1.0 / 120.0 +
+                  r * (1.0 / 720.0 +
+                       r * (1.0 / 5040.0 +
+                            r * (1.0 / 40320.0 + r * (1.0 / 362880.0 + r * (1.0 / 3628800.0 +
+                                                                            r * (1.0 / 39916800.0 +
+                                                                                 r * (1.0 / 479001600.0 +
+                                                                                      r * (1.0 / 6227020800.0))))))))));
     return 1.0 + (r + r * r * (0.5 + r * p));
 }
 
@@ -270,7 +271,7 @@ double imu_math_exp(double x) {
     int k;
     if (x != x) return x + x;
     if (x > 709.782712893384) return INFINITY; /* above ln(DBL_MAX) */
-    if (x < -745.1332191019412) return 0.0;   /* below ln of half the least subnormal: rounds to 0 */
+    if (x < -745.1332191019412) return 0.0;    /* below ln of half the least subnormal: rounds to 0 */
     fk = (x * INV_LN2 + ROUND_MAGIC) - ROUND_MAGIC;
     k = (int)fk;
     r = (x - fk * LN2_HI) - fk * LN2_LO;

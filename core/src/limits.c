@@ -19,8 +19,7 @@
  * Settings and kinematic terms
  * ------------------------------------------------------------------------------------------------------- */
 
-static int finite_all(const double *x, int n)
-{
+static int finite_all(const double *x, int n) {
     int i;
     for (i = 0; i < n; i++) {
         if (!isfinite(x[i])) return 0;
@@ -31,21 +30,20 @@ static int finite_all(const double *x, int n)
 static int positive(double x) { return x > 0.0 && isfinite(x); }
 static int nonneg(double x) { return x >= 0.0 && isfinite(x); }
 
-int imu_limits_settings_valid(const ImuLimitsSettings *s)
-{
+int imu_limits_settings_valid(const ImuLimitsSettings *s) {
     int i;
     if (s == NULL) return 0;
-    if (!positive(s->speed_limit_m_s) || !positive(s->angular_speed_limit_rad_s) || !positive(s->brake_decel_m_s2)
-        || !nonneg(s->reaction_time_s) || !positive(s->horizon_s) || !nonneg(s->joint_margin_rad)
-        || !nonneg(s->shoulder_singularity_m)) {
+    if (!positive(s->speed_limit_m_s) || !positive(s->angular_speed_limit_rad_s) || !positive(s->brake_decel_m_s2) ||
+        !nonneg(s->reaction_time_s) || !positive(s->horizon_s) || !nonneg(s->joint_margin_rad) ||
+        !nonneg(s->shoulder_singularity_m)) {
         return 0;
     }
-    if (!(nonneg(s->wrist_singularity_rad) && s->wrist_singularity_rad <= HALF_PI)
-        || !(nonneg(s->elbow_singularity_rad) && s->elbow_singularity_rad <= HALF_PI)) {
+    if (!(nonneg(s->wrist_singularity_rad) && s->wrist_singularity_rad <= HALF_PI) ||
+        !(nonneg(s->elbow_singularity_rad) && s->elbow_singularity_rad <= HALF_PI)) {
         return 0;
     }
-    if (!finite_all(s->workspace_min_m, 3) || !finite_all(s->workspace_max_m, 3)
-        || !finite_all(s->joint_min_rad, N_J) || !finite_all(s->joint_max_rad, N_J)) {
+    if (!finite_all(s->workspace_min_m, 3) || !finite_all(s->workspace_max_m, 3) ||
+        !finite_all(s->joint_min_rad, N_J) || !finite_all(s->joint_max_rad, N_J)) {
         return 0;
     }
     for (i = 0; i < 3; i++) {
@@ -57,8 +55,7 @@ int imu_limits_settings_valid(const ImuLimitsSettings *s)
     return 1;
 }
 
-ImuLimitsResult imu_limits_init(ImuLimits *lim, const ImuLimitsSettings *settings)
-{
+ImuLimitsResult imu_limits_init(ImuLimits *lim, const ImuLimitsSettings *settings) {
     memset(lim, 0, sizeof *lim);
     if (!imu_limits_settings_valid(settings)) return IMU_LIMITS_BAD_SETTINGS;
     lim->settings = *settings;
@@ -69,12 +66,10 @@ ImuLimitsResult imu_limits_init(ImuLimits *lim, const ImuLimitsSettings *setting
     return IMU_LIMITS_OK;
 }
 
-ImuLimitsResult imu_limits_set_kinematics(ImuLimits *lim, const ImuLimitsKinematics *kin)
-{
-    if (!finite_all(kin->q_rad, N_J) || !finite_all(kin->measures, N_M)
-        || !finite_all(&kin->measure_grads[0][0], N_M * N_J)
-        || (kin->singular != 0 && kin->singular != 1)
-        || (!kin->singular && !finite_all(&kin->jac_inv[0][0], N_J * 6))) {
+ImuLimitsResult imu_limits_set_kinematics(ImuLimits *lim, const ImuLimitsKinematics *kin) {
+    if (!finite_all(kin->q_rad, N_J) || !finite_all(kin->measures, N_M) ||
+        !finite_all(&kin->measure_grads[0][0], N_M * N_J) || (kin->singular != 0 && kin->singular != 1) ||
+        (!kin->singular && !finite_all(&kin->jac_inv[0][0], N_J * 6))) {
         return IMU_LIMITS_BAD_ARGUMENT;
     }
     lim->kin = *kin;
@@ -87,8 +82,7 @@ ImuLimitsResult imu_limits_set_kinematics(ImuLimits *lim, const ImuLimitsKinemat
  * ------------------------------------------------------------------------------------------------------- */
 
 /* |x| ≤ limit, direction kept: x' = x·(limit/|x|) when |x| > limit. Returns 1 when it clamped. */
-static int clamp_norm(const double in[3], double limit, double out[3], double *norm, double *scale)
-{
+static int clamp_norm(const double in[3], double limit, double out[3], double *norm, double *scale) {
     double n = sqrt(in[0] * in[0] + in[1] * in[1] + in[2] * in[2]);
     int i;
     *norm = n;
@@ -104,8 +98,7 @@ static int clamp_norm(const double in[3], double limit, double out[3], double *n
     return 1;
 }
 
-double imu_limits_braking_speed(double d, double a, double t_r)
-{
+double imu_limits_braking_speed(double d, double a, double t_r) {
     if (!(d > 0.0) || !isfinite(d)) return 0.0;
     /* the positive root of v²/(2a) + v·t_r − d = 0, v = 2d / (t_r + √(t_r² + 2d/a)): the form without the
      * cancellation of a·(−t_r + √(t_r² + 2d/a)) */
@@ -114,8 +107,7 @@ double imu_limits_braking_speed(double d, double a, double t_r)
 
 /* Per component i of v heading for a wall at distance d: |v_i| ≤ v_max(d); components away from a wall, or
  * along it, pass. v is changed in place. */
-static void workspace(const ImuLimitsSettings *s, const double p[3], double v[3], ImuLimitsOutput *out)
-{
+static void workspace(const ImuLimitsSettings *s, const double p[3], double v[3], ImuLimitsOutput *out) {
     int i;
     for (i = 0; i < 3; i++) {
         double c = v[i], d, vmax;
@@ -135,8 +127,7 @@ static void workspace(const ImuLimitsSettings *s, const double p[3], double v[3]
 
 /* s = min(1, (m − m₀)/(−ṁ·T_h)) for a measure closing (ṁ < 0) on its threshold: it may not reach m₀ within
  * T_h. The gap is 0 once m − m₀ ≤ IMU_LIMITS_MARGIN_EPS (the threshold reached up to rounding): s = 0. */
-static double approach_scale(double m, double m0, double mdot, double horizon_s)
-{
+static double approach_scale(double m, double m0, double mdot, double horizon_s) {
     double gap, s;
     if (!(mdot < 0.0)) return 1.0;
     gap = m - m0 > IMU_LIMITS_MARGIN_EPS ? m - m0 : 0.0;
@@ -146,8 +137,7 @@ static double approach_scale(double m, double m0, double mdot, double horizon_s)
 
 /* The twelve joint limits: margin m = q_max − q closing at ṁ = −q̇, and m = q − q_min closing at ṁ = q̇.
  * Returns the least factor. */
-static double joint_limits(const ImuLimits *lim, const double qdot[N_J], ImuLimitsOutput *out)
-{
+static double joint_limits(const ImuLimits *lim, const double qdot[N_J], ImuLimitsOutput *out) {
     const ImuLimitsSettings *s = &lim->settings;
     double scale = 1.0;
     int k;
@@ -166,8 +156,7 @@ static double joint_limits(const ImuLimits *lim, const double qdot[N_J], ImuLimi
 }
 
 /* The singularity measures: ṁ = ∇m·q̇ along the joint rates. Returns the least factor, at most `scale`. */
-static double singularities(const ImuLimits *lim, const double qdot[N_J], double scale, ImuLimitsOutput *out)
-{
+static double singularities(const ImuLimits *lim, const double qdot[N_J], double scale, ImuLimitsOutput *out) {
     int j, c;
     for (j = 0; j < N_M; j++) {
         double mdot = 0.0, sj;
@@ -186,8 +175,7 @@ static double singularities(const ImuLimits *lim, const double qdot[N_J], double
 }
 
 /* One factor for the whole twist, from the joint rates q̇ = J⁻¹·[v; ω]: 1 for no motion, 0 when singular. */
-static double joint_scale(const ImuLimits *lim, const double twist[6], ImuLimitsOutput *out)
-{
+static double joint_scale(const ImuLimits *lim, const double twist[6], ImuLimitsOutput *out) {
     double qdot[N_J];
     int r, c, moving = 0;
     for (c = 0; c < 6; c++) {
@@ -209,8 +197,7 @@ static double joint_scale(const ImuLimits *lim, const double twist[6], ImuLimits
 }
 
 /* The output of a step before any limit acted: factors 1, the joint margins of the current state. */
-static void output_reset(const ImuLimits *lim, ImuLimitsOutput *out)
-{
+static void output_reset(const ImuLimits *lim, ImuLimitsOutput *out) {
     int i;
     memset(out, 0, sizeof *out);
     out->speed_scale = out->angular_scale = out->scale = 1.0;
@@ -229,9 +216,8 @@ static void output_reset(const ImuLimits *lim, ImuLimitsOutput *out)
     }
 }
 
-ImuLimitsResult imu_limits_apply(const ImuLimits *lim, const double v_in[3], const double w_in[3],
-                                 const double p[3], ImuLimitsOutput *out)
-{
+ImuLimitsResult imu_limits_apply(const ImuLimits *lim, const double v_in[3], const double w_in[3], const double p[3],
+                                 ImuLimitsOutput *out) {
     const ImuLimitsSettings *s = &lim->settings;
     double twist[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0}, scale;
     int i;
@@ -243,8 +229,8 @@ ImuLimitsResult imu_limits_apply(const ImuLimits *lim, const double v_in[3], con
     if (clamp_norm(v_in, s->speed_limit_m_s, twist, &out->speed_m_s, &out->speed_scale)) {
         out->acted |= IMU_LIMITS_SPEED;
     }
-    if (w_in != NULL && clamp_norm(w_in, s->angular_speed_limit_rad_s, twist + 3, &out->angular_speed_rad_s,
-                                   &out->angular_scale)) {
+    if (w_in != NULL &&
+        clamp_norm(w_in, s->angular_speed_limit_rad_s, twist + 3, &out->angular_speed_rad_s, &out->angular_scale)) {
         out->acted |= IMU_LIMITS_ANGULAR_SPEED;
     }
     workspace(s, p, twist, out);

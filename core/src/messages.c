@@ -3,30 +3,28 @@
 
 #include "le.h"
 
-bool imu_msg_payload_ok(uint8_t type, size_t len)
-{
+bool imu_msg_payload_ok(uint8_t type, size_t len) {
     switch (type) {
-    case IMU_MSG_SAMPLE: return len == IMU_MSG_SAMPLE_LEN;
-    case IMU_MSG_ATTITUDE: return len == IMU_MSG_ATTITUDE_LEN;
-    case IMU_MSG_ACK: return len >= IMU_MSG_ACK_HEADER_LEN;
-    case IMU_MSG_STATUS: return len == IMU_MSG_STATUS_LEN;
-    case IMU_MSG_PING: return len == IMU_MSG_PING_LEN;
-    case IMU_MSG_START_STREAM: return len == IMU_MSG_START_STREAM_LEN;
-    case IMU_MSG_SET_RATE: return len == IMU_MSG_SET_RATE_LEN;
-    case IMU_MSG_SET_RANGES: return len == IMU_MSG_SET_RANGES_LEN;
-    case IMU_MSG_READ_CALIB: return len == IMU_MSG_READ_CALIB_LEN;
-    case IMU_MSG_WRITE_CALIB: return len >= IMU_MSG_WRITE_CALIB_HEADER_LEN;
-    case IMU_MSG_IDENTIFY:
-    case IMU_MSG_STOP_STREAM:
-    case IMU_MSG_SELF_TEST:
-    case IMU_MSG_GET_STATUS: return len == 0u;
-    default: return true;
+        case IMU_MSG_SAMPLE: return len == IMU_MSG_SAMPLE_LEN;
+        case IMU_MSG_ATTITUDE: return len == IMU_MSG_ATTITUDE_LEN;
+        case IMU_MSG_ACK: return len >= IMU_MSG_ACK_HEADER_LEN;
+        case IMU_MSG_STATUS: return len == IMU_MSG_STATUS_LEN;
+        case IMU_MSG_PING: return len == IMU_MSG_PING_LEN;
+        case IMU_MSG_START_STREAM: return len == IMU_MSG_START_STREAM_LEN;
+        case IMU_MSG_SET_RATE: return len == IMU_MSG_SET_RATE_LEN;
+        case IMU_MSG_SET_RANGES: return len == IMU_MSG_SET_RANGES_LEN;
+        case IMU_MSG_READ_CALIB: return len == IMU_MSG_READ_CALIB_LEN;
+        case IMU_MSG_WRITE_CALIB: return len >= IMU_MSG_WRITE_CALIB_HEADER_LEN;
+        case IMU_MSG_IDENTIFY:
+        case IMU_MSG_STOP_STREAM:
+        case IMU_MSG_SELF_TEST:
+        case IMU_MSG_GET_STATUS: return len == 0u;
+        default: return true;
     }
 }
 
 /** Write n int16 values from v to b, 2 bytes each. */
-static void put_i16s(uint8_t *b, const int16_t *v, size_t n)
-{
+static void put_i16s(uint8_t *b, const int16_t *v, size_t n) {
     size_t i;
     for (i = 0; i < n; i++) {
         imu_le_put_i16(&b[2u * i], v[i]);
@@ -34,16 +32,14 @@ static void put_i16s(uint8_t *b, const int16_t *v, size_t n)
 }
 
 /** Read n int16 values from b into v. */
-static void get_i16s(const uint8_t *b, int16_t *v, size_t n)
-{
+static void get_i16s(const uint8_t *b, int16_t *v, size_t n) {
     size_t i;
     for (i = 0; i < n; i++) {
         v[i] = imu_le_get_i16(&b[2u * i]);
     }
 }
 
-size_t imu_msg_sample_pack(const ImuMsgSample *msg, uint8_t *out, size_t cap)
-{
+size_t imu_msg_sample_pack(const ImuMsgSample *msg, uint8_t *out, size_t cap) {
     if (cap < IMU_MSG_SAMPLE_LEN) {
         return 0;
     }
@@ -55,8 +51,7 @@ size_t imu_msg_sample_pack(const ImuMsgSample *msg, uint8_t *out, size_t cap)
     return IMU_MSG_SAMPLE_LEN;
 }
 
-ImuMsgResult imu_msg_sample_unpack(const uint8_t *payload, size_t len, ImuMsgSample *msg)
-{
+ImuMsgResult imu_msg_sample_unpack(const uint8_t *payload, size_t len, ImuMsgSample *msg) {
     if (len != IMU_MSG_SAMPLE_LEN) {
         return IMU_MSG_ERR_LENGTH;
     }
@@ -68,8 +63,7 @@ ImuMsgResult imu_msg_sample_unpack(const uint8_t *payload, size_t len, ImuMsgSam
     return IMU_MSG_OK;
 }
 
-size_t imu_msg_attitude_pack(const ImuMsgAttitude *msg, uint8_t *out, size_t cap)
-{
+size_t imu_msg_attitude_pack(const ImuMsgAttitude *msg, uint8_t *out, size_t cap) {
     size_t i;
     if (cap < IMU_MSG_ATTITUDE_LEN) {
         return 0;
@@ -81,8 +75,7 @@ size_t imu_msg_attitude_pack(const ImuMsgAttitude *msg, uint8_t *out, size_t cap
     return IMU_MSG_ATTITUDE_LEN;
 }
 
-ImuMsgResult imu_msg_attitude_unpack(const uint8_t *payload, size_t len, ImuMsgAttitude *msg)
-{
+ImuMsgResult imu_msg_attitude_unpack(const uint8_t *payload, size_t len, ImuMsgAttitude *msg) {
     size_t i;
     if (len != IMU_MSG_ATTITUDE_LEN) {
         return IMU_MSG_ERR_LENGTH;
@@ -94,8 +87,7 @@ ImuMsgResult imu_msg_attitude_unpack(const uint8_t *payload, size_t len, ImuMsgA
     return IMU_MSG_OK;
 }
 
-size_t imu_msg_ack_pack(const ImuMsgAck *msg, uint8_t *out, size_t cap)
-{
+size_t imu_msg_ack_pack(const ImuMsgAck *msg, uint8_t *out, size_t cap) {
     if (msg->data_len > IMU_MSG_ACK_DATA_MAX || cap < IMU_MSG_ACK_HEADER_LEN + msg->data_len) {
         return 0;
     }
@@ -108,8 +100,7 @@ size_t imu_msg_ack_pack(const ImuMsgAck *msg, uint8_t *out, size_t cap)
     return IMU_MSG_ACK_HEADER_LEN + msg->data_len;
 }
 
-ImuMsgResult imu_msg_ack_unpack(const uint8_t *payload, size_t len, ImuMsgAck *msg)
-{
+ImuMsgResult imu_msg_ack_unpack(const uint8_t *payload, size_t len, ImuMsgAck *msg) {
     if (len < IMU_MSG_ACK_HEADER_LEN || len > IMU_MAX_PAYLOAD) {
         return IMU_MSG_ERR_LENGTH;
     }
@@ -123,8 +114,7 @@ ImuMsgResult imu_msg_ack_unpack(const uint8_t *payload, size_t len, ImuMsgAck *m
     return IMU_MSG_OK;
 }
 
-size_t imu_msg_status_pack(const ImuMsgStatus *msg, uint8_t *out, size_t cap)
-{
+size_t imu_msg_status_pack(const ImuMsgStatus *msg, uint8_t *out, size_t cap) {
     if (cap < IMU_MSG_STATUS_LEN) {
         return 0;
     }
@@ -136,8 +126,7 @@ size_t imu_msg_status_pack(const ImuMsgStatus *msg, uint8_t *out, size_t cap)
     return IMU_MSG_STATUS_LEN;
 }
 
-ImuMsgResult imu_msg_status_unpack(const uint8_t *payload, size_t len, ImuMsgStatus *msg)
-{
+ImuMsgResult imu_msg_status_unpack(const uint8_t *payload, size_t len, ImuMsgStatus *msg) {
     if (len != IMU_MSG_STATUS_LEN) {
         return IMU_MSG_ERR_LENGTH;
     }
@@ -149,8 +138,7 @@ ImuMsgResult imu_msg_status_unpack(const uint8_t *payload, size_t len, ImuMsgSta
     return IMU_MSG_OK;
 }
 
-size_t imu_msg_ping_pack(const ImuMsgPing *msg, uint8_t *out, size_t cap)
-{
+size_t imu_msg_ping_pack(const ImuMsgPing *msg, uint8_t *out, size_t cap) {
     if (cap < IMU_MSG_PING_LEN) {
         return 0;
     }
@@ -158,8 +146,7 @@ size_t imu_msg_ping_pack(const ImuMsgPing *msg, uint8_t *out, size_t cap)
     return IMU_MSG_PING_LEN;
 }
 
-ImuMsgResult imu_msg_ping_unpack(const uint8_t *payload, size_t len, ImuMsgPing *msg)
-{
+ImuMsgResult imu_msg_ping_unpack(const uint8_t *payload, size_t len, ImuMsgPing *msg) {
     if (len != IMU_MSG_PING_LEN) {
         return IMU_MSG_ERR_LENGTH;
     }
@@ -167,8 +154,7 @@ ImuMsgResult imu_msg_ping_unpack(const uint8_t *payload, size_t len, ImuMsgPing 
     return IMU_MSG_OK;
 }
 
-size_t imu_msg_start_stream_pack(const ImuMsgStartStream *msg, uint8_t *out, size_t cap)
-{
+size_t imu_msg_start_stream_pack(const ImuMsgStartStream *msg, uint8_t *out, size_t cap) {
     if (cap < IMU_MSG_START_STREAM_LEN) {
         return 0;
     }
@@ -176,8 +162,7 @@ size_t imu_msg_start_stream_pack(const ImuMsgStartStream *msg, uint8_t *out, siz
     return IMU_MSG_START_STREAM_LEN;
 }
 
-ImuMsgResult imu_msg_start_stream_unpack(const uint8_t *payload, size_t len, ImuMsgStartStream *msg)
-{
+ImuMsgResult imu_msg_start_stream_unpack(const uint8_t *payload, size_t len, ImuMsgStartStream *msg) {
     if (len != IMU_MSG_START_STREAM_LEN) {
         return IMU_MSG_ERR_LENGTH;
     }
@@ -185,8 +170,7 @@ ImuMsgResult imu_msg_start_stream_unpack(const uint8_t *payload, size_t len, Imu
     return IMU_MSG_OK;
 }
 
-size_t imu_msg_set_rate_pack(const ImuMsgSetRate *msg, uint8_t *out, size_t cap)
-{
+size_t imu_msg_set_rate_pack(const ImuMsgSetRate *msg, uint8_t *out, size_t cap) {
     if (cap < IMU_MSG_SET_RATE_LEN) {
         return 0;
     }
@@ -194,8 +178,7 @@ size_t imu_msg_set_rate_pack(const ImuMsgSetRate *msg, uint8_t *out, size_t cap)
     return IMU_MSG_SET_RATE_LEN;
 }
 
-ImuMsgResult imu_msg_set_rate_unpack(const uint8_t *payload, size_t len, ImuMsgSetRate *msg)
-{
+ImuMsgResult imu_msg_set_rate_unpack(const uint8_t *payload, size_t len, ImuMsgSetRate *msg) {
     if (len != IMU_MSG_SET_RATE_LEN) {
         return IMU_MSG_ERR_LENGTH;
     }
@@ -203,8 +186,7 @@ ImuMsgResult imu_msg_set_rate_unpack(const uint8_t *payload, size_t len, ImuMsgS
     return IMU_MSG_OK;
 }
 
-size_t imu_msg_set_ranges_pack(const ImuMsgSetRanges *msg, uint8_t *out, size_t cap)
-{
+size_t imu_msg_set_ranges_pack(const ImuMsgSetRanges *msg, uint8_t *out, size_t cap) {
     if (cap < IMU_MSG_SET_RANGES_LEN) {
         return 0;
     }
@@ -215,8 +197,7 @@ size_t imu_msg_set_ranges_pack(const ImuMsgSetRanges *msg, uint8_t *out, size_t 
     return IMU_MSG_SET_RANGES_LEN;
 }
 
-ImuMsgResult imu_msg_set_ranges_unpack(const uint8_t *payload, size_t len, ImuMsgSetRanges *msg)
-{
+ImuMsgResult imu_msg_set_ranges_unpack(const uint8_t *payload, size_t len, ImuMsgSetRanges *msg) {
     if (len != IMU_MSG_SET_RANGES_LEN) {
         return IMU_MSG_ERR_LENGTH;
     }
@@ -227,8 +208,7 @@ ImuMsgResult imu_msg_set_ranges_unpack(const uint8_t *payload, size_t len, ImuMs
     return IMU_MSG_OK;
 }
 
-size_t imu_msg_read_calib_pack(const ImuMsgReadCalib *msg, uint8_t *out, size_t cap)
-{
+size_t imu_msg_read_calib_pack(const ImuMsgReadCalib *msg, uint8_t *out, size_t cap) {
     if (cap < IMU_MSG_READ_CALIB_LEN) {
         return 0;
     }
@@ -237,8 +217,7 @@ size_t imu_msg_read_calib_pack(const ImuMsgReadCalib *msg, uint8_t *out, size_t 
     return IMU_MSG_READ_CALIB_LEN;
 }
 
-ImuMsgResult imu_msg_read_calib_unpack(const uint8_t *payload, size_t len, ImuMsgReadCalib *msg)
-{
+ImuMsgResult imu_msg_read_calib_unpack(const uint8_t *payload, size_t len, ImuMsgReadCalib *msg) {
     if (len != IMU_MSG_READ_CALIB_LEN) {
         return IMU_MSG_ERR_LENGTH;
     }
@@ -247,8 +226,7 @@ ImuMsgResult imu_msg_read_calib_unpack(const uint8_t *payload, size_t len, ImuMs
     return IMU_MSG_OK;
 }
 
-size_t imu_msg_write_calib_pack(const ImuMsgWriteCalib *msg, uint8_t *out, size_t cap)
-{
+size_t imu_msg_write_calib_pack(const ImuMsgWriteCalib *msg, uint8_t *out, size_t cap) {
     size_t n = IMU_MSG_WRITE_CALIB_HEADER_LEN + (size_t)msg->length;
     if (msg->length > IMU_CALIB_CHUNK_MAX || cap < n) {
         return 0;
@@ -261,8 +239,7 @@ size_t imu_msg_write_calib_pack(const ImuMsgWriteCalib *msg, uint8_t *out, size_
     return n;
 }
 
-ImuMsgResult imu_msg_write_calib_unpack(const uint8_t *payload, size_t len, ImuMsgWriteCalib *msg)
-{
+ImuMsgResult imu_msg_write_calib_unpack(const uint8_t *payload, size_t len, ImuMsgWriteCalib *msg) {
     size_t data_len;
     if (len < IMU_MSG_WRITE_CALIB_HEADER_LEN) {
         return IMU_MSG_ERR_LENGTH;
@@ -279,8 +256,7 @@ ImuMsgResult imu_msg_write_calib_unpack(const uint8_t *payload, size_t len, ImuM
     return IMU_MSG_OK;
 }
 
-size_t imu_msg_identify_info_pack(const ImuMsgIdentifyInfo *msg, uint8_t *out, size_t cap)
-{
+size_t imu_msg_identify_info_pack(const ImuMsgIdentifyInfo *msg, uint8_t *out, size_t cap) {
     if (cap < IMU_MSG_IDENTIFY_INFO_LEN) {
         return 0;
     }
@@ -304,8 +280,7 @@ size_t imu_msg_identify_info_pack(const ImuMsgIdentifyInfo *msg, uint8_t *out, s
     return IMU_MSG_IDENTIFY_INFO_LEN;
 }
 
-ImuMsgResult imu_msg_identify_info_unpack(const uint8_t *payload, size_t len, ImuMsgIdentifyInfo *msg)
-{
+ImuMsgResult imu_msg_identify_info_unpack(const uint8_t *payload, size_t len, ImuMsgIdentifyInfo *msg) {
     if (len != IMU_MSG_IDENTIFY_INFO_LEN) {
         return IMU_MSG_ERR_LENGTH;
     }
@@ -329,8 +304,7 @@ ImuMsgResult imu_msg_identify_info_unpack(const uint8_t *payload, size_t len, Im
     return IMU_MSG_OK;
 }
 
-size_t imu_msg_self_test_result_pack(const ImuMsgSelfTestResult *msg, uint8_t *out, size_t cap)
-{
+size_t imu_msg_self_test_result_pack(const ImuMsgSelfTestResult *msg, uint8_t *out, size_t cap) {
     if (cap < IMU_MSG_SELF_TEST_RESULT_LEN) {
         return 0;
     }
@@ -341,8 +315,7 @@ size_t imu_msg_self_test_result_pack(const ImuMsgSelfTestResult *msg, uint8_t *o
     return IMU_MSG_SELF_TEST_RESULT_LEN;
 }
 
-ImuMsgResult imu_msg_self_test_result_unpack(const uint8_t *payload, size_t len, ImuMsgSelfTestResult *msg)
-{
+ImuMsgResult imu_msg_self_test_result_unpack(const uint8_t *payload, size_t len, ImuMsgSelfTestResult *msg) {
     if (len != IMU_MSG_SELF_TEST_RESULT_LEN) {
         return IMU_MSG_ERR_LENGTH;
     }
@@ -353,22 +326,18 @@ ImuMsgResult imu_msg_self_test_result_unpack(const uint8_t *payload, size_t len,
     return IMU_MSG_OK;
 }
 
-size_t imu_msg_calib_data_pack(const ImuMsgCalibData *msg, uint8_t *out, size_t cap)
-{
+size_t imu_msg_calib_data_pack(const ImuMsgCalibData *msg, uint8_t *out, size_t cap) {
     return imu_msg_write_calib_pack(msg, out, cap); /* same layout: offset, length, data */
 }
 
-ImuMsgResult imu_msg_calib_data_unpack(const uint8_t *payload, size_t len, ImuMsgCalibData *msg)
-{
+ImuMsgResult imu_msg_calib_data_unpack(const uint8_t *payload, size_t len, ImuMsgCalibData *msg) {
     return imu_msg_write_calib_unpack(payload, len, msg);
 }
 
-size_t imu_msg_calib_written_pack(const ImuMsgCalibWritten *msg, uint8_t *out, size_t cap)
-{
+size_t imu_msg_calib_written_pack(const ImuMsgCalibWritten *msg, uint8_t *out, size_t cap) {
     return imu_msg_read_calib_pack(msg, out, cap); /* same layout: offset, length */
 }
 
-ImuMsgResult imu_msg_calib_written_unpack(const uint8_t *payload, size_t len, ImuMsgCalibWritten *msg)
-{
+ImuMsgResult imu_msg_calib_written_unpack(const uint8_t *payload, size_t len, ImuMsgCalibWritten *msg) {
     return imu_msg_read_calib_unpack(payload, len, msg);
 }

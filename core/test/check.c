@@ -12,14 +12,12 @@ static struct {
     char name[160];
 } g_check;
 
-void check_fail(const char *file, int line, const char *what)
-{
+void check_fail(const char *file, int line, const char *what) {
     g_check.current_failed = 1;
     printf("FAIL %s\n  %s:%d: %s\n", g_check.name, file, line, what);
 }
 
-void check_begin(const char *fmt, ...)
-{
+void check_begin(const char *fmt, ...) {
     va_list ap;
     va_start(ap, fmt);
     vsnprintf(g_check.name, sizeof g_check.name, fmt, ap);
@@ -27,8 +25,7 @@ void check_begin(const char *fmt, ...)
     g_check.current_failed = 0;
 }
 
-void check_end(void)
-{
+void check_end(void) {
     if (g_check.current_failed) {
         g_check.failed++;
     } else {
@@ -36,22 +33,19 @@ void check_end(void)
     }
 }
 
-void check_run(const char *name, void (*fn)(void))
-{
+void check_run(const char *name, void (*fn)(void)) {
     check_begin("%s", name);
     fn();
     check_end();
 }
 
-int check_summary(void)
-{
+int check_summary(void) {
     printf("%u passed, %u failed\n", g_check.passed, g_check.failed);
     return (g_check.failed == 0u && g_check.passed > 0u) ? 0 : 1;
 }
 
 /** Print n bytes as hex after a label. */
-static void print_hex(const char *label, const uint8_t *b, size_t n)
-{
+static void print_hex(const char *label, const uint8_t *b, size_t n) {
     size_t i;
     printf("    %s (%zu B): ", label, n);
     for (i = 0; i < n; i++) {
@@ -60,9 +54,7 @@ static void print_hex(const char *label, const uint8_t *b, size_t n)
     printf("\n");
 }
 
-int check_bytes(const char *file, int line, const uint8_t *got, size_t got_len, const uint8_t *want,
-                size_t want_len)
-{
+int check_bytes(const char *file, int line, const uint8_t *got, size_t got_len, const uint8_t *want, size_t want_len) {
     size_t i;
     int same = got_len == want_len;
     for (i = 0; same && i < got_len; i++) {
@@ -76,8 +68,7 @@ int check_bytes(const char *file, int line, const uint8_t *got, size_t got_len, 
     return same;
 }
 
-int check_int(const char *file, int line, const char *what, long long got, long long want)
-{
+int check_int(const char *file, int line, const char *what, long long got, long long want) {
     if (got != want) {
         char msg[200];
         snprintf(msg, sizeof msg, "%s is %lld, expected %lld", what, got, want);
@@ -87,8 +78,7 @@ int check_int(const char *file, int line, const char *what, long long got, long 
     return 1;
 }
 
-int check_near(const char *file, int line, const char *what, double got, double want, double tol)
-{
+int check_near(const char *file, int line, const char *what, double got, double want, double tol) {
     char msg[240];
     if (fabs(got - want) <= tol) {
         return 1;

@@ -21,8 +21,7 @@ void check_run(const char *name, void (*fn)(void));
 int check_summary(void);
 
 /** Compare n bytes; on a difference print both as hex and fail. */
-int check_bytes(const char *file, int line, const uint8_t *got, size_t got_len, const uint8_t *want,
-                size_t want_len);
+int check_bytes(const char *file, int line, const uint8_t *got, size_t got_len, const uint8_t *want, size_t want_len);
 
 /** Compare two integers; on a difference print both and fail. */
 int check_int(const char *file, int line, const char *what, long long got, long long want);
@@ -33,7 +32,7 @@ int check_near(const char *file, int line, const char *what, double got, double 
 #define CHECK(cond) ((cond) ? 1 : (check_fail(__FILE__, __LINE__, #cond), 0))
 #define CHECK_INT(got, want) check_int(__FILE__, __LINE__, #got, (long long)(got), (long long)(want))
 #define CHECK_NEAR(got, want, tol) check_near(__FILE__, __LINE__, #got, (double)(got), (double)(want), (tol))
-#define CHECK_BYTES(got, got_len, want, want_len) \
+#define CHECK_BYTES(got, got_len, want, want_len)                                                                      \
     check_bytes(__FILE__, __LINE__, (got), (size_t)(got_len), (want), (size_t)(want_len))
 
 #endif /* IMUARM_CHECK_H */

@@ -22,17 +22,16 @@
 /* The earth's field in ENU [uT]: 49 uT, dip 66 deg (central Europe / Sydney-like magnitude). */
 static const double MAG_EARTH[3] = {0.0, 20.0, -45.0};
 
-
 /* ------------------------------------------------------------------------------------------------------------
  * A small simulator, written independently of the filter: truth q (body -> ENU), ideal sensors plus noise.
  * ---------------------------------------------------------------------------------------------------------- */
 
 typedef struct {
-    double q[4];      /* true orientation */
-    double bias[3];   /* gyro bias, rad/s */
-    double noise_gyr; /* white noise per sample, rad/s */
-    double noise_acc; /* m/s^2 */
-    double noise_mag; /* uT */
+    double q[4];            /* true orientation */
+    double bias[3];         /* gyro bias, rad/s */
+    double noise_gyr;       /* white noise per sample, rad/s */
+    double noise_acc;       /* m/s^2 */
+    double noise_mag;       /* uT */
     double mag_offset_e[3]; /* disturbance added to the earth field, uT */
     uint64_t rng;
 } Sim;
@@ -468,7 +467,8 @@ static void test_batch_equals_streaming(void) {
     filter_default(&b);
     CHECK_INT(imu_ahrs_batch(&a, rec_gyr, rec_acc, rec_mag, 700, (imu_real)DT, rec_q, st, NULL), IMU_AHRS_OK);
     CHECK_INT(imu_ahrs_batch(&a, rec_gyr + 3 * 700, rec_acc + 3 * 700, rec_mag + 3 * 700, N_REC - 700, (imu_real)DT,
-                             rec_q + 4 * 700, st + 700, NULL), IMU_AHRS_OK);
+                             rec_q + 4 * 700, st + 700, NULL),
+              IMU_AHRS_OK);
     for (k = 0; k < N_REC; k++) {
         imu_real q[4];
         int has_mag = rec_mag[3 * k] == rec_mag[3 * k];

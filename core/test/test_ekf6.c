@@ -13,10 +13,8 @@
 /* The earth's field in ENU for the tests [uT]: north (+y) and down. */
 static const imu_real MAG_EARTH[3] = {0.0, 20.0, -40.0};
 
-
 /** Body->earth rotation matrix R = Rz(yaw) Ry(pitch) Rx(roll), written out independently of the filter. */
-static void rotation_zyx(const imu_real e[3], double r[3][3])
-{
+static void rotation_zyx(const imu_real e[3], double r[3][3]) {
     double cf = cos(e[0]), sf = sin(e[0]), ct = cos(e[1]), st = sin(e[1]), cp = cos(e[2]), sp = sin(e[2]);
     r[0][0] = cp * ct;
     r[0][1] = cp * st * sf - sp * cf;
@@ -30,8 +28,7 @@ static void rotation_zyx(const imu_real e[3], double r[3][3])
 }
 
 /** What an ideal accelerometer (+g up) and magnetometer read at rest in the orientation e. */
-static void sensors_at(const imu_real e[3], imu_real acc[3], imu_real mag[3])
-{
+static void sensors_at(const imu_real e[3], imu_real acc[3], imu_real mag[3]) {
     double r[3][3];
     int i;
     rotation_zyx(e, r);
@@ -43,8 +40,7 @@ static void sensors_at(const imu_real e[3], imu_real acc[3], imu_real mag[3])
 }
 
 /** A filter with the defaults in the state (euler, rates) and covariance c * I. */
-static void filter_at(ImuEkf6 *ekf, const ImuEkf6Settings *s, const imu_real e[3], const imu_real w[3], double c)
-{
+static void filter_at(ImuEkf6 *ekf, const ImuEkf6Settings *s, const imu_real e[3], const imu_real w[3], double c) {
     imu_real cov[36] = {0};
     int i;
     for (i = 0; i < 6; i++) {
@@ -54,8 +50,7 @@ static void filter_at(ImuEkf6 *ekf, const ImuEkf6Settings *s, const imu_real e[3
     imu_ekf6_set_state(ekf, e, w, cov);
 }
 
-static void zero_rates_and_agreeing_measurements_keep_the_state(void)
-{
+static void zero_rates_and_agreeing_measurements_keep_the_state(void) {
     ImuEkf6 ekf;
     imu_real e[3] = {0.1, -0.2, 0.3}, w[3] = {0, 0, 0}, acc[3], mag[3], x[6];
     int i;
@@ -69,8 +64,7 @@ static void zero_rates_and_agreeing_measurements_keep_the_state(void)
     }
 }
 
-static void a_pure_rate_about_each_axis_at_zero_attitude_integrates_that_angle(void)
-{
+static void a_pure_rate_about_each_axis_at_zero_attitude_integrates_that_angle(void) {
     /* R so large that the update does nothing: the time update alone, W = I at roll = pitch = 0 */
     ImuEkf6Settings s = IMU_EKF6_SETTINGS_DEFAULT;
     ImuEkf6 ekf;
@@ -93,11 +87,11 @@ static void a_pure_rate_about_each_axis_at_zero_attitude_integrates_that_angle(v
     }
 }
 
-static void the_jacobian_v_matches_central_differences_of_w_omega(void)
-{
-    static const imu_real points[4][6] = {
-        {0.3, -0.4, 1.0, 0.7, -1.1, 0.4}, {-2.5, 1.2, -3.0, -0.3, 0.9, 2.0},
-        {1.4, 0.05, 0.2, 1.5, 0.2, -0.8}, {3.0, -1.3, 2.0, -2.0, -0.5, 1.0}};
+static void the_jacobian_v_matches_central_differences_of_w_omega(void) {
+    static const imu_real points[4][6] = {{0.3, -0.4, 1.0, 0.7, -1.1, 0.4},
+                                          {-2.5, 1.2, -3.0, -0.3, 0.9, 2.0},
+                                          {1.4, 0.05, 0.2, 1.5, 0.2, -0.8},
+                                          {3.0, -1.3, 2.0, -2.0, -0.5, 1.0}};
     const imu_real h = 1e-6;
     imu_real v[9], up[3], down[3], e[3];
     int n, i, j;
@@ -118,8 +112,7 @@ static void the_jacobian_v_matches_central_differences_of_w_omega(void)
     }
 }
 
-static void the_euler_rates_are_those_of_equation_2(void)
-{
+static void the_euler_rates_are_those_of_equation_2(void) {
     /* roll 30 deg, pitch 45 deg: W = [[1, s t, c t], [0, c, -s], [0, s/c45, c/c45]] with s = 1/2, c = sqrt(3)/2 */
     imu_real e[3] = {30 * DEG, 45 * DEG, 0.7}, w[3] = {0.1, 0.2, 0.3}, out[3];
     double s = 0.5, c = sqrt(3.0) / 2, c45 = sqrt(0.5);
@@ -130,8 +123,7 @@ static void the_euler_rates_are_those_of_equation_2(void)
 }
 
 /** Cholesky of a 6x6: 1 when every pivot is positive (P positive definite). */
-static int positive_definite(const imu_real p[36])
-{
+static int positive_definite(const imu_real p[36]) {
     double l[6][6] = {{0}};
     int i, j, k;
     for (j = 0; j < 6; j++) {
@@ -154,8 +146,7 @@ static int positive_definite(const imu_real p[36])
     return 1;
 }
 
-static void p_stays_symmetric_positive_definite_through_a_long_motion(void)
-{
+static void p_stays_symmetric_positive_definite_through_a_long_motion(void) {
     ImuEkf6 ekf;
     imu_real e[3], w[3], acc[3], mag[3], cov[36];
     int k, i, j, bad = 0;
@@ -182,8 +173,7 @@ static void p_stays_symmetric_positive_definite_through_a_long_motion(void)
     CHECK_INT(k, 5000);
 }
 
-static void the_yaw_innovation_across_pi_takes_the_short_way(void)
-{
+static void the_yaw_innovation_across_pi_takes_the_short_way(void) {
     ImuEkf6 ekf;
     imu_real e[3] = {0, 0, 179 * DEG}, meas[3] = {0, 0, -179 * DEG}, w[3] = {0, 0, 0}, acc[3], mag[3], x[3];
     sensors_at(meas, acc, mag);
@@ -196,8 +186,7 @@ static void the_yaw_innovation_across_pi_takes_the_short_way(void)
     CHECK(fabs(x[2]) > 178 * DEG);
 }
 
-static void the_roll_innovation_across_pi_takes_the_short_way(void)
-{
+static void the_roll_innovation_across_pi_takes_the_short_way(void) {
     ImuEkf6 ekf;
     imu_real e[3] = {-179 * DEG, 0, 0}, meas[3] = {179 * DEG, 0, 0}, w[3] = {0, 0, 0}, acc[3], mag[3], x[3];
     sensors_at(meas, acc, mag);
@@ -208,8 +197,7 @@ static void the_roll_innovation_across_pi_takes_the_short_way(void)
     CHECK(fabs(x[0]) > 178 * DEG);
 }
 
-static void near_ninety_degrees_pitch_the_output_is_finite_and_flagged(void)
-{
+static void near_ninety_degrees_pitch_the_output_is_finite_and_flagged(void) {
     static const imu_real pitches[3] = {89.95 * DEG, PI / 2, -PI / 2};
     ImuEkf6 ekf;
     imu_real w[3] = {0.3, 0.01, -0.4}, acc[3], mag[3], x[6], q[4], cov[36];
@@ -238,8 +226,7 @@ static void near_ninety_degrees_pitch_the_output_is_finite_and_flagged(void)
     }
 }
 
-static void a_non_positive_or_non_finite_dt_is_rejected_and_changes_nothing(void)
-{
+static void a_non_positive_or_non_finite_dt_is_rejected_and_changes_nothing(void) {
     static const double dts[4] = {0.0, -0.01, NAN, INFINITY};
     ImuEkf6 ekf, before;
     imu_real e[3] = {0.1, 0.2, 0.3}, w[3] = {0.5, 0.5, 0.5}, acc[3], mag[3];
@@ -255,8 +242,7 @@ static void a_non_positive_or_non_finite_dt_is_rejected_and_changes_nothing(void
     }
 }
 
-static void a_non_finite_gyro_or_accelerometer_is_rejected(void)
-{
+static void a_non_finite_gyro_or_accelerometer_is_rejected(void) {
     ImuEkf6 ekf, before;
     imu_real e[3] = {0.1, 0.2, 0.3}, w[3] = {0.5, NAN, 0.5}, acc[3], mag[3];
     sensors_at(e, acc, mag);
@@ -269,8 +255,7 @@ static void a_non_finite_gyro_or_accelerometer_is_rejected(void)
     CHECK(memcmp(&before, &ekf, sizeof ekf) == 0);
 }
 
-static void without_a_magnetometer_yaw_is_not_measured(void)
-{
+static void without_a_magnetometer_yaw_is_not_measured(void) {
     ImuEkf6 ekf;
     imu_real e[3] = {0.1, 0.2, 0.3}, off[3] = {0.1, 0.2, -1.0}, w[3] = {0, 0, 0}, acc[3], mag[3], x[3];
     imu_real nan_mag[3] = {NAN, NAN, NAN};
@@ -286,8 +271,7 @@ static void without_a_magnetometer_yaw_is_not_measured(void)
     CHECK(x[2] < 0.29);
 }
 
-static void the_first_sample_initialises_from_its_measurements(void)
-{
+static void the_first_sample_initialises_from_its_measurements(void) {
     ImuEkf6 ekf;
     imu_real e[3] = {-0.4, 0.3, 2.0}, w[3] = {0.1, 0.2, 0.3}, acc[3], mag[3], x[6], cov[36];
     int i;
@@ -307,8 +291,7 @@ static void the_first_sample_initialises_from_its_measurements(void)
     }
 }
 
-static void tilt_and_heading_of_ideal_sensors_are_the_orientation(void)
-{
+static void tilt_and_heading_of_ideal_sensors_are_the_orientation(void) {
     static const imu_real cases[4][3] = {
         {0, 0, 0}, {0, 0, 90 * DEG}, {30 * DEG, 20 * DEG, 40 * DEG}, {-150 * DEG, -70 * DEG, -170 * DEG}};
     imu_real acc[3], mag[3], rp[2];
@@ -324,8 +307,7 @@ static void tilt_and_heading_of_ideal_sensors_are_the_orientation(void)
     }
 }
 
-static void a_declination_east_is_subtracted_from_the_magnetic_heading(void)
-{
+static void a_declination_east_is_subtracted_from_the_magnetic_heading(void) {
     /* magnetic north 10 deg east of true north: a body x pointing true east sees the field 10 deg "ahead" */
     double d = 10 * DEG;
     imu_real mag[3] = {20 * sin(d), 20 * cos(d), -40};
@@ -333,8 +315,7 @@ static void a_declination_east_is_subtracted_from_the_magnetic_heading(void)
     CHECK_NEAR(imu_ekf6_measure_heading(mag, 0, 0, d), 0.0, 1e-12);
 }
 
-static void the_quaternion_is_that_of_z_y_x_euler_angles(void)
-{
+static void the_quaternion_is_that_of_z_y_x_euler_angles(void) {
     imu_real yaw90[3] = {0, 0, 90 * DEG}, roll90[3] = {90 * DEG, 0, 0}, e[3] = {0.3, -0.5, 2.2}, q[4];
     double r[3][3], s = sqrt(0.5);
     imu_ekf6_euler_to_quaternion(yaw90, q);
@@ -352,8 +333,7 @@ static void the_quaternion_is_that_of_z_y_x_euler_angles(void)
     CHECK_NEAR(2 * (q[2] * q[3] + q[0] * q[1]), r[2][1], 1e-15);
 }
 
-static void a_pitch_beyond_ninety_is_stored_as_the_same_orientation_in_range(void)
-{
+static void a_pitch_beyond_ninety_is_stored_as_the_same_orientation_in_range(void) {
     ImuEkf6 ekf;
     imu_real e[3] = {0.2, 100 * DEG, -0.5}, w[3] = {0, 0, 0}, x[3], q[4], q_want[4], cov[36] = {0};
     int i;
@@ -379,8 +359,7 @@ static void a_pitch_beyond_ninety_is_stored_as_the_same_orientation_in_range(voi
 }
 
 /** The time update of P written as the report's Eq. 6 with full 6x6 matrices, for comparison. */
-static void naive_predict(const imu_real x[6], const imu_real p[36], const imu_real qd[6], double dt, double out[36])
-{
+static void naive_predict(const imu_real x[6], const imu_real p[36], const imu_real qd[6], double dt, double out[36]) {
     imu_real v[9], wcol[3], unit[3], m[36] = {0};
     int i, j, k, l;
     imu_ekf6_euler_rate_jacobian(x, x + 3, sin(0.1 * DEG), v);
@@ -407,8 +386,7 @@ static void naive_predict(const imu_real x[6], const imu_real p[36], const imu_r
     }
 }
 
-static void the_block_time_update_of_p_equals_m_p_mt_plus_q(void)
-{
+static void the_block_time_update_of_p_equals_m_p_mt_plus_q(void) {
     ImuEkf6Settings s = IMU_EKF6_SETTINGS_DEFAULT;
     ImuEkf6 ekf;
     imu_real e[3] = {0.4, -0.6, 1.0}, w[3] = {0.8, -0.3, 1.5}, acc[3], mag[3], cov[36], x[6];
@@ -435,8 +413,7 @@ static void the_block_time_update_of_p_equals_m_p_mt_plus_q(void)
     }
 }
 
-static void the_batch_run_equals_one_update_per_sample(void)
-{
+static void the_batch_run_equals_one_update_per_sample(void) {
     enum { n = 200 };
     static imu_real gyr[3 * n], acc[3 * n], mag[3 * n], dt[n], quat[4 * n];
     static uint32_t status[n];
@@ -468,8 +445,7 @@ static void the_batch_run_equals_one_update_per_sample(void)
     CHECK_INT(status[70], IMU_EKF6_NO_MAG);
 }
 
-static void invalid_settings_are_refused_and_the_old_ones_kept(void)
-{
+static void invalid_settings_are_refused_and_the_old_ones_kept(void) {
     ImuEkf6Settings s = IMU_EKF6_SETTINGS_DEFAULT;
     ImuEkf6 ekf;
     CHECK_INT(imu_ekf6_init(&ekf, NULL), IMU_EKF6_OK);
@@ -485,8 +461,7 @@ static void invalid_settings_are_refused_and_the_old_ones_kept(void)
     CHECK(imu_ekf6_settings_valid(&IMU_EKF6_SETTINGS_DEFAULT));
 }
 
-static void wrap_pi_maps_into_the_half_open_interval(void)
-{
+static void wrap_pi_maps_into_the_half_open_interval(void) {
     CHECK_NEAR(imu_ekf6_wrap_pi(PI), PI, 0.0);
     CHECK_NEAR(imu_ekf6_wrap_pi(-PI), PI, 0.0);
     CHECK_NEAR(imu_ekf6_wrap_pi(3 * PI / 2), -PI / 2, 1e-15);
@@ -494,8 +469,7 @@ static void wrap_pi_maps_into_the_half_open_interval(void)
     CHECK_NEAR(imu_ekf6_wrap_pi(0.5), 0.5, 0.0);
 }
 
-int main(void)
-{
+int main(void) {
     check_run("zero rates and agreeing measurements keep the state",
               zero_rates_and_agreeing_measurements_keep_the_state);
     check_run("a pure rate about each axis integrates that angle",
@@ -505,8 +479,7 @@ int main(void)
     check_run("the block time update equals M P M^T + Q", the_block_time_update_of_p_equals_m_p_mt_plus_q);
     check_run("P stays symmetric positive definite", p_stays_symmetric_positive_definite_through_a_long_motion);
     check_run("the yaw innovation across pi takes the short way", the_yaw_innovation_across_pi_takes_the_short_way);
-    check_run("the roll innovation across pi takes the short way",
-              the_roll_innovation_across_pi_takes_the_short_way);
+    check_run("the roll innovation across pi takes the short way", the_roll_innovation_across_pi_takes_the_short_way);
     check_run("near 90 deg pitch: finite and flagged", near_ninety_degrees_pitch_the_output_is_finite_and_flagged);
     check_run("a bad dt is rejected", a_non_positive_or_non_finite_dt_is_rejected_and_changes_nothing);
     check_run("a non-finite gyro or acc is rejected", a_non_finite_gyro_or_accelerometer_is_rejected);

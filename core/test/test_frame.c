@@ -16,26 +16,33 @@ typedef struct {
 } PushResult;
 
 /** Push n bytes into dec and tally what came out. */
-static PushResult push_bytes(ImuFrameDecoder *dec, const uint8_t *bytes, size_t n)
-{
+static PushResult push_bytes(ImuFrameDecoder *dec, const uint8_t *bytes, size_t n) {
     PushResult r;
     size_t i;
     ImuFrame frame;
     memset(&r, 0, sizeof r);
     for (i = 0; i < n; i++) {
         switch (imu_frame_decoder_push(dec, bytes[i], &frame)) {
-        case IMU_DECODE_FRAME: r.frames++; r.last = frame; break;
-        case IMU_DECODE_CORRUPT: r.corrupt++; r.last_error = dec->error; break;
-        case IMU_DECODE_VERSION: r.version++; r.last = frame; break;
-        case IMU_DECODE_NONE: break;
+            case IMU_DECODE_FRAME:
+                r.frames++;
+                r.last = frame;
+                break;
+            case IMU_DECODE_CORRUPT:
+                r.corrupt++;
+                r.last_error = dec->error;
+                break;
+            case IMU_DECODE_VERSION:
+                r.version++;
+                r.last = frame;
+                break;
+            case IMU_DECODE_NONE: break;
         }
     }
     return r;
 }
 
 /** Wire bytes of a SAMPLE frame with a recognisable payload. */
-static size_t sample_wire(uint16_t seq, uint8_t *out, size_t cap)
-{
+static size_t sample_wire(uint16_t seq, uint8_t *out, size_t cap) {
     ImuFrameHeader h = {IMU_PROTOCOL_VERSION, IMU_MSG_SAMPLE, 0, 123456u};
     uint8_t payload[IMU_MSG_SAMPLE_LEN];
     size_t i;
@@ -48,26 +55,20 @@ static size_t sample_wire(uint16_t seq, uint8_t *out, size_t cap)
     return n < 0 ? 0u : (size_t)n;
 }
 
-static void crc_of_123456789_is_the_ccitt_false_check_value(void)
-{
+static void crc_of_123456789_is_the_ccitt_false_check_value(void) {
     CHECK_INT(imu_crc16_ccitt((const uint8_t *)"123456789", 9u, IMU_CRC16_INIT), 0x29B1);
 }
 
-static void crc_of_nothing_is_the_initial_value(void)
-{
-    CHECK_INT(imu_crc16_ccitt(NULL, 0u, IMU_CRC16_INIT), 0xFFFF);
-}
+static void crc_of_nothing_is_the_initial_value(void) { CHECK_INT(imu_crc16_ccitt(NULL, 0u, IMU_CRC16_INIT), 0xFFFF); }
 
-static void crc_continues_across_split_input(void)
-{
+static void crc_continues_across_split_input(void) {
     const uint8_t *s = (const uint8_t *)"123456789";
     uint16_t first = imu_crc16_ccitt(s, 4u, IMU_CRC16_INIT);
     CHECK_INT(imu_crc16_ccitt(s + 4, 5u, first), 0x29B1);
 }
 
 /** Encode n bytes, compare with want, decode back and compare with the input. */
-static void check_cobs_pair(const uint8_t *raw, size_t n, const uint8_t *want, size_t want_n)
-{
+static void check_cobs_pair(const uint8_t *raw, size_t n, const uint8_t *want, size_t want_n) {
     uint8_t enc[600];
     uint8_t dec[600];
     int32_t e = imu_cobs_encode(raw, n, enc, sizeof enc);
@@ -82,22 +83,19 @@ static void check_cobs_pair(const uint8_t *raw, size_t n, const uint8_t *want, s
     }
 }
 
-static void cobs_of_nothing_is_a_single_code_byte(void)
-{
+static void cobs_of_nothing_is_a_single_code_byte(void) {
     static const uint8_t want[] = {0x01};
     check_cobs_pair(NULL, 0u, want, sizeof want);
 }
 
-static void cobs_of_all_zeros_is_all_ones(void)
-{
+static void cobs_of_all_zeros_is_all_ones(void) {
     static const uint8_t raw[5] = {0};
     static const uint8_t want[] = {1, 1, 1, 1, 1, 1};
     check_cobs_pair(raw, sizeof raw, want, sizeof want);
 }
 
 /** Check COBS of n non-zero bytes (1, 2, ...) against the blocks Cheshire & Baker's rules give. */
-static void check_nonzero_run(size_t n)
-{
+static void check_nonzero_run(size_t n) {
     uint8_t raw[300];
     uint8_t want[310];
     size_t i;
@@ -119,15 +117,13 @@ static void check_nonzero_run(size_t n)
     check_cobs_pair(raw, n, want, w);
 }
 
-static void cobs_of_253_254_255_nonzero_bytes_splits_blocks_at_254(void)
-{
+static void cobs_of_253_254_255_nonzero_bytes_splits_blocks_at_254(void) {
     check_nonzero_run(253u);
     check_nonzero_run(254u);
     check_nonzero_run(255u);
 }
 
-static void cobs_encoding_254_nonzero_bytes_has_no_trailing_block(void)
-{
+static void cobs_encoding_254_nonzero_bytes_has_no_trailing_block(void) {
     uint8_t raw[254];
     uint8_t enc[300];
     memset(raw, 0x55, sizeof raw);
@@ -135,8 +131,7 @@ static void cobs_encoding_254_nonzero_bytes_has_no_trailing_block(void)
     CHECK_INT(enc[0], 0xFF);
 }
 
-static void cobs_decode_rejects_a_zero_inside_and_a_block_past_the_end(void)
-{
+static void cobs_decode_rejects_a_zero_inside_and_a_block_past_the_end(void) {
     static const uint8_t zero_inside[] = {0x03, 0x11, 0x00};
     static const uint8_t past_end[] = {0x05, 0x11, 0x22};
     static const uint8_t zero_code[] = {0x02, 0x11, 0x00, 0x01};
@@ -146,8 +141,7 @@ static void cobs_decode_rejects_a_zero_inside_and_a_block_past_the_end(void)
     CHECK_INT(imu_cobs_decode(zero_code, sizeof zero_code, out, sizeof out), IMU_FRAME_ERR_COBS);
 }
 
-static void cobs_respects_the_output_capacity(void)
-{
+static void cobs_respects_the_output_capacity(void) {
     static const uint8_t raw[] = {0x11, 0x22, 0x00, 0x33};
     static const uint8_t enc[] = {0x03, 0x11, 0x22, 0x02, 0x33};
     uint8_t out[8];
@@ -158,8 +152,7 @@ static void cobs_respects_the_output_capacity(void)
     CHECK_INT(imu_cobs_decode(enc, sizeof enc, out, 4u), 4);
 }
 
-static void cobs_decodes_in_place(void)
-{
+static void cobs_decodes_in_place(void) {
     uint8_t buf[] = {0x03, 0x11, 0x22, 0x02, 0x33};
     static const uint8_t want[] = {0x11, 0x22, 0x00, 0x33};
     int32_t n = imu_cobs_decode(buf, sizeof buf, buf, sizeof buf);
@@ -168,8 +161,7 @@ static void cobs_decodes_in_place(void)
     }
 }
 
-static void frame_encode_then_parse_gives_back_the_header_and_payload(void)
-{
+static void frame_encode_then_parse_gives_back_the_header_and_payload(void) {
     uint8_t wire[IMU_MAX_WIRE];
     uint8_t raw[IMU_MAX_WIRE];
     ImuFrame f;
@@ -186,8 +178,7 @@ static void frame_encode_then_parse_gives_back_the_header_and_payload(void)
     CHECK_INT(f.payload[1], 13);
 }
 
-static void frame_encode_refuses_long_payloads_and_small_buffers(void)
-{
+static void frame_encode_refuses_long_payloads_and_small_buffers(void) {
     ImuFrameHeader h = {IMU_PROTOCOL_VERSION, 0x7F, 0, 0};
     uint8_t payload[IMU_MAX_PAYLOAD + 1u];
     uint8_t wire[IMU_MAX_WIRE];
@@ -197,8 +188,7 @@ static void frame_encode_refuses_long_payloads_and_small_buffers(void)
     CHECK_INT(imu_frame_encode(&h, payload, IMU_MAX_PAYLOAD, wire, IMU_MAX_RAW + 1u), IMU_FRAME_ERR_SPACE);
 }
 
-static void frame_parse_checks_length_then_crc_then_version_not_payload(void)
-{
+static void frame_parse_checks_length_then_crc_then_version_not_payload(void) {
     uint8_t raw[IMU_MAX_RAW + 1u];
     ImuFrame f;
     memset(raw, 0, sizeof raw);
@@ -219,8 +209,7 @@ static void frame_parse_checks_length_then_crc_then_version_not_payload(void)
     CHECK(!imu_msg_payload_ok(f.header.type, f.payload_len));
 }
 
-static void decoder_resynchronises_after_garbage(void)
-{
+static void decoder_resynchronises_after_garbage(void) {
     static const uint8_t garbage[] = {0x13, 0x37, 0x00, 0xFF, 0x42, 0x01, 0x99, 0x00, 0x07};
     uint8_t wire[IMU_MAX_WIRE];
     size_t n = sample_wire(7u, wire, sizeof wire);
@@ -240,8 +229,7 @@ static void decoder_resynchronises_after_garbage(void)
     CHECK_INT(dec.frames_corrupt, 3);
 }
 
-static void decoder_ignores_empty_frames(void)
-{
+static void decoder_ignores_empty_frames(void) {
     static const uint8_t zeros[] = {0, 0, 0, 0};
     ImuFrameDecoder dec;
     PushResult r;
@@ -251,8 +239,7 @@ static void decoder_ignores_empty_frames(void)
     CHECK_INT(dec.bytes_discarded, 0);
 }
 
-static void decoder_reports_an_overlong_run_once_at_its_delimiter(void)
-{
+static void decoder_reports_an_overlong_run_once_at_its_delimiter(void) {
     uint8_t junk[300];
     uint8_t wire[IMU_MAX_WIRE];
     size_t n = sample_wire(9u, wire, sizeof wire);
@@ -270,8 +257,7 @@ static void decoder_reports_an_overlong_run_once_at_its_delimiter(void)
     CHECK_INT(r.frames, 1);
 }
 
-static void decoder_accepts_a_run_of_exactly_max_encoded_bytes_as_one_frame_to_check(void)
-{
+static void decoder_accepts_a_run_of_exactly_max_encoded_bytes_as_one_frame_to_check(void) {
     uint8_t run[IMU_MAX_ENCODED + 1u];
     ImuFrameDecoder dec;
     PushResult r;
@@ -283,8 +269,7 @@ static void decoder_accepts_a_run_of_exactly_max_encoded_bytes_as_one_frame_to_c
     CHECK_INT(r.last_error, IMU_FRAME_ERR_COBS);
 }
 
-static void decoder_rejects_a_frame_that_lost_a_byte(void)
-{
+static void decoder_rejects_a_frame_that_lost_a_byte(void) {
     uint8_t wire[IMU_MAX_WIRE];
     uint8_t cut[IMU_MAX_WIRE];
     size_t n = sample_wire(11u, wire, sizeof wire);
@@ -300,8 +285,7 @@ static void decoder_rejects_a_frame_that_lost_a_byte(void)
     CHECK_INT(r.frames, 1);
 }
 
-static void decoder_passes_other_versions_on_without_counting_them_corrupt(void)
-{
+static void decoder_passes_other_versions_on_without_counting_them_corrupt(void) {
     ImuFrameHeader h = {2u, IMU_MSG_PING, 5u, 0u};
     uint8_t wire[IMU_MAX_WIRE];
     int32_t n = imu_frame_encode(&h, NULL, 0u, wire, sizeof wire);
@@ -318,8 +302,7 @@ static void decoder_passes_other_versions_on_without_counting_them_corrupt(void)
     CHECK_INT(dec.frames_corrupt, 0);
 }
 
-int main(void)
-{
+int main(void) {
     check_run("crc of 123456789 is the CCITT-FALSE check value", crc_of_123456789_is_the_ccitt_false_check_value);
     check_run("crc of nothing is the initial value", crc_of_nothing_is_the_initial_value);
     check_run("crc continues across split input", crc_continues_across_split_input);

@@ -56,8 +56,8 @@ static void record(Stats *s, double got, long double exact, double libm, double 
 }
 
 static void report(const Stats *s) {
-    printf("  %-6s %ld inputs: max error %.3f ulp (at %a, %a); differs from this libm's double in %ld\n", s->name,
-           s->n, s->worst, s->worst_at, s->worst_at2, s->differ_from_libm);
+    printf("  %-6s %ld inputs: max error %.3f ulp (at %a, %a); differs from this libm's double in %ld\n", s->name, s->n,
+           s->worst, s->worst_at, s->worst_at2, s->differ_from_libm);
     CHECK(s->worst < MAX_ULP);
 }
 
@@ -67,10 +67,10 @@ static void atan2_is_within_an_ulp(void) {
     for (i = 0; i < N_RANDOM; i++) {
         double y, x;
         switch (i % 4) {
-        case 0: y = between(-1.0, 1.0), x = between(-1.0, 1.0); break;        /* all angles */
-        case 1: y = log_uniform(-40, 40), x = log_uniform(-40, 40); break;    /* any ratio */
-        case 2: x = log_uniform(-3, 3), y = x * between(-0.1, 0.1); break;    /* near the x axis (the heading) */
-        default: x = between(-2.0, 2.0), y = x * between(0.99, 1.01); break; /* near the diagonal */
+            case 0: y = between(-1.0, 1.0), x = between(-1.0, 1.0); break;       /* all angles */
+            case 1: y = log_uniform(-40, 40), x = log_uniform(-40, 40); break;   /* any ratio */
+            case 2: x = log_uniform(-3, 3), y = x * between(-0.1, 0.1); break;   /* near the x axis (the heading) */
+            default: x = between(-2.0, 2.0), y = x * between(0.99, 1.01); break; /* near the diagonal */
         }
         record(&s, imu_math_atan2(y, x), atan2l(y, x), atan2(y, x), y, x);
     }
@@ -83,9 +83,9 @@ static void asin_is_within_an_ulp(void) {
     for (i = 0; i < N_RANDOM; i++) {
         double x;
         switch (i % 3) {
-        case 0: x = between(-1.0, 1.0); break;
-        case 1: x = (uniform() < 0.5 ? -1.0 : 1.0) * (1.0 - ldexp(uniform(), -(int)between(1.0, 50.0))); break;
-        default: x = log_uniform(-60, -1); break;
+            case 0: x = between(-1.0, 1.0); break;
+            case 1: x = (uniform() < 0.5 ? -1.0 : 1.0) * (1.0 - ldexp(uniform(), -(int)between(1.0, 50.0))); break;
+            default: x = log_uniform(-60, -1); break;
         }
         record(&s, imu_math_asin(x), asinl(x), asin(x), x, 0.0);
     }
@@ -98,10 +98,10 @@ static void sin_and_cos_are_within_an_ulp(void) {
     for (i = 0; i < N_RANDOM; i++) {
         double x;
         switch (i % 4) {
-        case 0: x = between(-0.7854, 0.7854); break; /* no reduction */
-        case 1: x = between(-10.0, 10.0); break;
-        case 2: x = between(-IMU_MATH_TRIG_MAX, IMU_MATH_TRIG_MAX); break;
-        default: x = log_uniform(-30, 0); break;
+            case 0: x = between(-0.7854, 0.7854); break; /* no reduction */
+            case 1: x = between(-10.0, 10.0); break;
+            case 2: x = between(-IMU_MATH_TRIG_MAX, IMU_MATH_TRIG_MAX); break;
+            default: x = log_uniform(-30, 0); break;
         }
         record(&ss, imu_math_sin(x), sinl(x), sin(x), x, 0.0);
         record(&sc, imu_math_cos(x), cosl(x), cos(x), x, 0.0);
@@ -116,9 +116,9 @@ static void exp_is_within_an_ulp(void) {
     for (i = 0; i < N_RANDOM; i++) {
         double x;
         switch (i % 3) {
-        case 0: x = between(-1.0, 1.0); break;
-        case 1: x = between(-708.0, 709.0); break;
-        default: x = log_uniform(-40, -2); break; /* -dt/tau of the filter's low-pass gains */
+            case 0: x = between(-1.0, 1.0); break;
+            case 1: x = between(-708.0, 709.0); break;
+            default: x = log_uniform(-40, -2); break; /* -dt/tau of the filter's low-pass gains */
         }
         record(&s, imu_math_exp(x), expl(x), exp(x), x, 0.0);
     }
@@ -137,7 +137,8 @@ static void special_values_are_those_of_c99_annex_f(void) {
     CHECK(imu_math_atan2(inf, inf) == pi / 4 && imu_math_atan2(-inf, -inf) == -3 * pi / 4);
     CHECK(imu_math_atan2(1.0, inf) == 0.0 && imu_math_atan2(1.0, -inf) == pi && imu_math_atan2(inf, 5.0) == pi / 2);
     CHECK(isnan(imu_math_atan2(nan, 1.0)) && isnan(imu_math_atan2(1.0, nan)));
-    CHECK(imu_math_asin(1.0) == pi / 2 && imu_math_asin(-1.0) == -pi / 2); /* the double nearest pi/2, from the table's pi/2 */
+    CHECK(imu_math_asin(1.0) == pi / 2 &&
+          imu_math_asin(-1.0) == -pi / 2); /* the double nearest pi/2, from the table's pi/2 */
     CHECK(negative_zero(imu_math_asin(-0.0)) && isnan(imu_math_asin(1.0000000000000002)) && isnan(imu_math_asin(nan)));
     CHECK(imu_math_sin(0.0) == 0.0 && negative_zero(imu_math_sin(-0.0)) && imu_math_cos(0.0) == 1.0);
     CHECK(isnan(imu_math_sin(inf)) && isnan(imu_math_cos(-inf)) && isnan(imu_math_sin(nan)));

@@ -11,7 +11,6 @@
 #define VMAX 0.25 /* default max_speed_m_s */
 #define DT 0.01
 
-
 /* Compare a velocity with (x, y, z) to tol; exact zeros must be exact. */
 static int check_vec(const char *file, int line, const double v[3], double x, double y, double z, double tol) {
     const double want[3] = {x, y, z};

@@ -9,12 +9,10 @@
 #define PI 3.14159265358979323846
 #define DEG (PI / 180.0)
 
-
 static const double ZERO3[3] = {0.0, 0.0, 0.0};
 
 /** docs/safety.md's numbers, a 1 m box around the origin, joints within ±3 rad, no reaction time. */
-static ImuLimitsSettings settings(void)
-{
+static ImuLimitsSettings settings(void) {
     ImuLimitsSettings s;
     int i;
     memset(&s, 0, sizeof s);
@@ -39,8 +37,7 @@ static ImuLimitsSettings settings(void)
 }
 
 /** q = 0, J⁻¹ = I (q̇ = [v; ω]), measures far from their thresholds (1, 1, 1 m), no gradients. */
-static ImuLimitsKinematics identity_kinematics(void)
-{
+static ImuLimitsKinematics identity_kinematics(void) {
     ImuLimitsKinematics k;
     int i;
     memset(&k, 0, sizeof k);
@@ -53,16 +50,14 @@ static ImuLimitsKinematics identity_kinematics(void)
     return k;
 }
 
-static void make(ImuLimits *lim, const ImuLimitsSettings *s, const ImuLimitsKinematics *k)
-{
+static void make(ImuLimits *lim, const ImuLimitsSettings *s, const ImuLimitsKinematics *k) {
     CHECK_INT(imu_limits_init(lim, s), IMU_LIMITS_OK);
     CHECK_INT(imu_limits_set_kinematics(lim, k), IMU_LIMITS_OK);
 }
 
 /* ------------------------------------------------------------------------------------------------ braking */
 
-static void test_braking_speed_stops_exactly_within_the_distance(void)
-{
+static void test_braking_speed_stops_exactly_within_the_distance(void) {
     /* v·0.1 + v²/2 = 0.03  →  v² + 0.2 v − 0.06 = 0  →  v = (−0.2 + √0.28)/2 */
     double v = imu_limits_braking_speed(0.03, 1.0, 0.1);
     CHECK_NEAR(v, (-0.2 + sqrt(0.28)) / 2.0, 1e-15);
@@ -72,8 +67,7 @@ static void test_braking_speed_stops_exactly_within_the_distance(void)
     CHECK_NEAR(imu_limits_braking_speed(0.01, 4.0, 0.0), sqrt(0.08), 1e-16);
 }
 
-static void test_braking_speed_is_zero_at_beyond_or_at_no_known_distance(void)
-{
+static void test_braking_speed_is_zero_at_beyond_or_at_no_known_distance(void) {
     CHECK(imu_limits_braking_speed(0.0, 1.0, 0.1) == 0.0);
     CHECK(imu_limits_braking_speed(-0.01, 1.0, 0.1) == 0.0);
     CHECK(imu_limits_braking_speed(NAN, 1.0, 0.1) == 0.0);
@@ -82,8 +76,7 @@ static void test_braking_speed_is_zero_at_beyond_or_at_no_known_distance(void)
 
 /* ---------------------------------------------------------------------------------------------- speed clamp */
 
-static void test_speed_above_the_limit_is_scaled_keeping_the_direction(void)
-{
+static void test_speed_above_the_limit_is_scaled_keeping_the_direction(void) {
     ImuLimits lim;
     ImuLimitsOutput out;
     ImuLimitsSettings s = settings();
@@ -99,8 +92,7 @@ static void test_speed_above_the_limit_is_scaled_keeping_the_direction(void)
     CHECK(out.v_m_s[2] == 0.0 && out.scale == 1.0);
 }
 
-static void test_speed_at_the_limit_passes_untouched(void)
-{
+static void test_speed_at_the_limit_passes_untouched(void) {
     ImuLimits lim;
     ImuLimitsOutput out;
     ImuLimitsSettings s = settings();
@@ -112,8 +104,7 @@ static void test_speed_at_the_limit_passes_untouched(void)
     CHECK(out.v_m_s[1] == -0.25 && out.speed_scale == 1.0);
 }
 
-static void test_angular_speed_is_clamped_on_its_own_and_passed_with_the_command(void)
-{
+static void test_angular_speed_is_clamped_on_its_own_and_passed_with_the_command(void) {
     ImuLimits lim;
     ImuLimitsOutput out;
     ImuLimitsSettings s = settings();
@@ -130,8 +121,7 @@ static void test_angular_speed_is_clamped_on_its_own_and_passed_with_the_command
 
 /* ------------------------------------------------------------------------------------------------ workspace */
 
-static void test_a_component_toward_a_wall_is_scaled_to_stop_at_the_wall(void)
-{
+static void test_a_component_toward_a_wall_is_scaled_to_stop_at_the_wall(void) {
     ImuLimits lim;
     ImuLimitsOutput out;
     ImuLimitsSettings s = settings();
@@ -148,8 +138,7 @@ static void test_a_component_toward_a_wall_is_scaled_to_stop_at_the_wall(void)
     CHECK(out.wall_speed_in_m_s[0] == 0.2 && out.wall_scale[1] == 1.0);
 }
 
-static void test_at_or_beyond_a_wall_only_the_component_into_it_is_zeroed(void)
-{
+static void test_at_or_beyond_a_wall_only_the_component_into_it_is_zeroed(void) {
     ImuLimits lim;
     ImuLimitsOutput out;
     ImuLimitsSettings s = settings();
@@ -166,8 +155,7 @@ static void test_at_or_beyond_a_wall_only_the_component_into_it_is_zeroed(void)
     CHECK(out.acted == 0 && out.v_m_s[2] == 0.1);
 }
 
-static void test_a_broken_tcp_position_halts_the_components_that_move(void)
-{
+static void test_a_broken_tcp_position_halts_the_components_that_move(void) {
     ImuLimits lim;
     ImuLimitsOutput out;
     ImuLimitsSettings s = settings();
@@ -181,8 +169,7 @@ static void test_a_broken_tcp_position_halts_the_components_that_move(void)
 
 /* ------------------------------------------------------------------------------------ joints, singularities */
 
-static void test_a_joint_closing_on_its_limit_is_slowed_by_its_margin_over_the_horizon(void)
-{
+static void test_a_joint_closing_on_its_limit_is_slowed_by_its_margin_over_the_horizon(void) {
     ImuLimits lim;
     ImuLimitsOutput out;
     ImuLimitsSettings s = settings();
@@ -204,8 +191,7 @@ static void test_a_joint_closing_on_its_limit_is_slowed_by_its_margin_over_the_h
     CHECK(out.joint_scale[6] == 1.0 && out.joint_closing_rad_s[6] == -0.2);
 }
 
-static void test_a_joint_at_its_margin_is_held_and_may_leave(void)
-{
+static void test_a_joint_at_its_margin_is_held_and_may_leave(void) {
     ImuLimits lim;
     ImuLimitsOutput out;
     ImuLimitsSettings s = settings();
@@ -220,8 +206,7 @@ static void test_a_joint_at_its_margin_is_held_and_may_leave(void)
     CHECK(out.acted == 0 && out.omega_rad_s[2] == 0.1);
 }
 
-static void test_a_singularity_measure_closing_slows_the_whole_twist(void)
-{
+static void test_a_singularity_measure_closing_slows_the_whole_twist(void) {
     ImuLimits lim;
     ImuLimitsOutput out;
     ImuLimitsSettings s = settings();
@@ -240,8 +225,7 @@ static void test_a_singularity_measure_closing_slows_the_whole_twist(void)
     CHECK_NEAR(out.omega_rad_s[1], -0.5 * want, 1e-15);
 }
 
-static void test_the_least_factor_of_joints_and_singularities_wins(void)
-{
+static void test_the_least_factor_of_joints_and_singularities_wins(void) {
     ImuLimits lim;
     ImuLimitsOutput out;
     ImuLimitsSettings s = settings();
@@ -261,8 +245,7 @@ static void test_the_least_factor_of_joints_and_singularities_wins(void)
     CHECK_NEAR(out.scale, shoulder < joint ? shoulder : joint, 1e-14);
 }
 
-static void test_at_a_singularity_any_motion_is_held_and_none_is_fine(void)
-{
+static void test_at_a_singularity_any_motion_is_held_and_none_is_fine(void) {
     ImuLimits lim;
     ImuLimitsOutput out;
     ImuLimitsSettings s = settings();
@@ -282,8 +265,7 @@ static void test_at_a_singularity_any_motion_is_held_and_none_is_fine(void)
 
 /* ------------------------------------------------------------------------------------------------ arguments */
 
-static void test_settings_out_of_range_are_refused(void)
-{
+static void test_settings_out_of_range_are_refused(void) {
     ImuLimits lim;
     ImuLimitsSettings s = settings();
     CHECK(imu_limits_settings_valid(&s));
@@ -301,8 +283,7 @@ static void test_settings_out_of_range_are_refused(void)
     CHECK(!imu_limits_settings_valid(NULL));
 }
 
-static void test_non_finite_inputs_or_no_kinematics_give_a_zero_command(void)
-{
+static void test_non_finite_inputs_or_no_kinematics_give_a_zero_command(void) {
     ImuLimits lim;
     ImuLimitsOutput out;
     ImuLimitsSettings s = settings();
@@ -320,8 +301,7 @@ static void test_non_finite_inputs_or_no_kinematics_give_a_zero_command(void)
     CHECK_INT(imu_limits_apply(&lim, v, NULL, ZERO3, &out), IMU_LIMITS_OK);
 }
 
-int main(void)
-{
+int main(void) {
     check_run("braking speed stops exactly within the distance", test_braking_speed_stops_exactly_within_the_distance);
     check_run("braking speed is zero at, beyond or at no known distance",
               test_braking_speed_is_zero_at_beyond_or_at_no_known_distance);

@@ -5,8 +5,7 @@
 #include "imuarm/messages.h"
 
 /** A SAMPLE payload whose 16-bit fields are all `lo`, `hi` (little-endian). */
-static void fill_sample_payload(uint8_t *p, uint8_t lo, uint8_t hi)
-{
+static void fill_sample_payload(uint8_t *p, uint8_t lo, uint8_t hi) {
     size_t i;
     for (i = 0; i < 20u; i += 2u) {
         p[i] = lo;
@@ -16,8 +15,7 @@ static void fill_sample_payload(uint8_t *p, uint8_t lo, uint8_t hi)
 }
 
 /** Unpack a SAMPLE of all-equal 16-bit fields and check every field is `want`. */
-static void check_sample_words(uint8_t lo, uint8_t hi, int want)
-{
+static void check_sample_words(uint8_t lo, uint8_t hi, int want) {
     uint8_t p[IMU_MSG_SAMPLE_LEN];
     ImuMsgSample s;
     size_t i;
@@ -33,16 +31,14 @@ static void check_sample_words(uint8_t lo, uint8_t hi, int want)
     CHECK_INT(s.temp, want);
 }
 
-static void words_0x8000_0xffff_0x7fff_read_as_signed_16_bit(void)
-{
+static void words_0x8000_0xffff_0x7fff_read_as_signed_16_bit(void) {
     check_sample_words(0x00, 0x80, -32768);
     check_sample_words(0xFF, 0xFF, -1);
     check_sample_words(0xFF, 0x7F, 32767);
     check_sample_words(0x37, 0xFF, -201); /* the Razor porting bug: 65335 when the int16 cast is missing */
 }
 
-static void negative_counts_pack_as_twos_complement(void)
-{
+static void negative_counts_pack_as_twos_complement(void) {
     ImuMsgSample s = {{-32768, -1, 32767}, {0, 1, -2}, {-4096, 0, 0}, -13200, 0x1F};
     static const uint8_t want[] = {0x00, 0x80, 0xFF, 0xFF, 0xFF, 0x7F, 0x00, 0x00, 0x01, 0x00, 0xFE,
                                    0xFF, 0x00, 0xF0, 0x00, 0x00, 0x00, 0x00, 0x70, 0xCC, 0x1F};
@@ -51,11 +47,10 @@ static void negative_counts_pack_as_twos_complement(void)
     CHECK_BYTES(out, sizeof out, want, sizeof want);
 }
 
-static void attitude_floats_are_ieee_little_endian(void)
-{
+static void attitude_floats_are_ieee_little_endian(void) {
     ImuMsgAttitude a = {{1.0f, -0.0f, 0.5f, -2.0f}, 0x05};
-    static const uint8_t want[] = {0x00, 0x00, 0x80, 0x3F, 0x00, 0x00, 0x00, 0x80, 0x00, 0x00, 0x00, 0x3F,
-                                   0x00, 0x00, 0x00, 0xC0, 0x05};
+    static const uint8_t want[] = {0x00, 0x00, 0x80, 0x3F, 0x00, 0x00, 0x00, 0x80, 0x00,
+                                   0x00, 0x00, 0x3F, 0x00, 0x00, 0x00, 0xC0, 0x05};
     uint8_t out[IMU_MSG_ATTITUDE_LEN];
     ImuMsgAttitude back;
     CHECK_INT(imu_msg_attitude_pack(&a, out, sizeof out), IMU_MSG_ATTITUDE_LEN);
@@ -64,8 +59,7 @@ static void attitude_floats_are_ieee_little_endian(void)
     CHECK(memcmp(&back.q, &a.q, sizeof a.q) == 0); /* bit for bit, so -0.0 keeps its sign */
 }
 
-static void unpack_refuses_a_wrong_length(void)
-{
+static void unpack_refuses_a_wrong_length(void) {
     uint8_t p[IMU_MAX_PAYLOAD];
     ImuMsgSample s;
     ImuMsgStatus st;
@@ -81,8 +75,7 @@ static void unpack_refuses_a_wrong_length(void)
     CHECK_INT(ack.data_len, IMU_MSG_ACK_DATA_MAX);
 }
 
-static void pack_refuses_a_small_buffer(void)
-{
+static void pack_refuses_a_small_buffer(void) {
     ImuMsgSample s;
     ImuMsgIdentifyInfo id;
     uint8_t out[IMU_MAX_PAYLOAD];
@@ -92,8 +85,7 @@ static void pack_refuses_a_small_buffer(void)
     CHECK_INT(imu_msg_identify_info_pack(&id, out, IMU_MSG_IDENTIFY_INFO_LEN - 1u), 0);
 }
 
-static void calib_chunks_check_their_length_field(void)
-{
+static void calib_chunks_check_their_length_field(void) {
     ImuMsgWriteCalib w;
     uint8_t out[IMU_MAX_PAYLOAD];
     static const uint8_t mismatch[] = {0x02, 0x00, 0x03, 0xAA, 0xBB};
@@ -106,8 +98,7 @@ static void calib_chunks_check_their_length_field(void)
     CHECK_INT(imu_msg_calib_data_unpack(mismatch, 2u, &w), IMU_MSG_ERR_LENGTH);
 }
 
-static void ack_packs_its_data_after_the_header(void)
-{
+static void ack_packs_its_data_after_the_header(void) {
     ImuMsgAck ack;
     uint8_t out[IMU_MAX_PAYLOAD];
     static const uint8_t want[] = {0x40, 0x34, 0x12, 0x00, 0xEF, 0xBE, 0xAD, 0xDE};
@@ -123,8 +114,7 @@ static void ack_packs_its_data_after_the_header(void)
     CHECK_INT(imu_msg_ack_pack(&ack, out, sizeof out), 0);
 }
 
-static void payload_rules_follow_the_message_table(void)
-{
+static void payload_rules_follow_the_message_table(void) {
     CHECK(imu_msg_payload_ok(IMU_MSG_SAMPLE, 21u));
     CHECK(!imu_msg_payload_ok(IMU_MSG_SAMPLE, 20u));
     CHECK(imu_msg_payload_ok(IMU_MSG_ATTITUDE, 17u));
@@ -139,8 +129,7 @@ static void payload_rules_follow_the_message_table(void)
     CHECK(imu_msg_payload_ok(0x7Eu, 13u)); /* unknown command: left to the device to refuse */
 }
 
-int main(void)
-{
+int main(void) {
     check_run("words 0x8000 0xffff 0x7fff read as signed 16 bit", words_0x8000_0xffff_0x7fff_read_as_signed_16_bit);
     check_run("negative counts pack as two's complement", negative_counts_pack_as_twos_complement);
     check_run("attitude floats are IEEE little-endian", attitude_floats_are_ieee_little_endian);

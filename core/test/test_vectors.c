@@ -14,8 +14,7 @@
 /* ---- parsing helpers ---------------------------------------------------------------------------------------- */
 
 /** Split line in place at spaces; returns the number of tokens. */
-static int split(char *line, char **tok, int max)
-{
+static int split(char *line, char **tok, int max) {
     int n = 0;
     char *p = line;
     while (*p != '\0' && n < max) {
@@ -34,8 +33,7 @@ static int split(char *line, char **tok, int max)
 }
 
 /** Parse lower-case hex ('-' for empty) into out; returns the byte count or -1. */
-static long parse_hex(const char *s, uint8_t *out, size_t cap)
-{
+static long parse_hex(const char *s, uint8_t *out, size_t cap) {
     size_t n = strlen(s);
     size_t i;
     if (strcmp(s, "-") == 0) {
@@ -57,8 +55,7 @@ static long parse_hex(const char *s, uint8_t *out, size_t cap)
 }
 
 /** Parse a decimal integer in [lo, hi]; returns 0 on success. */
-static int parse_int(const char *s, long long lo, long long hi, long long *out)
-{
+static int parse_int(const char *s, long long lo, long long hi, long long *out) {
     char *end;
     errno = 0;
     *out = strtoll(s, &end, 10);
@@ -105,14 +102,12 @@ typedef struct {
     ImuMsgResult (*unpack)(const uint8_t *payload, size_t len, AnyMsg *msg);
 } MsgDesc;
 
-#define CODEC(name, member)                                                                   \
-    static size_t name##_pack(const AnyMsg *m, uint8_t *out, size_t cap)                     \
-    {                                                                                          \
-        return imu_msg_##name##_pack(&m->member, out, cap);                                    \
-    }                                                                                          \
-    static ImuMsgResult name##_unpack(const uint8_t *p, size_t len, AnyMsg *m)                \
-    {                                                                                          \
-        return imu_msg_##name##_unpack(p, len, &m->member);                                    \
+#define CODEC(name, member)                                                                                            \
+    static size_t name##_pack(const AnyMsg *m, uint8_t *out, size_t cap) {                                             \
+        return imu_msg_##name##_pack(&m->member, out, cap);                                                            \
+    }                                                                                                                  \
+    static ImuMsgResult name##_unpack(const uint8_t *p, size_t len, AnyMsg *m) {                                       \
+        return imu_msg_##name##_unpack(p, len, &m->member);                                                            \
     }
 CODEC(sample, sample)
 CODEC(attitude, attitude)
@@ -134,10 +129,11 @@ static const Field SAMPLE_F[] = {F(ImuMsgSample, acc, K_I16, 3), F(ImuMsgSample,
                                  F(ImuMsgSample, mag, K_I16, 3), F(ImuMsgSample, temp, K_I16, 1),
                                  F(ImuMsgSample, flags, K_U8, 1)};
 static const Field ATTITUDE_F[] = {F(ImuMsgAttitude, q, K_F32, 4), F(ImuMsgAttitude, status, K_U8, 1)};
-static const Field ACK_F[] = {F(ImuMsgAck, cmd_type, K_U8, 1), F(ImuMsgAck, cmd_seq, K_U16, 1),
-                              F(ImuMsgAck, status, K_U8, 1),
-                              {"data", K_BYTES, IMU_MSG_ACK_DATA_MAX, offsetof(ImuMsgAck, data),
-                               offsetof(ImuMsgAck, data_len)}};
+static const Field ACK_F[] = {
+    F(ImuMsgAck, cmd_type, K_U8, 1),
+    F(ImuMsgAck, cmd_seq, K_U16, 1),
+    F(ImuMsgAck, status, K_U8, 1),
+    {"data", K_BYTES, IMU_MSG_ACK_DATA_MAX, offsetof(ImuMsgAck, data), offsetof(ImuMsgAck, data_len)}};
 static const Field STATUS_F[] = {F(ImuMsgStatus, faults, K_U8, 1), F(ImuMsgStatus, i2c_errors, K_U16, 1),
                                  F(ImuMsgStatus, rx_bad_frames, K_U16, 1), F(ImuMsgStatus, tx_overruns, K_U16, 1),
                                  F(ImuMsgStatus, samples, K_U32, 1)};
@@ -150,14 +146,14 @@ static const Field READ_CALIB_F[] = {F(ImuMsgReadCalib, offset, K_U16, 1), F(Imu
 static const Field WRITE_CALIB_F[] = {F(ImuMsgWriteCalib, offset, K_U16, 1), F(ImuMsgWriteCalib, length, K_U8, 1),
                                       F(ImuMsgWriteCalib, data, K_BYTES, IMU_CALIB_CHUNK_MAX)};
 static const Field IDENTIFY_INFO_F[] = {
-    F(ImuMsgIdentifyInfo, device_id, K_U32, 1), F(ImuMsgIdentifyInfo, fw_major, K_U8, 1),
-    F(ImuMsgIdentifyInfo, fw_minor, K_U8, 1), F(ImuMsgIdentifyInfo, fw_patch, K_U8, 1),
+    F(ImuMsgIdentifyInfo, device_id, K_U32, 1),       F(ImuMsgIdentifyInfo, fw_major, K_U8, 1),
+    F(ImuMsgIdentifyInfo, fw_minor, K_U8, 1),         F(ImuMsgIdentifyInfo, fw_patch, K_U8, 1),
     F(ImuMsgIdentifyInfo, protocol_version, K_U8, 1), F(ImuMsgIdentifyInfo, schema_hash, K_U32, 1),
-    F(ImuMsgIdentifyInfo, acc_part, K_U8, 1), F(ImuMsgIdentifyInfo, gyr_part, K_U8, 1),
-    F(ImuMsgIdentifyInfo, mag_part, K_U8, 1), F(ImuMsgIdentifyInfo, capabilities, K_U8, 1),
-    F(ImuMsgIdentifyInfo, rate_hz, K_U16, 1), F(ImuMsgIdentifyInfo, acc_range_g, K_U8, 1),
-    F(ImuMsgIdentifyInfo, gyr_dlpf, K_U8, 1), F(ImuMsgIdentifyInfo, mag_gain, K_U8, 1),
-    F(ImuMsgIdentifyInfo, mag_rate, K_U8, 1), F(ImuMsgIdentifyInfo, streaming, K_U8, 1),
+    F(ImuMsgIdentifyInfo, acc_part, K_U8, 1),         F(ImuMsgIdentifyInfo, gyr_part, K_U8, 1),
+    F(ImuMsgIdentifyInfo, mag_part, K_U8, 1),         F(ImuMsgIdentifyInfo, capabilities, K_U8, 1),
+    F(ImuMsgIdentifyInfo, rate_hz, K_U16, 1),         F(ImuMsgIdentifyInfo, acc_range_g, K_U8, 1),
+    F(ImuMsgIdentifyInfo, gyr_dlpf, K_U8, 1),         F(ImuMsgIdentifyInfo, mag_gain, K_U8, 1),
+    F(ImuMsgIdentifyInfo, mag_rate, K_U8, 1),         F(ImuMsgIdentifyInfo, streaming, K_U8, 1),
     F(ImuMsgIdentifyInfo, calib_size, K_U16, 1)};
 static const Field SELF_TEST_RESULT_F[] = {
     F(ImuMsgSelfTestResult, passed, K_U8, 1), F(ImuMsgSelfTestResult, acc_delta, K_I16, 3),
@@ -188,8 +184,7 @@ static const MsgDesc MESSAGES[] = {
 };
 
 /** The descriptor of a message name, or NULL. */
-static const MsgDesc *find_msg(const char *name)
-{
+static const MsgDesc *find_msg(const char *name) {
     size_t i;
     for (i = 0; i < N(MESSAGES); i++) {
         if (strcmp(MESSAGES[i].name, name) == 0) {
@@ -200,37 +195,59 @@ static const MsgDesc *find_msg(const char *name)
 }
 
 /** Size and range of an integer kind. */
-static void kind_info(Kind k, size_t *size, long long *lo, long long *hi)
-{
+static void kind_info(Kind k, size_t *size, long long *lo, long long *hi) {
     switch (k) {
-    case K_U8: *size = 1; *lo = 0; *hi = 0xFF; break;
-    case K_U16: *size = 2; *lo = 0; *hi = 0xFFFF; break;
-    case K_U32: *size = 4; *lo = 0; *hi = 0xFFFFFFFFLL; break;
-    case K_I16: *size = 2; *lo = -32768; *hi = 32767; break;
-    case K_F32: *size = 4; *lo = 0; *hi = 0; break;
-    case K_BYTES: *size = 1; *lo = 0; *hi = 0xFF; break;
+        case K_U8:
+            *size = 1;
+            *lo = 0;
+            *hi = 0xFF;
+            break;
+        case K_U16:
+            *size = 2;
+            *lo = 0;
+            *hi = 0xFFFF;
+            break;
+        case K_U32:
+            *size = 4;
+            *lo = 0;
+            *hi = 0xFFFFFFFFLL;
+            break;
+        case K_I16:
+            *size = 2;
+            *lo = -32768;
+            *hi = 32767;
+            break;
+        case K_F32:
+            *size = 4;
+            *lo = 0;
+            *hi = 0;
+            break;
+        case K_BYTES:
+            *size = 1;
+            *lo = 0;
+            *hi = 0xFF;
+            break;
     }
 }
 
 /** Store one element (integer v or float f) of a field at its place in msg. */
-static void store_element(uint8_t *at, Kind k, long long v, float f)
-{
+static void store_element(uint8_t *at, Kind k, long long v, float f) {
     uint8_t u8 = (uint8_t)v;
     uint16_t u16 = (uint16_t)v;
     uint32_t u32 = (uint32_t)v;
     int16_t i16 = (int16_t)v;
     switch (k) {
-    case K_U8: case K_BYTES: memcpy(at, &u8, 1); break;
-    case K_U16: memcpy(at, &u16, 2); break;
-    case K_U32: memcpy(at, &u32, 4); break;
-    case K_I16: memcpy(at, &i16, 2); break;
-    case K_F32: memcpy(at, &f, 4); break;
+        case K_U8:
+        case K_BYTES: memcpy(at, &u8, 1); break;
+        case K_U16: memcpy(at, &u16, 2); break;
+        case K_U32: memcpy(at, &u32, 4); break;
+        case K_I16: memcpy(at, &i16, 2); break;
+        case K_F32: memcpy(at, &f, 4); break;
     }
 }
 
 /** Parse one array element of kind k; returns 0 on success. */
-static int parse_element(const char *s, Kind k, long long *v, float *f)
-{
+static int parse_element(const char *s, Kind k, long long *v, float *f) {
     size_t size;
     long long lo;
     long long hi;
@@ -244,8 +261,7 @@ static int parse_element(const char *s, Kind k, long long *v, float *f)
 }
 
 /** Parse a field's value text into msg; returns the number of elements stored, or -1. */
-static long set_field(const Field *fd, AnyMsg *msg, char *text)
-{
+static long set_field(const Field *fd, AnyMsg *msg, char *text) {
     uint8_t *base = (uint8_t *)msg + fd->offset;
     size_t size;
     size_t n = 0;
@@ -274,8 +290,7 @@ static long set_field(const Field *fd, AnyMsg *msg, char *text)
 }
 
 /** Compare the first `count` elements of a field in two structs, bit for bit (so -0.0f differs from 0.0f). */
-static void check_field_equal(const Field *fd, const AnyMsg *got, const AnyMsg *want, size_t count)
-{
+static void check_field_equal(const Field *fd, const AnyMsg *got, const AnyMsg *want, size_t count) {
     size_t size;
     long long lo;
     long long hi;
@@ -291,8 +306,7 @@ static void check_field_equal(const Field *fd, const AnyMsg *got, const AnyMsg *
 
 /* ---- record checks ------------------------------------------------------------------------------------------ */
 
-static void check_crc_record(char **tok, int n)
-{
+static void check_crc_record(char **tok, int n) {
     uint8_t data[MAX_BYTES];
     long len = n == 3 ? parse_hex(tok[1], data, sizeof data) : -1;
     long long want;
@@ -304,8 +318,7 @@ static void check_crc_record(char **tok, int n)
     check_end();
 }
 
-static void check_cobs_record(char **tok, int n)
-{
+static void check_cobs_record(char **tok, int n) {
     uint8_t raw[MAX_BYTES];
     uint8_t enc[MAX_BYTES];
     uint8_t out[MAX_BYTES];
@@ -327,8 +340,7 @@ static void check_cobs_record(char **tok, int n)
 }
 
 /** Push wire bytes through a fresh decoder; the last 0x00 must complete exactly `want`, nothing before it. */
-static ImuDecodeResult decode_wire(const uint8_t *wire, size_t n, ImuFrameDecoder *dec, ImuFrame *out)
-{
+static ImuDecodeResult decode_wire(const uint8_t *wire, size_t n, ImuFrameDecoder *dec, ImuFrame *out) {
     size_t i;
     ImuDecodeResult r = IMU_DECODE_NONE;
     imu_frame_decoder_init(dec);
@@ -343,8 +355,7 @@ static ImuDecodeResult decode_wire(const uint8_t *wire, size_t n, ImuFrameDecode
 
 /** Check that a frame record's header fields parse and encode to the wire bytes, and decode back. */
 static void check_frame_fields(const ImuFrameHeader *h, const uint8_t *payload, size_t plen, const uint8_t *wire,
-                               size_t wlen)
-{
+                               size_t wlen) {
     uint8_t out[IMU_MAX_WIRE];
     ImuFrameDecoder dec;
     ImuFrame f;
@@ -364,8 +375,7 @@ static void check_frame_fields(const ImuFrameHeader *h, const uint8_t *payload, 
     }
 }
 
-static void check_frame_record(char **tok, int n)
-{
+static void check_frame_record(char **tok, int n) {
     uint8_t payload[MAX_BYTES];
     uint8_t wire[MAX_BYTES];
     long long v[4];
@@ -385,8 +395,7 @@ static void check_frame_record(char **tok, int n)
     check_end();
 }
 
-static void check_bad_record(char **tok, int n)
-{
+static void check_bad_record(char **tok, int n) {
     uint8_t wire[MAX_BYTES];
     long wlen = n == 3 ? parse_hex(tok[1], wire, sizeof wire) : -1;
     ImuFrameDecoder dec;
@@ -406,8 +415,7 @@ static void check_bad_record(char **tok, int n)
 }
 
 /** Find a field by name in a descriptor, or NULL. */
-static const Field *find_field(const MsgDesc *d, const char *name, size_t len)
-{
+static const Field *find_field(const MsgDesc *d, const char *name, size_t len) {
     size_t i;
     for (i = 0; i < d->n_fields; i++) {
         if (strlen(d->fields[i].name) == len && strncmp(d->fields[i].name, name, len) == 0) {
@@ -418,8 +426,7 @@ static const Field *find_field(const MsgDesc *d, const char *name, size_t len)
 }
 
 /** Fill msg from the record's name=value tokens, every field exactly once; counts[i]: elements of field i. */
-static int fill_msg(const MsgDesc *d, char **tok, int n, AnyMsg *msg, long *counts)
-{
+static int fill_msg(const MsgDesc *d, char **tok, int n, AnyMsg *msg, long *counts) {
     unsigned seen = 0;
     int i;
     memset(msg, 0, sizeof *msg);
@@ -440,8 +447,7 @@ static int fill_msg(const MsgDesc *d, char **tok, int n, AnyMsg *msg, long *coun
 }
 
 /** Check one msg record: pack(values) == payload, unpack(payload) == values, payload length rule holds. */
-static void check_msg_record(char **tok, int n)
-{
+static void check_msg_record(char **tok, int n) {
     uint8_t payload[MAX_BYTES];
     uint8_t out[IMU_MAX_PAYLOAD];
     long counts[MAX_TOKENS];
@@ -469,8 +475,7 @@ static void check_msg_record(char **tok, int n)
     check_end();
 }
 
-static void check_schema_record(char **tok, int n)
-{
+static void check_schema_record(char **tok, int n) {
     check_begin("schema_hash equals IMU_SCHEMA_HASH");
     if (CHECK(n == 2 && strlen(tok[1]) == 8u)) {
         CHECK_INT(strtoll(tok[1], NULL, 16), (long long)IMU_SCHEMA_HASH);
@@ -488,8 +493,7 @@ typedef struct {
 } RecordKind;
 
 /** Dispatch one non-comment line to its record check. */
-static void check_line(char *line, RecordKind *kinds, size_t n_kinds)
-{
+static void check_line(char *line, RecordKind *kinds, size_t n_kinds) {
     char *tok[MAX_TOKENS];
     int n = split(line, tok, MAX_TOKENS);
     size_t k;
@@ -509,12 +513,11 @@ static void check_line(char *line, RecordKind *kinds, size_t n_kinds)
 }
 
 /** Read every record of the vector file. */
-static void check_file(FILE *fp)
-{
+static void check_file(FILE *fp) {
     static char line[8192];
-    RecordKind kinds[] = {{"crc", check_crc_record, 0}, {"cobs", check_cobs_record, 0},
+    RecordKind kinds[] = {{"crc", check_crc_record, 0},     {"cobs", check_cobs_record, 0},
                           {"frame", check_frame_record, 0}, {"msg", check_msg_record, 0},
-                          {"bad", check_bad_record, 0}, {"schema_hash", check_schema_record, 0}};
+                          {"bad", check_bad_record, 0},     {"schema_hash", check_schema_record, 0}};
     size_t k;
     while (fgets(line, sizeof line, fp) != NULL) {
         size_t len = strlen(line);
@@ -537,8 +540,7 @@ static void check_file(FILE *fp)
     }
 }
 
-int main(int argc, char **argv)
-{
+int main(int argc, char **argv) {
     FILE *fp;
     if (argc != 2) {
         fprintf(stderr, "usage: %s tests/vectors/frames.txt\n", argv[0]);

@@ -5,9 +5,7 @@
 
 static const ImuAppSettings power_on_settings = {100u, 16u, 3u, 1u, 6u};
 
-void imu_app_init(ImuApp *app, const ImuAppConfig *cfg, const ImuI2cBus *bus, const ImuClock *clock,
-                  uint32_t now_us)
-{
+void imu_app_init(ImuApp *app, const ImuAppConfig *cfg, const ImuI2cBus *bus, const ImuClock *clock, uint32_t now_us) {
     memset(app, 0, sizeof *app);
     app->cfg = *cfg;
     app->bus = bus;
@@ -21,8 +19,7 @@ void imu_app_init(ImuApp *app, const ImuAppConfig *cfg, const ImuI2cBus *bus, co
 }
 
 /* An unsolicited STATUS whenever the set of faults changed since the last STATUS sent. */
-static void report_faults(ImuApp *app, uint32_t now_us)
-{
+static void report_faults(ImuApp *app, uint32_t now_us) {
     if (app->sampler.faults != app->sampler.faults_reported) {
         ImuMsgStatus s = imu_app_status(app);
         uint8_t payload[IMU_MSG_STATUS_LEN];
@@ -34,16 +31,15 @@ static void report_faults(ImuApp *app, uint32_t now_us)
 
 /* ---- receive ---------------------------------------------------------------------------------------------- */
 
-void imu_app_receive(ImuApp *app, const uint8_t *data, size_t n, uint32_t now_us)
-{
+void imu_app_receive(ImuApp *app, const uint8_t *data, size_t n, uint32_t now_us) {
     size_t i;
     ImuFrame frame;
     for (i = 0u; i < n; i++) {
         switch (imu_frame_decoder_push(&app->rx, data[i], &frame)) {
-        case IMU_DECODE_FRAME:
-        case IMU_DECODE_VERSION: imu_app_execute(app, &frame, now_us); break;
-        case IMU_DECODE_CORRUPT: imu_app_sat_inc16(&app->counters.rx_bad_frames); break;
-        case IMU_DECODE_NONE: break;
+            case IMU_DECODE_FRAME:
+            case IMU_DECODE_VERSION: imu_app_execute(app, &frame, now_us); break;
+            case IMU_DECODE_CORRUPT: imu_app_sat_inc16(&app->counters.rx_bad_frames); break;
+            case IMU_DECODE_NONE: break;
         }
     }
 }
@@ -51,8 +47,7 @@ void imu_app_receive(ImuApp *app, const uint8_t *data, size_t n, uint32_t now_us
 /* ---- sampling --------------------------------------------------------------------------------------------- */
 
 /* The on-board filter's step: counts -> SI (calibration blob or nominal), imu_ahrs_update, ATTITUDE frame. */
-static void attitude_step(ImuApp *app, const ImuMsgSample *s, int mag_fresh, uint32_t t_us)
-{
+static void attitude_step(ImuApp *app, const ImuMsgSample *s, int mag_fresh, uint32_t t_us) {
     imu_real gyr[3], acc[3], mag[3], q[4];
     double a[3], g[3], m[3];
     int use_mag = mag_fresh && !(s->flags & IMU_SAMPLE_MAG_OVERFLOW);
@@ -75,8 +70,7 @@ static void attitude_step(ImuApp *app, const ImuMsgSample *s, int mag_fresh, uin
     imu_app_send(app, IMU_MSG_ATTITUDE, payload, n, t_us);
 }
 
-static void take_sample(ImuApp *app, uint32_t t_us)
-{
+static void take_sample(ImuApp *app, uint32_t t_us) {
     ImuMsgSample s;
     uint8_t payload[IMU_MSG_SAMPLE_LEN];
     int mag_fresh = 0;
@@ -94,8 +88,7 @@ static void take_sample(ImuApp *app, uint32_t t_us)
     }
 }
 
-void imu_app_poll(ImuApp *app, uint32_t now_us)
-{
+void imu_app_poll(ImuApp *app, uint32_t now_us) {
     if (app->selftest.active) {
         imu_selftest_step(app, now_us);
     }
@@ -112,13 +105,9 @@ void imu_app_poll(ImuApp *app, uint32_t now_us)
     report_faults(app, now_us);
 }
 
-static uint32_t until(uint32_t now_us, uint32_t t_us)
-{
-    return imu_time_reached(now_us, t_us) ? 0u : t_us - now_us;
-}
+static uint32_t until(uint32_t now_us, uint32_t t_us) { return imu_time_reached(now_us, t_us) ? 0u : t_us - now_us; }
 
-uint32_t imu_app_wait_us(const ImuApp *app, uint32_t now_us)
-{
+uint32_t imu_app_wait_us(const ImuApp *app, uint32_t now_us) {
     uint32_t wait = IMU_APP_IDLE_WAKE_US, t, w;
     if (app->content != 0u && (w = until(now_us, app->next_due_us)) < wait) {
         wait = w;
@@ -132,8 +121,7 @@ uint32_t imu_app_wait_us(const ImuApp *app, uint32_t now_us)
     return wait;
 }
 
-void imu_app_service(ImuApp *app, const ImuUart *uart, uint32_t now_us)
-{
+void imu_app_service(ImuApp *app, const ImuUart *uart, uint32_t now_us) {
     uint8_t buf[64];
     size_t n;
     int rounds;

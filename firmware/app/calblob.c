@@ -9,8 +9,7 @@
 
 typedef char float_is_32_bits[sizeof(float) == 4u ? 1 : -1];
 
-static void set_identity(double m[3][3])
-{
+static void set_identity(double m[3][3]) {
     int i, j;
     for (i = 0; i < 3; i++) {
         for (j = 0; j < 3; j++) {
@@ -19,8 +18,7 @@ static void set_identity(double m[3][3])
     }
 }
 
-void imu_calblob_nominal(ImuCal *cal, ImuHmcPart part, uint8_t mag_gain)
-{
+void imu_calblob_nominal(ImuCal *cal, ImuHmcPart part, uint8_t mag_gain) {
     static const double gain_5843[8] = IMU_HMC5843_GAIN_LSB_PER_GA;
     static const double gain_5883l[8] = IMU_HMC5883L_GAIN_LSB_PER_GA;
     const double *g = part == IMU_HMC5843 ? gain_5843 : gain_5883l;
@@ -37,8 +35,7 @@ void imu_calblob_nominal(ImuCal *cal, ImuHmcPart part, uint8_t mag_gain)
 
 /* 3x3 inverse by the adjugate (m is not changed; not const because C99 cannot pass double[3][3] as const); 0 when
  * singular or not finite. */
-static int mat3_inverse(double m[3][3], double inv[3][3])
-{
+static int mat3_inverse(double m[3][3], double inv[3][3]) {
     /* inverse = adjugate / determinant, cofactors of the first row reused for the determinant */
     double c00 = m[1][1] * m[2][2] - m[1][2] * m[2][1];
     double c01 = m[1][2] * m[2][0] - m[1][0] * m[2][2];
@@ -59,13 +56,9 @@ static int mat3_inverse(double m[3][3], double inv[3][3])
     return 1;
 }
 
-static uint16_t get_u16(const uint8_t *b)
-{
-    return (uint16_t)((uint16_t)b[0] | ((uint16_t)b[1] << 8));
-}
+static uint16_t get_u16(const uint8_t *b) { return (uint16_t)((uint16_t)b[0] | ((uint16_t)b[1] << 8)); }
 
-static uint32_t get_u32(const uint8_t *b)
-{
+static uint32_t get_u32(const uint8_t *b) {
     return (uint32_t)b[0] | ((uint32_t)b[1] << 8) | ((uint32_t)b[2] << 16) | ((uint32_t)b[3] << 24);
 }
 
@@ -75,8 +68,7 @@ typedef struct {
     int bad;
 } FloatReader;
 
-static double next_f32(FloatReader *r)
-{
+static double next_f32(FloatReader *r) {
     uint32_t u = get_u32(r->p);
     float f;
     memcpy(&f, &u, sizeof f);
@@ -87,24 +79,21 @@ static double next_f32(FloatReader *r)
     return (double)f;
 }
 
-static void next_vec(FloatReader *r, double *v, int n)
-{
+static void next_vec(FloatReader *r, double *v, int n) {
     int i;
     for (i = 0; i < n; i++) {
         v[i] = next_f32(r);
     }
 }
 
-static void next_mat(FloatReader *r, double m[3][3])
-{
+static void next_mat(FloatReader *r, double m[3][3]) {
     next_vec(r, m[0], 3);
     next_vec(r, m[1], 3);
     next_vec(r, m[2], 3);
 }
 
 /* One triad block: scale, bias, K, tempco, t_ref (K is inverted here, once: correction = K^-1). */
-static int read_triad(FloatReader *r, ImuCalInertial *t)
-{
+static int read_triad(FloatReader *r, ImuCalInertial *t) {
     double k[3][3];
     t->scale = next_f32(r);
     next_vec(r, t->bias, 3);
@@ -114,8 +103,7 @@ static int read_triad(FloatReader *r, ImuCalInertial *t)
     return !r->bad && t->scale > 0.0 && mat3_inverse(k, t->correction);
 }
 
-static int read_mag(FloatReader *r, ImuCalMagnetometer *mag)
-{
+static int read_mag(FloatReader *r, ImuCalMagnetometer *mag) {
     double k[3][3], kinv[3][3], rot[3][3], field_dip[2];
     int i, j;
     mag->scale = next_f32(r);
@@ -136,8 +124,7 @@ static int read_mag(FloatReader *r, ImuCalMagnetometer *mag)
 }
 
 /* Header checks: magic, version, length against flags and store, CRC, device. */
-static ImuCalBlobResult check_header(const uint8_t *blob, size_t len, uint32_t device_id, size_t *payload_len)
-{
+static ImuCalBlobResult check_header(const uint8_t *blob, size_t len, uint32_t device_id, size_t *payload_len) {
     uint8_t flags;
     size_t n, expected;
     uint32_t dev;
@@ -149,12 +136,14 @@ static ImuCalBlobResult check_header(const uint8_t *blob, size_t len, uint32_t d
     }
     flags = blob[5];
     n = get_u16(&blob[6]);
-    expected = 4u * (IMU_CALBLOB_ACC_FLOATS + IMU_CALBLOB_GYR_FLOATS + ((flags & IMU_CALBLOB_FLAG_MAG) ? IMU_CALBLOB_MAG_FLOATS : 0u) +
+    expected = 4u * (IMU_CALBLOB_ACC_FLOATS + IMU_CALBLOB_GYR_FLOATS +
+                     ((flags & IMU_CALBLOB_FLAG_MAG) ? IMU_CALBLOB_MAG_FLOATS : 0u) +
                      ((flags & IMU_CALBLOB_FLAG_NOISE) ? IMU_CALBLOB_NOISE_FLOATS : 0u));
     if (n != expected || IMU_CALBLOB_HEADER_LEN + n + 2u > len) {
         return IMU_CALBLOB_BAD_LENGTH;
     }
-    if (imu_crc16_ccitt(blob, IMU_CALBLOB_HEADER_LEN + n, IMU_CRC16_INIT) != get_u16(&blob[IMU_CALBLOB_HEADER_LEN + n])) {
+    if (imu_crc16_ccitt(blob, IMU_CALBLOB_HEADER_LEN + n, IMU_CRC16_INIT) !=
+        get_u16(&blob[IMU_CALBLOB_HEADER_LEN + n])) {
         return IMU_CALBLOB_BAD_CRC;
     }
     dev = get_u32(&blob[8]);
@@ -165,9 +154,8 @@ static ImuCalBlobResult check_header(const uint8_t *blob, size_t len, uint32_t d
     return IMU_CALBLOB_OK;
 }
 
-ImuCalBlobResult imu_calblob_parse(ImuCal *cal, const uint8_t *blob, size_t len, uint32_t device_id,
-                                   ImuHmcPart part, uint8_t mag_gain)
-{
+ImuCalBlobResult imu_calblob_parse(ImuCal *cal, const uint8_t *blob, size_t len, uint32_t device_id, ImuHmcPart part,
+                                   uint8_t mag_gain) {
     ImuCal c;
     FloatReader r;
     size_t n = 0u;
@@ -196,9 +184,8 @@ ImuCalBlobResult imu_calblob_parse(ImuCal *cal, const uint8_t *blob, size_t len,
     return IMU_CALBLOB_OK;
 }
 
-void imu_calblob_counts_to_si(const ImuCal *cal, const int16_t acc_c[3], const int16_t gyr_c[3],
-                              const int16_t *mag_c, int16_t temp_c, double acc[3], double gyr[3], double mag[3])
-{
+void imu_calblob_counts_to_si(const ImuCal *cal, const int16_t acc_c[3], const int16_t gyr_c[3], const int16_t *mag_c,
+                              int16_t temp_c, double acc[3], double gyr[3], double mag[3]) {
     double a[3], g[3], m[3], t = (double)temp_c; /* every int16 is exact in a double */
     int i;
     for (i = 0; i < 3; i++) {

@@ -9,13 +9,12 @@ typedef struct {
     ImuAckStatus status;
     uint8_t data[IMU_MSG_ACK_DATA_MAX];
     size_t len;
-    int deferred;  /* the ACK is sent later (SELF_TEST) */
+    int deferred; /* the ACK is sent later (SELF_TEST) */
 } Reply;
 
 static const uint16_t rates_hz[] = {25u, 50u, 100u, 200u, 400u, 800u};
 
-static int rate_supported(uint16_t rate_hz)
-{
+static int rate_supported(uint16_t rate_hz) {
     size_t i;
     for (i = 0u; i < sizeof rates_hz / sizeof rates_hz[0]; i++) {
         if (rates_hz[i] == rate_hz) {
@@ -25,16 +24,14 @@ static int rate_supported(uint16_t rate_hz)
     return 0;
 }
 
-static void cmd_ping(ImuApp *app, const ImuFrame *f, Reply *r)
-{
+static void cmd_ping(ImuApp *app, const ImuFrame *f, Reply *r) {
     ImuMsgPing ping;
     (void)app;
     (void)imu_msg_ping_unpack(f->payload, f->payload_len, &ping);
     r->len = imu_msg_ping_pack(&ping, r->data, sizeof r->data);
 }
 
-static void cmd_identify(ImuApp *app, Reply *r)
-{
+static void cmd_identify(ImuApp *app, Reply *r) {
     ImuMsgIdentifyInfo info;
     const ImuAppSettings *s = &app->settings;
     info.device_id = app->cfg.device_id;
@@ -57,8 +54,7 @@ static void cmd_identify(ImuApp *app, Reply *r)
     r->len = imu_msg_identify_info_pack(&info, r->data, sizeof r->data);
 }
 
-static void cmd_start_stream(ImuApp *app, const ImuFrame *f, uint32_t now_us, Reply *r)
-{
+static void cmd_start_stream(ImuApp *app, const ImuFrame *f, uint32_t now_us, Reply *r) {
     ImuMsgStartStream cmd;
     (void)imu_msg_start_stream_unpack(f->payload, f->payload_len, &cmd);
     if ((cmd.content & ~(IMU_STREAM_SAMPLES | IMU_STREAM_ATTITUDE)) != 0u || cmd.content == 0u ||
@@ -82,8 +78,7 @@ static void cmd_start_stream(ImuApp *app, const ImuFrame *f, uint32_t now_us, Re
     app->content = cmd.content;
 }
 
-static void cmd_set_rate(ImuApp *app, const ImuFrame *f, uint32_t now_us, Reply *r)
-{
+static void cmd_set_rate(ImuApp *app, const ImuFrame *f, uint32_t now_us, Reply *r) {
     ImuMsgSetRate cmd;
     (void)imu_msg_set_rate_unpack(f->payload, f->payload_len, &cmd);
     if (app->content != 0u || app->selftest.active) {
@@ -96,8 +91,7 @@ static void cmd_set_rate(ImuApp *app, const ImuFrame *f, uint32_t now_us, Reply 
     }
 }
 
-static void cmd_set_ranges(ImuApp *app, const ImuFrame *f, uint32_t now_us, Reply *r)
-{
+static void cmd_set_ranges(ImuApp *app, const ImuFrame *f, uint32_t now_us, Reply *r) {
     ImuMsgSetRanges cmd;
     (void)imu_msg_set_ranges_unpack(f->payload, f->payload_len, &cmd);
     if (app->content != 0u || app->selftest.active) {
@@ -115,8 +109,7 @@ static void cmd_set_ranges(ImuApp *app, const ImuFrame *f, uint32_t now_us, Repl
     }
 }
 
-static void cmd_get_status(ImuApp *app, Reply *r)
-{
+static void cmd_get_status(ImuApp *app, Reply *r) {
     ImuMsgStatus s = imu_app_status(app);
     r->len = imu_msg_status_pack(&s, r->data, sizeof r->data);
     /* "recovered since the last status": reported now, so cleared (no unsolicited STATUS for that) */
@@ -124,8 +117,7 @@ static void cmd_get_status(ImuApp *app, Reply *r)
     app->sampler.faults_reported = app->sampler.faults;
 }
 
-static void cmd_read_calib(ImuApp *app, const ImuFrame *f, Reply *r)
-{
+static void cmd_read_calib(ImuApp *app, const ImuFrame *f, Reply *r) {
     ImuMsgReadCalib cmd;
     ImuMsgCalibData out;
     (void)imu_msg_read_calib_unpack(f->payload, f->payload_len, &cmd);
@@ -139,8 +131,7 @@ static void cmd_read_calib(ImuApp *app, const ImuFrame *f, Reply *r)
     r->len = imu_msg_calib_data_pack(&out, r->data, sizeof r->data);
 }
 
-static void cmd_write_calib(ImuApp *app, const ImuFrame *f, Reply *r)
-{
+static void cmd_write_calib(ImuApp *app, const ImuFrame *f, Reply *r) {
     ImuMsgWriteCalib cmd;
     ImuMsgCalibWritten out;
     ImuMsgResult res = imu_msg_write_calib_unpack(f->payload, f->payload_len, &cmd);
@@ -165,37 +156,32 @@ static void cmd_write_calib(ImuApp *app, const ImuFrame *f, Reply *r)
     r->len = imu_msg_calib_written_pack(&out, r->data, sizeof r->data);
 }
 
-static int is_known_command(uint8_t type)
-{
-    return type >= IMU_MSG_PING && type <= IMU_MSG_WRITE_CALIB;
-}
+static int is_known_command(uint8_t type) { return type >= IMU_MSG_PING && type <= IMU_MSG_WRITE_CALIB; }
 
-static void dispatch(ImuApp *app, const ImuFrame *f, uint32_t now_us, Reply *r)
-{
+static void dispatch(ImuApp *app, const ImuFrame *f, uint32_t now_us, Reply *r) {
     switch (f->header.type) {
-    case IMU_MSG_PING: cmd_ping(app, f, r); break;
-    case IMU_MSG_IDENTIFY: cmd_identify(app, r); break;
-    case IMU_MSG_START_STREAM: cmd_start_stream(app, f, now_us, r); break;
-    case IMU_MSG_STOP_STREAM: app->content = 0u; break;
-    case IMU_MSG_SET_RATE: cmd_set_rate(app, f, now_us, r); break;
-    case IMU_MSG_SET_RANGES: cmd_set_ranges(app, f, now_us, r); break;
-    case IMU_MSG_SELF_TEST:
-        if (app->selftest.active && app->selftest.cmd_seq == f->header.seq) {
-            r->deferred = 1; /* the host resent the running test after a time-out: its one ACK answers both */
+        case IMU_MSG_PING: cmd_ping(app, f, r); break;
+        case IMU_MSG_IDENTIFY: cmd_identify(app, r); break;
+        case IMU_MSG_START_STREAM: cmd_start_stream(app, f, now_us, r); break;
+        case IMU_MSG_STOP_STREAM: app->content = 0u; break;
+        case IMU_MSG_SET_RATE: cmd_set_rate(app, f, now_us, r); break;
+        case IMU_MSG_SET_RANGES: cmd_set_ranges(app, f, now_us, r); break;
+        case IMU_MSG_SELF_TEST:
+            if (app->selftest.active && app->selftest.cmd_seq == f->header.seq) {
+                r->deferred = 1; /* the host resent the running test after a time-out: its one ACK answers both */
+                break;
+            }
+            r->status = imu_selftest_begin(app, f->header.seq, now_us);
+            r->deferred = r->status == IMU_ACK_OK;
             break;
-        }
-        r->status = imu_selftest_begin(app, f->header.seq, now_us);
-        r->deferred = r->status == IMU_ACK_OK;
-        break;
-    case IMU_MSG_GET_STATUS: cmd_get_status(app, r); break;
-    case IMU_MSG_READ_CALIB: cmd_read_calib(app, f, r); break;
-    case IMU_MSG_WRITE_CALIB: cmd_write_calib(app, f, r); break;
-    default: r->status = IMU_ACK_UNKNOWN_COMMAND; break;
+        case IMU_MSG_GET_STATUS: cmd_get_status(app, r); break;
+        case IMU_MSG_READ_CALIB: cmd_read_calib(app, f, r); break;
+        case IMU_MSG_WRITE_CALIB: cmd_write_calib(app, f, r); break;
+        default: r->status = IMU_ACK_UNKNOWN_COMMAND; break;
     }
 }
 
-void imu_app_execute(ImuApp *app, const ImuFrame *f, uint32_t now_us)
-{
+void imu_app_execute(ImuApp *app, const ImuFrame *f, uint32_t now_us) {
     Reply r;
     r.status = IMU_ACK_OK;
     r.len = 0u;
@@ -216,14 +202,12 @@ void imu_app_execute(ImuApp *app, const ImuFrame *f, uint32_t now_us)
 
 /* ---- the calibration store ------------------------------------------------------------------------------ */
 
-void imu_app_recalibrate(ImuApp *app)
-{
+void imu_app_recalibrate(ImuApp *app) {
     app->cal_result = imu_calblob_parse(&app->cal, app->calib_store, sizeof app->calib_store, app->cfg.device_id,
                                         app->cfg.mag_part, app->settings.mag_gain);
 }
 
-void imu_app_load_calib(ImuApp *app, const uint8_t *store, size_t len)
-{
+void imu_app_load_calib(ImuApp *app, const uint8_t *store, size_t len) {
     size_t n = len < sizeof app->calib_store ? len : sizeof app->calib_store;
     memcpy(app->calib_store, store, n);
     imu_app_recalibrate(app);

@@ -34,8 +34,8 @@ enum { IMU_SENSOR_ACC = 0, IMU_SENSOR_GYR = 1, IMU_SENSOR_MAG = 2 };
 /* What the board tells the app about the hardware. */
 typedef struct {
     uint32_t device_id;
-    ImuHmcPart mag_part;   /* HMC5843 or HMC5883L: same ID registers, so it is configured */
-    int attitude;          /* 1: run and offer the on-board filter (IDENTIFY capability bit 0) */
+    ImuHmcPart mag_part; /* HMC5843 or HMC5883L: same ID registers, so it is configured */
+    int attitude;        /* 1: run and offer the on-board filter (IDENTIFY capability bit 0) */
     /* Called after each WRITE_CALIB with the whole store, to persist it (flash, EEPROM, file); may be NULL. */
     void (*calib_saved)(void *ctx, const uint8_t *store, size_t len);
     void *calib_ctx;
@@ -53,14 +53,14 @@ typedef struct {
 /* Last good readings and the health of each sensor. */
 typedef struct {
     int16_t acc[3], gyr[3], mag[3], temp;
-    uint8_t err_run[3];        /* consecutive failures */
-    uint32_t retry_us[3];      /* next start attempt of a faulted sensor */
-    uint8_t faults;            /* IMU_FAULT_* now */
-    uint8_t faults_reported;   /* faults as of the last STATUS sent */
-    uint32_t mag_due_us;       /* next magnetometer read */
-    uint32_t mag_trigger_us;   /* when the pending measurement was started */
-    uint32_t recoveries;       /* bus recoveries done */
-    int recovering;            /* re-initialising after a recovery: its errors do not recover again */
+    uint8_t err_run[3];      /* consecutive failures */
+    uint32_t retry_us[3];    /* next start attempt of a faulted sensor */
+    uint8_t faults;          /* IMU_FAULT_* now */
+    uint8_t faults_reported; /* faults as of the last STATUS sent */
+    uint32_t mag_due_us;     /* next magnetometer read */
+    uint32_t mag_trigger_us; /* when the pending measurement was started */
+    uint32_t recoveries;     /* bus recoveries done */
+    int recovering;          /* re-initialising after a recovery: its errors do not recover again */
 } ImuSampler;
 
 /* The non-blocking self-test: a sequence of steps 2.5 ms apart (the ADXL345 at 400 Hz). */
@@ -68,11 +68,11 @@ typedef struct {
     int active;
     unsigned step;
     uint32_t next_us;
-    uint16_t cmd_seq;          /* the SELF_TEST being answered */
+    uint16_t cmd_seq; /* the SELF_TEST being answered */
     int32_t acc_off[3], acc_on[3];
     int16_t mag[3];
     int16_t temp;
-    int failed_bus;            /* a sensor did not answer during the test */
+    int failed_bus; /* a sensor did not answer during the test */
 } ImuSelfTest;
 
 typedef struct {
@@ -86,14 +86,14 @@ typedef struct {
     ImuSampler sampler;
     ImuSelfTest selftest;
     /* streaming */
-    uint8_t content;           /* IMU_STREAM_* now on */
+    uint8_t content; /* IMU_STREAM_* now on */
     uint32_t period_us;
-    uint32_t next_due_us;      /* next point of the sample grid */
+    uint32_t next_due_us; /* next point of the sample grid */
     /* protocol */
     ImuFrameDecoder rx;
     uint16_t tx_seq;
     uint8_t tx[IMU_APP_TX_CAPACITY];
-    size_t tx_head, tx_len;    /* ring: bytes start at tx_head */
+    size_t tx_head, tx_len; /* ring: bytes start at tx_head */
     ImuMsgStatus counters;
     /* calibration store and the conversion made from it */
     uint8_t calib_store[IMU_CALBLOB_SIZE];
@@ -104,8 +104,7 @@ typedef struct {
 } ImuApp;
 
 /** Start the chips (a failing one is reported as a fault, the rest runs), empty calibration, not streaming. */
-void imu_app_init(ImuApp *app, const ImuAppConfig *cfg, const ImuI2cBus *bus, const ImuClock *clock,
-                  uint32_t now_us);
+void imu_app_init(ImuApp *app, const ImuAppConfig *cfg, const ImuI2cBus *bus, const ImuClock *clock, uint32_t now_us);
 
 /** Put a stored calibration blob in place (from non-volatile memory at boot). */
 void imu_app_load_calib(ImuApp *app, const uint8_t *store, size_t len);

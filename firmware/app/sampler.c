@@ -8,36 +8,33 @@ static const uint8_t fault_bit[3] = {IMU_FAULT_ACC, IMU_FAULT_GYR, IMU_FAULT_MAG
 static int mag_refresh(ImuApp *app, uint32_t now_us);
 
 /* init + configure one chip with the current settings. */
-static int start_sensor(ImuApp *app, int sensor, uint32_t now_us)
-{
+static int start_sensor(ImuApp *app, int sensor, uint32_t now_us) {
     const ImuAppSettings *s = &app->settings;
     int r;
     switch (sensor) {
-    case IMU_SENSOR_ACC:
-        r = imu_adxl345_init(&app->acc, app->bus, IMU_ADXL345_ADDR);
-        return r != IMU_DRV_OK ? r : imu_adxl345_configure(&app->acc, s->acc_range_g, s->rate_hz);
-    case IMU_SENSOR_GYR:
-        r = imu_itg3200_init(&app->gyr, app->bus, IMU_ITG3200_ADDR, app->clock);
-        return r != IMU_DRV_OK ? r : imu_itg3200_configure(&app->gyr, s->gyr_dlpf, s->rate_hz);
-    default:
-        r = imu_hmc58x3_init(&app->mag, app->bus, IMU_HMC58X3_ADDR, app->cfg.mag_part);
-        if (r == IMU_DRV_OK) {
-            r = imu_hmc58x3_configure(&app->mag, s->mag_gain, s->mag_rate);
-            app->sampler.mag_trigger_us = now_us;
-        }
-        return r;
+        case IMU_SENSOR_ACC:
+            r = imu_adxl345_init(&app->acc, app->bus, IMU_ADXL345_ADDR);
+            return r != IMU_DRV_OK ? r : imu_adxl345_configure(&app->acc, s->acc_range_g, s->rate_hz);
+        case IMU_SENSOR_GYR:
+            r = imu_itg3200_init(&app->gyr, app->bus, IMU_ITG3200_ADDR, app->clock);
+            return r != IMU_DRV_OK ? r : imu_itg3200_configure(&app->gyr, s->gyr_dlpf, s->rate_hz);
+        default:
+            r = imu_hmc58x3_init(&app->mag, app->bus, IMU_HMC58X3_ADDR, app->cfg.mag_part);
+            if (r == IMU_DRV_OK) {
+                r = imu_hmc58x3_configure(&app->mag, s->mag_gain, s->mag_rate);
+                app->sampler.mag_trigger_us = now_us;
+            }
+            return r;
     }
 }
 
-static void mark_fault(ImuApp *app, int sensor, uint32_t now_us)
-{
+static void mark_fault(ImuApp *app, int sensor, uint32_t now_us) {
     app->sampler.faults |= fault_bit[sensor];
     app->sampler.retry_us[sensor] = now_us + IMU_APP_RETRY_US;
 }
 
 /* Clock a stuck slave free, then start every working chip again (it may have lost its configuration). */
-static void recover_bus(ImuApp *app, uint32_t now_us)
-{
+static void recover_bus(ImuApp *app, uint32_t now_us) {
     int sensor;
     app->sampler.recovering = 1;
     app->sampler.recoveries++;
@@ -59,8 +56,7 @@ static void recover_bus(ImuApp *app, uint32_t now_us)
     app->sampler.recovering = 0;
 }
 
-void imu_sampler_error(ImuApp *app, int sensor, int result, uint32_t now_us)
-{
+void imu_sampler_error(ImuApp *app, int sensor, int result, uint32_t now_us) {
     ImuSampler *sp = &app->sampler;
     if (imu_drv_is_bus_error(result)) {
         imu_app_sat_inc16(&app->counters.i2c_errors);
@@ -71,14 +67,13 @@ void imu_sampler_error(ImuApp *app, int sensor, int result, uint32_t now_us)
     if (sp->err_run[sensor] >= IMU_APP_ERRORS_TO_FAULT || !imu_drv_is_bus_error(result)) {
         mark_fault(app, sensor, now_us); /* not answering (or answering as another chip) */
     }
-    if ((result == IMU_I2C_TIMEOUT || result == IMU_I2C_BUS_ERROR) && !app->sampler.recovering && app->bus->sda_read != NULL &&
-        app->bus->sda_read(app->bus->ctx) == 0) {
+    if ((result == IMU_I2C_TIMEOUT || result == IMU_I2C_BUS_ERROR) && !app->sampler.recovering &&
+        app->bus->sda_read != NULL && app->bus->sda_read(app->bus->ctx) == 0) {
         recover_bus(app, now_us);
     }
 }
 
-void imu_sampler_start_all(ImuApp *app, uint32_t now_us)
-{
+void imu_sampler_start_all(ImuApp *app, uint32_t now_us) {
     int sensor;
     for (sensor = 0; sensor < 3; sensor++) {
         int r = start_sensor(app, sensor, now_us);
@@ -102,8 +97,7 @@ void imu_sampler_start_all(ImuApp *app, uint32_t now_us)
     }
 }
 
-ImuAckStatus imu_sampler_configure(ImuApp *app, int mag_too, uint32_t now_us)
-{
+ImuAckStatus imu_sampler_configure(ImuApp *app, int mag_too, uint32_t now_us) {
     const ImuAppSettings *s = &app->settings;
     ImuAckStatus status = IMU_ACK_OK;
     int r;
@@ -131,8 +125,7 @@ ImuAckStatus imu_sampler_configure(ImuApp *app, int mag_too, uint32_t now_us)
 
 /* A finished measurement, if any: read it (dropping one of an older gain) and start the next. Used while not
  * streaming, so that a measurement of the current gain is always at hand. */
-static int mag_refresh(ImuApp *app, uint32_t now_us)
-{
+static int mag_refresh(ImuApp *app, uint32_t now_us) {
     ImuSampler *sp = &app->sampler;
     uint8_t status = 0u;
     int16_t v[3];
@@ -151,8 +144,7 @@ static int mag_refresh(ImuApp *app, uint32_t now_us)
     return r;
 }
 
-void imu_sampler_stream_start(ImuApp *app, uint32_t now_us)
-{
+void imu_sampler_stream_start(ImuApp *app, uint32_t now_us) {
     ImuSampler *sp = &app->sampler;
     /* a new measurement for the first samples, unless one is still converting */
     if (!(sp->faults & IMU_FAULT_MAG) && now_us - sp->mag_trigger_us >= IMU_HMC58X3_CONVERSION_US) {
@@ -165,8 +157,7 @@ void imu_sampler_stream_start(ImuApp *app, uint32_t now_us)
 }
 
 /* Magnetometer: when due and done, read it, start the next measurement, advance its grid. */
-static int read_mag(ImuApp *app, uint32_t now_us)
-{
+static int read_mag(ImuApp *app, uint32_t now_us) {
     ImuSampler *sp = &app->sampler;
     uint32_t period = imu_hmc58x3_period_us(app->mag.part, app->mag.rate);
     uint8_t status = 0u;
@@ -199,8 +190,7 @@ static int read_mag(ImuApp *app, uint32_t now_us)
     return r == IMU_I2C_OK ? fresh : r;
 }
 
-void imu_sampler_take(ImuApp *app, uint32_t now_us, ImuMsgSample *s, int *mag_fresh)
-{
+void imu_sampler_take(ImuApp *app, uint32_t now_us, ImuMsgSample *s, int *mag_fresh) {
     ImuSampler *sp = &app->sampler;
     uint8_t flags = 0u;
     int16_t v[3], t;
@@ -248,8 +238,7 @@ void imu_sampler_take(ImuApp *app, uint32_t now_us, ImuMsgSample *s, int *mag_fr
     s->flags = flags;
 }
 
-void imu_sampler_maintain(ImuApp *app, uint32_t now_us)
-{
+void imu_sampler_maintain(ImuApp *app, uint32_t now_us) {
     ImuSampler *sp = &app->sampler;
     int sensor;
     if (app->content == 0u && !app->selftest.active && !(sp->faults & IMU_FAULT_MAG) && app->mag.discard &&
@@ -276,8 +265,7 @@ void imu_sampler_maintain(ImuApp *app, uint32_t now_us)
     }
 }
 
-int imu_sampler_next_retry(const ImuApp *app, uint32_t *t_us)
-{
+int imu_sampler_next_retry(const ImuApp *app, uint32_t *t_us) {
     int sensor, any = 0;
     if (app->content == 0u && !(app->sampler.faults & IMU_FAULT_MAG) && app->mag.discard) {
         *t_us = app->sampler.mag_trigger_us + IMU_HMC58X3_CONVERSION_US; /* the idle refresh */

@@ -19,8 +19,7 @@
 
 static const int16_t acc_lo[3] = IMU_ADXL345_SELF_TEST_MIN_LSB, acc_hi[3] = IMU_ADXL345_SELF_TEST_MAX_LSB;
 
-ImuAckStatus imu_selftest_begin(ImuApp *app, uint16_t cmd_seq, uint32_t now_us)
-{
+ImuAckStatus imu_selftest_begin(ImuApp *app, uint16_t cmd_seq, uint32_t now_us) {
     ImuSelfTest *st = &app->selftest;
     int r;
     if (app->content != 0u || st->active) {
@@ -45,8 +44,7 @@ ImuAckStatus imu_selftest_begin(ImuApp *app, uint16_t cmd_seq, uint32_t now_us)
     return IMU_ACK_OK;
 }
 
-static void acc_accumulate(ImuApp *app, int32_t sum[3], uint32_t now_us)
-{
+static void acc_accumulate(ImuApp *app, int32_t sum[3], uint32_t now_us) {
     int16_t v[3];
     int r = imu_adxl345_read(&app->acc, v), i;
     if (r != IMU_I2C_OK) {
@@ -60,8 +58,7 @@ static void acc_accumulate(ImuApp *app, int32_t sum[3], uint32_t now_us)
 }
 
 /* Read the positive-bias measurement; `keep` 0 drops it. Then start the next one if asked. */
-static void mag_measurement(ImuApp *app, int keep, int start_next, uint32_t now_us)
-{
+static void mag_measurement(ImuApp *app, int keep, int start_next, uint32_t now_us) {
     uint8_t status = 0u;
     int r = imu_hmc58x3_status(&app->mag, &status);
     int16_t v[3] = {0, 0, 0};
@@ -80,8 +77,7 @@ static void mag_measurement(ImuApp *app, int keep, int start_next, uint32_t now_
     }
 }
 
-static uint8_t verdict(const ImuSelfTest *st, const int16_t delta[3])
-{
+static uint8_t verdict(const ImuSelfTest *st, const int16_t delta[3]) {
     uint8_t passed = 0u;
     int i, acc_ok = 1, mag_ok = 1;
     for (i = 0; i < 3; i++) {
@@ -95,8 +91,7 @@ static uint8_t verdict(const ImuSelfTest *st, const int16_t delta[3])
     return passed;
 }
 
-static void finish(ImuApp *app, uint32_t now_us)
-{
+static void finish(ImuApp *app, uint32_t now_us) {
     ImuSelfTest *st = &app->selftest;
     ImuMsgSelfTestResult res;
     uint8_t data[IMU_MSG_SELF_TEST_RESULT_LEN];
@@ -117,8 +112,7 @@ static void finish(ImuApp *app, uint32_t now_us)
                 now_us);
 }
 
-static void run_step(ImuApp *app, unsigned k, uint32_t now_us)
-{
+static void run_step(ImuApp *app, unsigned k, uint32_t now_us) {
     ImuSelfTest *st = &app->selftest;
     int r;
     if (k >= 4u && k <= 7u) {
@@ -143,8 +137,7 @@ static void run_step(ImuApp *app, unsigned k, uint32_t now_us)
     }
 }
 
-void imu_selftest_step(ImuApp *app, uint32_t now_us)
-{
+void imu_selftest_step(ImuApp *app, uint32_t now_us) {
     ImuSelfTest *st = &app->selftest;
     if (!st->active || !imu_time_reached(now_us, st->next_us)) {
         return;

@@ -6,15 +6,13 @@
 
 #include "tx.h"
 
-void imu_app_sat_inc16(uint16_t *counter)
-{
+void imu_app_sat_inc16(uint16_t *counter) {
     if (*counter < UINT16_MAX) {
         (*counter)++;
     }
 }
 
-void imu_app_send(ImuApp *app, uint8_t type, const uint8_t *payload, size_t len, uint32_t t_us)
-{
+void imu_app_send(ImuApp *app, uint8_t type, const uint8_t *payload, size_t len, uint32_t t_us) {
     ImuFrameHeader h;
     uint8_t wire[IMU_MAX_WIRE];
     int32_t n;
@@ -41,9 +39,8 @@ void imu_app_send(ImuApp *app, uint8_t type, const uint8_t *payload, size_t len,
     app->tx_len += (size_t)n;
 }
 
-void imu_app_ack(ImuApp *app, uint8_t cmd_type, uint16_t cmd_seq, ImuAckStatus status, const uint8_t *data,
-                 size_t len, uint32_t now_us)
-{
+void imu_app_ack(ImuApp *app, uint8_t cmd_type, uint16_t cmd_seq, ImuAckStatus status, const uint8_t *data, size_t len,
+                 uint32_t now_us) {
     ImuMsgAck ack;
     uint8_t payload[IMU_MAX_PAYLOAD];
     size_t n;
@@ -60,15 +57,13 @@ void imu_app_ack(ImuApp *app, uint8_t cmd_type, uint16_t cmd_seq, ImuAckStatus s
     }
 }
 
-const uint8_t *imu_app_tx_peek(const ImuApp *app, size_t *n)
-{
+const uint8_t *imu_app_tx_peek(const ImuApp *app, size_t *n) {
     size_t run = IMU_APP_TX_CAPACITY - app->tx_head;
     *n = app->tx_len < run ? app->tx_len : run;
     return &app->tx[app->tx_head];
 }
 
-void imu_app_tx_consume(ImuApp *app, size_t n)
-{
+void imu_app_tx_consume(ImuApp *app, size_t n) {
     if (n > app->tx_len) {
         n = app->tx_len;
     }
@@ -76,8 +71,7 @@ void imu_app_tx_consume(ImuApp *app, size_t n)
     app->tx_len -= n;
 }
 
-ImuMsgStatus imu_app_status(const ImuApp *app)
-{
+ImuMsgStatus imu_app_status(const ImuApp *app) {
     ImuMsgStatus s = app->counters;
     s.faults = app->sampler.faults;
     return s;

@@ -3,8 +3,7 @@
 
 #include "imu_bytes.h"
 
-uint8_t imu_adxl345_rate_code(uint16_t rate_hz)
-{
+uint8_t imu_adxl345_rate_code(uint16_t rate_hz) {
     /* ODR = 3200 Hz / 2^(15 - code): 25 Hz is code 8 */
     uint8_t code = 8u;
     uint16_t r = 25u;
@@ -15,19 +14,17 @@ uint8_t imu_adxl345_rate_code(uint16_t rate_hz)
     return r == rate_hz ? code : 0u;
 }
 
-uint8_t imu_adxl345_format(uint8_t range_g)
-{
+uint8_t imu_adxl345_format(uint8_t range_g) {
     switch (range_g) {
-    case 2u: return IMU_ADXL345_FORMAT_FULL_RES | 0x00u;
-    case 4u: return IMU_ADXL345_FORMAT_FULL_RES | 0x01u;
-    case 8u: return IMU_ADXL345_FORMAT_FULL_RES | 0x02u;
-    case 16u: return IMU_ADXL345_FORMAT_FULL_RES | 0x03u;
-    default: return 0u;
+        case 2u: return IMU_ADXL345_FORMAT_FULL_RES | 0x00u;
+        case 4u: return IMU_ADXL345_FORMAT_FULL_RES | 0x01u;
+        case 8u: return IMU_ADXL345_FORMAT_FULL_RES | 0x02u;
+        case 16u: return IMU_ADXL345_FORMAT_FULL_RES | 0x03u;
+        default: return 0u;
     }
 }
 
-int imu_adxl345_init(ImuAdxl345 *dev, const ImuI2cBus *bus, uint8_t addr)
-{
+int imu_adxl345_init(ImuAdxl345 *dev, const ImuI2cBus *bus, uint8_t addr) {
     uint8_t id = 0u;
     int r;
     dev->bus = bus;
@@ -45,8 +42,7 @@ int imu_adxl345_init(ImuAdxl345 *dev, const ImuI2cBus *bus, uint8_t addr)
 }
 
 /* Write a sequence of (register, value) pairs, stopping at the first failure. */
-static int write_pairs(const ImuAdxl345 *dev, const uint8_t (*pairs)[2], unsigned n)
-{
+static int write_pairs(const ImuAdxl345 *dev, const uint8_t (*pairs)[2], unsigned n) {
     unsigned i;
     for (i = 0u; i < n; i++) {
         int r = imu_i2c_write_u8(dev->bus, dev->addr, pairs[i][0], pairs[i][1]);
@@ -57,8 +53,7 @@ static int write_pairs(const ImuAdxl345 *dev, const uint8_t (*pairs)[2], unsigne
     return IMU_DRV_OK;
 }
 
-int imu_adxl345_configure(ImuAdxl345 *dev, uint8_t range_g, uint16_t rate_hz)
-{
+int imu_adxl345_configure(ImuAdxl345 *dev, uint8_t range_g, uint16_t rate_hz) {
     uint8_t format = imu_adxl345_format(range_g), rate = imu_adxl345_rate_code(rate_hz), check = 0u;
     uint8_t seq[5][2];
     int r;
@@ -66,11 +61,16 @@ int imu_adxl345_configure(ImuAdxl345 *dev, uint8_t range_g, uint16_t rate_hz)
         return IMU_DRV_ERR_ARG; /* 1600/3200 Hz lose the LSB and need SPI: not offered over I2C */
     }
     /* configure in standby, then measure (data sheet: change settings with the part in standby) */
-    seq[0][0] = IMU_ADXL345_REG_POWER_CTL; seq[0][1] = 0x00u;
-    seq[1][0] = IMU_ADXL345_REG_DATA_FORMAT; seq[1][1] = format;
-    seq[2][0] = IMU_ADXL345_REG_BW_RATE; seq[2][1] = rate;
-    seq[3][0] = IMU_ADXL345_REG_FIFO_CTL; seq[3][1] = 0x00u;  /* bypass: the timer reads every conversion */
-    seq[4][0] = IMU_ADXL345_REG_INT_ENABLE; seq[4][1] = 0x00u;
+    seq[0][0] = IMU_ADXL345_REG_POWER_CTL;
+    seq[0][1] = 0x00u;
+    seq[1][0] = IMU_ADXL345_REG_DATA_FORMAT;
+    seq[1][1] = format;
+    seq[2][0] = IMU_ADXL345_REG_BW_RATE;
+    seq[2][1] = rate;
+    seq[3][0] = IMU_ADXL345_REG_FIFO_CTL;
+    seq[3][1] = 0x00u; /* bypass: the timer reads every conversion */
+    seq[4][0] = IMU_ADXL345_REG_INT_ENABLE;
+    seq[4][1] = 0x00u;
     r = write_pairs(dev, (const uint8_t (*)[2])seq, 5u);
     if (r == IMU_DRV_OK) {
         r = imu_i2c_read_u8(dev->bus, dev->addr, IMU_ADXL345_REG_DATA_FORMAT, &check);
@@ -88,15 +88,13 @@ int imu_adxl345_configure(ImuAdxl345 *dev, uint8_t range_g, uint16_t rate_hz)
     return r;
 }
 
-void imu_adxl345_decode(const uint8_t raw[6], int16_t acc[3])
-{
+void imu_adxl345_decode(const uint8_t raw[6], int16_t acc[3]) {
     acc[0] = imu_i16_from_le(raw[0], raw[1]);
     acc[1] = imu_i16_from_le(raw[2], raw[3]);
     acc[2] = imu_i16_from_le(raw[4], raw[5]);
 }
 
-int imu_adxl345_read(const ImuAdxl345 *dev, int16_t acc[3])
-{
+int imu_adxl345_read(const ImuAdxl345 *dev, int16_t acc[3]) {
     uint8_t raw[6];
     int r = dev->bus->read_regs(dev->bus->ctx, dev->addr, IMU_ADXL345_REG_DATAX0, raw, sizeof raw);
     if (r == IMU_I2C_OK) {
@@ -105,8 +103,7 @@ int imu_adxl345_read(const ImuAdxl345 *dev, int16_t acc[3])
     return r;
 }
 
-int imu_adxl345_saturated(uint8_t range_g, const int16_t acc[3])
-{
+int imu_adxl345_saturated(uint8_t range_g, const int16_t acc[3]) {
     /* full resolution: 10 bits at +-2 g, one more per range step, i.e. limits +-256 * range_g */
     int32_t hi = (int32_t)range_g * 256 - 1, lo = -((int32_t)range_g * 256);
     int i;
@@ -118,8 +115,7 @@ int imu_adxl345_saturated(uint8_t range_g, const int16_t acc[3])
     return 0;
 }
 
-int imu_adxl345_self_test_mode(const ImuAdxl345 *dev, int force_on)
-{
+int imu_adxl345_self_test_mode(const ImuAdxl345 *dev, int force_on) {
     uint8_t format = (uint8_t)(imu_adxl345_format(16u) | (force_on ? IMU_ADXL345_FORMAT_SELF_TEST : 0u));
     int r = imu_i2c_write_u8(dev->bus, dev->addr, IMU_ADXL345_REG_BW_RATE, IMU_ADXL345_RATE_400HZ);
     if (r == IMU_I2C_OK) {

@@ -11,7 +11,7 @@
 extern "C" {
 #endif
 
-#define IMU_ADXL345_ADDR 0x53u  /* ALT ADDRESS low, as on the Sensor Stick */
+#define IMU_ADXL345_ADDR 0x53u /* ALT ADDRESS low, as on the Sensor Stick */
 #define IMU_ADXL345_DEVID 0xE5u
 
 /* Registers (ADXL345 data sheet, register map) */
@@ -32,8 +32,8 @@ extern "C" {
 typedef struct {
     const ImuI2cBus *bus;
     uint8_t addr;
-    uint8_t range_g;    /* 2, 4, 8 or 16 */
-    uint8_t rate_code;  /* BW_RATE value written */
+    uint8_t range_g;   /* 2, 4, 8 or 16 */
+    uint8_t rate_code; /* BW_RATE value written */
 } ImuAdxl345;
 
 /** BW_RATE code for an output data rate in Hz (25, 50, ..., 800; any 25 * 2^k up to 3200), 0 if none. */

@@ -44,9 +44,9 @@ typedef struct {
     const ImuI2cBus *bus;
     uint8_t addr;
     ImuHmcPart part;
-    uint8_t gain;     /* CRB GN written */
-    uint8_t rate;     /* DO code: the trigger rate */
-    uint8_t discard;  /* 1: the pending conversion used the previous gain (data sheet) and is thrown away */
+    uint8_t gain;    /* CRB GN written */
+    uint8_t rate;    /* DO code: the trigger rate */
+    uint8_t discard; /* 1: the pending conversion used the previous gain (data sheet) and is thrown away */
 } ImuHmc58x3;
 
 /** Period of DO code `rate` (0..6) for the part, in us; 0 for a bad code. */

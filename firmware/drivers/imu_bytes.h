@@ -14,8 +14,7 @@ extern "C" {
  * Here the byte is widened to uint16_t *before* the shift, and the 16-bit pattern is turned into a signed value
  * arithmetically, which is defined for every value (no implementation-defined unsigned->signed conversion).
  */
-static inline int16_t imu_i16_from_u16(uint16_t u)
-{
+static inline int16_t imu_i16_from_u16(uint16_t u) {
     if (u <= 0x7FFFu) {
         return (int16_t)u;
     }
@@ -24,16 +23,12 @@ static inline int16_t imu_i16_from_u16(uint16_t u)
 }
 
 /** Big-endian pair (ITG-3200, HMC58x3: high byte first). */
-static inline int16_t imu_i16_from_be(uint8_t hi, uint8_t lo)
-{
+static inline int16_t imu_i16_from_be(uint8_t hi, uint8_t lo) {
     return imu_i16_from_u16((uint16_t)(((uint16_t)hi << 8) | (uint16_t)lo));
 }
 
 /** Little-endian pair (ADXL345: DATAx0 is the low byte). */
-static inline int16_t imu_i16_from_le(uint8_t lo, uint8_t hi)
-{
-    return imu_i16_from_be(hi, lo);
-}
+static inline int16_t imu_i16_from_le(uint8_t lo, uint8_t hi) { return imu_i16_from_be(hi, lo); }
 
 #ifdef __cplusplus
 }

@@ -3,8 +3,7 @@
 
 #include "imu_bytes.h"
 
-uint8_t imu_itg3200_divider(uint8_t dlpf, uint16_t rate_hz)
-{
+uint8_t imu_itg3200_divider(uint8_t dlpf, uint16_t rate_hz) {
     uint16_t f_internal = dlpf == 0u ? 8000u : 1000u;
     uint16_t div;
     if (rate_hz == 0u || rate_hz >= f_internal) {
@@ -15,8 +14,7 @@ uint8_t imu_itg3200_divider(uint8_t dlpf, uint16_t rate_hz)
     return div > 255u ? 255u : (uint8_t)div;
 }
 
-int imu_itg3200_init(ImuItg3200 *dev, const ImuI2cBus *bus, uint8_t addr, const ImuClock *clock)
-{
+int imu_itg3200_init(ImuItg3200 *dev, const ImuI2cBus *bus, uint8_t addr, const ImuClock *clock) {
     uint8_t id = 0u;
     int r;
     dev->bus = bus;
@@ -44,8 +42,7 @@ int imu_itg3200_init(ImuItg3200 *dev, const ImuI2cBus *bus, uint8_t addr, const 
     return r;
 }
 
-int imu_itg3200_configure(ImuItg3200 *dev, uint8_t dlpf, uint16_t rate_hz)
-{
+int imu_itg3200_configure(ImuItg3200 *dev, uint8_t dlpf, uint16_t rate_hz) {
     uint8_t div = imu_itg3200_divider(dlpf, rate_hz), fs = 0u;
     int r;
     if (dlpf > 6u || rate_hz == 0u) {
@@ -74,16 +71,14 @@ int imu_itg3200_configure(ImuItg3200 *dev, uint8_t dlpf, uint16_t rate_hz)
     return r;
 }
 
-void imu_itg3200_decode(const uint8_t raw[8], int16_t gyr[3], int16_t *temp)
-{
+void imu_itg3200_decode(const uint8_t raw[8], int16_t gyr[3], int16_t *temp) {
     *temp = imu_i16_from_be(raw[0], raw[1]);
     gyr[0] = imu_i16_from_be(raw[2], raw[3]);
     gyr[1] = imu_i16_from_be(raw[4], raw[5]);
     gyr[2] = imu_i16_from_be(raw[6], raw[7]);
 }
 
-int imu_itg3200_read(const ImuItg3200 *dev, int16_t gyr[3], int16_t *temp)
-{
+int imu_itg3200_read(const ImuItg3200 *dev, int16_t gyr[3], int16_t *temp) {
     uint8_t raw[8];
     int r = dev->bus->read_regs(dev->bus->ctx, dev->addr, IMU_ITG3200_REG_TEMP_OUT_H, raw, sizeof raw);
     if (r == IMU_I2C_OK) {
@@ -92,8 +87,7 @@ int imu_itg3200_read(const ImuItg3200 *dev, int16_t gyr[3], int16_t *temp)
     return r;
 }
 
-int imu_itg3200_saturated(const int16_t gyr[3])
-{
+int imu_itg3200_saturated(const int16_t gyr[3]) {
     int i;
     for (i = 0; i < 3; i++) {
         if (gyr[i] >= INT16_MAX || gyr[i] <= INT16_MIN) {

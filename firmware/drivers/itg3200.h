@@ -12,7 +12,7 @@
 extern "C" {
 #endif
 
-#define IMU_ITG3200_ADDR 0x68u  /* AD0 low, as on the Sensor Stick */
+#define IMU_ITG3200_ADDR 0x68u /* AD0 low, as on the Sensor Stick */
 
 /* Registers (PS-ITG-3200A section 8) */
 #define IMU_ITG3200_REG_WHO_AM_I 0x00u
@@ -22,16 +22,16 @@ extern "C" {
 #define IMU_ITG3200_REG_TEMP_OUT_H 0x1Bu
 #define IMU_ITG3200_REG_PWR_MGM 0x3Eu
 
-#define IMU_ITG3200_FS_SEL_2000 0x18u  /* FS_SEL = 3, the only setting the data sheet allows */
+#define IMU_ITG3200_FS_SEL_2000 0x18u /* FS_SEL = 3, the only setting the data sheet allows */
 #define IMU_ITG3200_PWR_H_RESET 0x80u
-#define IMU_ITG3200_CLK_PLL_X 0x01u    /* PLL with the X gyro as reference (data sheet: preferred to the oscillator) */
+#define IMU_ITG3200_CLK_PLL_X 0x01u     /* PLL with the X gyro as reference (data sheet: preferred to the oscillator) */
 #define IMU_ITG3200_RESET_WAIT_US 1500u /* reset and PLL lock (Linux itg3200_core waits 1.5 ms) */
 
 typedef struct {
     const ImuI2cBus *bus;
     uint8_t addr;
-    uint8_t dlpf;     /* DLPF_CFG written */
-    uint8_t divider;  /* SMPLRT_DIV written */
+    uint8_t dlpf;    /* DLPF_CFG written */
+    uint8_t divider; /* SMPLRT_DIV written */
 } ImuItg3200;
 
 /** SMPLRT_DIV for an output rate >= rate_hz: F_internal / (div + 1), F_internal 8 kHz at DLPF_CFG 0, else 1 kHz. */

@@ -1,15 +1,13 @@
 /* Generic I2C helpers on the HAL: one-register access and bus recovery by clocking out a stuck slave. */
 #include "imu_hal_i2c.h"
 
-static void half_bit(const ImuI2cBus *bus)
-{
+static void half_bit(const ImuI2cBus *bus) {
     if (bus->half_bit_delay != NULL) {
         bus->half_bit_delay(bus->ctx);
     }
 }
 
-ImuI2cStatus imu_i2c_recover(const ImuI2cBus *bus, unsigned *pulses)
-{
+ImuI2cStatus imu_i2c_recover(const ImuI2cBus *bus, unsigned *pulses) {
     unsigned n = 0u;
     ImuI2cStatus result;
     /* A slave that was sending when the master lost track holds SDA low on a 0 bit; each SCL pulse moves it
@@ -43,12 +41,10 @@ ImuI2cStatus imu_i2c_recover(const ImuI2cBus *bus, unsigned *pulses)
     return result;
 }
 
-ImuI2cStatus imu_i2c_write_u8(const ImuI2cBus *bus, uint8_t addr, uint8_t reg, uint8_t value)
-{
+ImuI2cStatus imu_i2c_write_u8(const ImuI2cBus *bus, uint8_t addr, uint8_t reg, uint8_t value) {
     return bus->write_regs(bus->ctx, addr, reg, &value, 1u);
 }
 
-ImuI2cStatus imu_i2c_read_u8(const ImuI2cBus *bus, uint8_t addr, uint8_t reg, uint8_t *value)
-{
+ImuI2cStatus imu_i2c_read_u8(const ImuI2cBus *bus, uint8_t addr, uint8_t reg, uint8_t *value) {
     return bus->read_regs(bus->ctx, addr, reg, value, 1u);
 }

@@ -20,10 +20,7 @@ typedef struct {
 } ImuClock;
 
 /** 1 when time a is at or after time b on the wrapping us counter (they are less than 2^31 us apart). */
-static inline int imu_time_reached(uint32_t a, uint32_t b)
-{
-    return ((uint32_t)(a - b) & 0x80000000ul) == 0u;
-}
+static inline int imu_time_reached(uint32_t a, uint32_t b) { return ((uint32_t)(a - b) & 0x80000000ul) == 0u; }
 
 #ifdef __cplusplus
 }

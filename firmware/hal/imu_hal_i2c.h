@@ -28,11 +28,11 @@ typedef struct {
     ImuI2cStatus (*write_regs)(void *ctx, uint8_t addr, uint8_t reg, const uint8_t *data, size_t n);
     /* START, addr+W, reg, repeated START, addr+R, n bytes (ACK all but the last), STOP (n >= 1). */
     ImuI2cStatus (*read_regs)(void *ctx, uint8_t addr, uint8_t reg, uint8_t *data, size_t n);
-    int (*sda_read)(void *ctx);               /* level on SDA: 1 high (released), 0 held low */
-    void (*scl_set)(void *ctx, int level);    /* drive SCL low (0) or release it (1) */
-    void (*sda_set)(void *ctx, int level);    /* drive SDA low (0) or release it (1) */
-    void (*half_bit_delay)(void *ctx);        /* half an SCL period (5 us at 100 kHz); may be NULL */
-    void (*controller_reset)(void *ctx);      /* give the pins back to the controller and reset it; may be NULL */
+    int (*sda_read)(void *ctx);            /* level on SDA: 1 high (released), 0 held low */
+    void (*scl_set)(void *ctx, int level); /* drive SCL low (0) or release it (1) */
+    void (*sda_set)(void *ctx, int level); /* drive SDA low (0) or release it (1) */
+    void (*half_bit_delay)(void *ctx);     /* half an SCL period (5 us at 100 kHz); may be NULL */
+    void (*controller_reset)(void *ctx);   /* give the pins back to the controller and reset it; may be NULL */
     void *ctx;
 } ImuI2cBus;
 

@@ -14,8 +14,8 @@ extern "C" {
  * long as it has room. Neither call waits.
  */
 typedef struct {
-    size_t (*read)(void *ctx, uint8_t *data, size_t cap);         /* received bytes, up to cap; 0 if none */
-    size_t (*write)(void *ctx, const uint8_t *data, size_t n);    /* bytes accepted for sending, 0..n */
+    size_t (*read)(void *ctx, uint8_t *data, size_t cap);      /* received bytes, up to cap; 0 if none */
+    size_t (*write)(void *ctx, const uint8_t *data, size_t n); /* bytes accepted for sending, 0..n */
     void *ctx;
 } ImuUart;
 

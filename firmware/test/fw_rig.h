@@ -11,13 +11,9 @@ typedef struct {
     uint32_t now_us;
 } FakeTime;
 
-static inline uint32_t fake_now(void *ctx)
-{
-    return ((FakeTime *)ctx)->now_us;
-}
+static inline uint32_t fake_now(void *ctx) { return ((FakeTime *)ctx)->now_us; }
 
-static inline void fake_delay(void *ctx, uint32_t us)
-{
+static inline void fake_delay(void *ctx, uint32_t us) {
     ((FakeTime *)ctx)->now_us += us; /* a busy wait on the fake clock just moves time on */
 }
 
@@ -25,7 +21,7 @@ typedef struct {
     FakeTime time;
     ImuClock clock;
     ImuMotion motion;
-    ImuTruth fixed;        /* used when use_fixed: the truth every chip senses */
+    ImuTruth fixed; /* used when use_fixed: the truth every chip senses */
     int use_fixed;
     ImuTruthSource truth;
     ImuFakeBus fake;
@@ -35,8 +31,7 @@ typedef struct {
     ImuEmulHmc58x3 mag;
 } Rig;
 
-static inline void rig_sense(void *ctx, double t_s, ImuTruth *out)
-{
+static inline void rig_sense(void *ctx, double t_s, ImuTruth *out) {
     Rig *r = (Rig *)ctx;
     if (r->use_fixed) {
         *out = r->fixed;
@@ -46,8 +41,7 @@ static inline void rig_sense(void *ctx, double t_s, ImuTruth *out)
 }
 
 /* A rig whose chips feel `fixed` (zero rates, 1 g up on z, a field) until a test changes it. */
-static inline void rig_init(Rig *r, int mag_part, uint32_t t0_us)
-{
+static inline void rig_init(Rig *r, int mag_part, uint32_t t0_us) {
     memset(r, 0, sizeof *r);
     r->time.now_us = t0_us;
     r->clock.now_us = fake_now;

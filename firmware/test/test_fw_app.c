@@ -19,8 +19,7 @@ typedef struct {
 
 static Out out;
 
-static void start(int mag_part, uint32_t t0_us)
-{
+static void start(int mag_part, uint32_t t0_us) {
     ImuAppConfig cfg;
     rig_init(&rig, mag_part, t0_us);
     memset(&cfg, 0, sizeof cfg);
@@ -33,8 +32,7 @@ static void start(int mag_part, uint32_t t0_us)
 }
 
 /* Drain the transmit ring into `out` (all frames since the last drain). */
-static void drain(void)
-{
+static void drain(void) {
     size_t n, i;
     const uint8_t *p;
     while ((p = imu_app_tx_peek(&app, &n)), n > 0u) {
@@ -49,8 +47,7 @@ static void drain(void)
 }
 
 /* Send a command frame at the current time and return its ACK (status in *status, data in *ack). */
-static int command(uint8_t type, const uint8_t *payload, size_t len, uint16_t seq, ImuMsgAck *ack)
-{
+static int command(uint8_t type, const uint8_t *payload, size_t len, uint16_t seq, ImuMsgAck *ack) {
     ImuFrameHeader h = {IMU_PROTOCOL_VERSION, 0u, 0u, 0u};
     uint8_t wire[IMU_MAX_WIRE];
     size_t i, first;
@@ -73,8 +70,7 @@ static int command(uint8_t type, const uint8_t *payload, size_t len, uint16_t se
 }
 
 /* Advance time in steps of step_us until t_end, polling the app like a main loop. */
-static void run_until(uint32_t t_end_us, uint32_t step_us)
-{
+static void run_until(uint32_t t_end_us, uint32_t step_us) {
     while ((int32_t)(t_end_us - rig.time.now_us) > 0) {
         rig.time.now_us += step_us;
         imu_app_poll(&app, rig.time.now_us);
@@ -82,8 +78,7 @@ static void run_until(uint32_t t_end_us, uint32_t step_us)
     }
 }
 
-static size_t count_type(uint8_t type, size_t from)
-{
+static size_t count_type(uint8_t type, size_t from) {
     size_t i, n = 0u;
     for (i = from; i < out.n; i++) {
         n += out.frames[i].header.type == type;
@@ -91,8 +86,7 @@ static size_t count_type(uint8_t type, size_t from)
     return n;
 }
 
-static const ImuFrame *nth_of_type(uint8_t type, size_t k)
-{
+static const ImuFrame *nth_of_type(uint8_t type, size_t k) {
     size_t i;
     for (i = 0u; i < out.n; i++) {
         if (out.frames[i].header.type == type && k-- == 0u) {
@@ -104,8 +98,7 @@ static const ImuFrame *nth_of_type(uint8_t type, size_t k)
 
 /* ---- commands ------------------------------------------------------------------------------------------ */
 
-static void identify_reports_the_configuration_and_the_shared_schema(void)
-{
+static void identify_reports_the_configuration_and_the_shared_schema(void) {
     ImuMsgAck ack;
     ImuMsgIdentifyInfo info;
     start(IMU_HMC5843, 1000u);
@@ -122,8 +115,7 @@ static void identify_reports_the_configuration_and_the_shared_schema(void)
     CHECK_INT(app.sampler.faults, 0);
 }
 
-static void ping_echoes_the_token_with_the_device_time(void)
-{
+static void ping_echoes_the_token_with_the_device_time(void) {
     ImuMsgAck ack;
     uint8_t p[4] = {0xEF, 0xBE, 0xAD, 0xDE};
     start(IMU_HMC5883L, 5000u);
@@ -133,8 +125,7 @@ static void ping_echoes_the_token_with_the_device_time(void)
     CHECK_INT(out.frames[out.n - 1u].header.t_us, 123456);
 }
 
-static void bad_commands_get_the_status_codes_of_the_protocol(void)
-{
+static void bad_commands_get_the_status_codes_of_the_protocol(void) {
     ImuMsgAck ack;
     uint8_t b[32] = {0};
     start(IMU_HMC5883L, 0u);
@@ -153,8 +144,7 @@ static void bad_commands_get_the_status_codes_of_the_protocol(void)
     CHECK_INT(ack.data_len, 0);
 }
 
-static void a_frame_of_another_version_is_answered_in_ours(void)
-{
+static void a_frame_of_another_version_is_answered_in_ours(void) {
     ImuFrameHeader h = {2u, IMU_MSG_IDENTIFY, 9u, 0u};
     uint8_t wire[IMU_MAX_WIRE];
     int32_t n = imu_frame_encode(&h, NULL, 0u, wire, sizeof wire);
@@ -169,8 +159,7 @@ static void a_frame_of_another_version_is_answered_in_ours(void)
     CHECK_INT(ack.cmd_seq, 9);
 }
 
-static void corrupted_frames_are_counted_and_not_answered(void)
-{
+static void corrupted_frames_are_counted_and_not_answered(void) {
     ImuFrameHeader h = {IMU_PROTOCOL_VERSION, IMU_MSG_IDENTIFY, 1u, 0u};
     uint8_t wire[IMU_MAX_WIRE];
     int32_t n = imu_frame_encode(&h, NULL, 0u, wire, sizeof wire);
@@ -188,8 +177,7 @@ static void corrupted_frames_are_counted_and_not_answered(void)
 
 /* ---- streaming ----------------------------------------------------------------------------------------- */
 
-static void samples_follow_the_timer_grid_with_their_read_time(void)
-{
+static void samples_follow_the_timer_grid_with_their_read_time(void) {
     ImuMsgAck ack;
     uint8_t c = IMU_STREAM_SAMPLES;
     ImuMsgSample s;
@@ -219,8 +207,7 @@ static void samples_follow_the_timer_grid_with_their_read_time(void)
     CHECK_INT(app.counters.samples, 10);
 }
 
-static void settings_are_refused_while_streaming(void)
-{
+static void settings_are_refused_while_streaming(void) {
     ImuMsgAck ack;
     uint8_t c = IMU_STREAM_SAMPLES, rate[2] = {50u, 0u}, ranges[4] = {2u, 1u, 1u, 5u};
     start(IMU_HMC5883L, 0u);
@@ -231,16 +218,15 @@ static void settings_are_refused_while_streaming(void)
     CHECK_INT(command(IMU_MSG_STOP_STREAM, NULL, 0u, 5u, &ack), IMU_ACK_OK);
     CHECK_INT(command(IMU_MSG_SET_RATE, rate, 2u, 6u, &ack), IMU_ACK_OK);
     CHECK_INT(command(IMU_MSG_SET_RANGES, ranges, 4u, 7u, &ack), IMU_ACK_OK);
-    CHECK_INT(rig.acc.base.regs[0x2C], 0x09);        /* 50 Hz */
-    CHECK_INT(rig.acc.base.regs[0x31], 0x08);        /* full resolution, +-2 g */
+    CHECK_INT(rig.acc.base.regs[0x2C], 0x09); /* 50 Hz */
+    CHECK_INT(rig.acc.base.regs[0x31], 0x08); /* full resolution, +-2 g */
     CHECK_INT(rig.gyr.base.regs[0x16], 0x18 | 1);
-    CHECK_INT(rig.gyr.base.regs[0x15], 19);          /* 1 kHz / 20 */
+    CHECK_INT(rig.gyr.base.regs[0x15], 19); /* 1 kHz / 20 */
     CHECK_INT(rig.mag.base.regs[0x00], 5 << 2);
     CHECK_INT(rig.mag.base.regs[0x01], 1 << 5);
 }
 
-static void the_sample_grid_survives_the_32_bit_clock_wrap(void)
-{
+static void the_sample_grid_survives_the_32_bit_clock_wrap(void) {
     ImuMsgAck ack;
     uint8_t c = IMU_STREAM_SAMPLES;
     size_t k;
@@ -254,8 +240,7 @@ static void the_sample_grid_survives_the_32_bit_clock_wrap(void)
     }
 }
 
-static void a_full_transmit_buffer_counts_overruns_and_keeps_sequence_gaps(void)
-{
+static void a_full_transmit_buffer_counts_overruns_and_keeps_sequence_gaps(void) {
     ImuMsgAck ack;
     uint8_t c = IMU_STREAM_SAMPLES;
     uint32_t t;
@@ -270,8 +255,7 @@ static void a_full_transmit_buffer_counts_overruns_and_keeps_sequence_gaps(void)
     CHECK_INT(app.tx_seq, 61); /* ACK + 60 samples numbered, some of them dropped */
 }
 
-static void attitude_frames_carry_a_unit_quaternion_from_the_core_filter(void)
-{
+static void attitude_frames_carry_a_unit_quaternion_from_the_core_filter(void) {
     ImuMsgAck ack;
     uint8_t c = IMU_STREAM_SAMPLES | IMU_STREAM_ATTITUDE;
     ImuMsgAttitude a;
@@ -293,8 +277,7 @@ static void attitude_frames_carry_a_unit_quaternion_from_the_core_filter(void)
 
 /* ---- self-test ----------------------------------------------------------------------------------------- */
 
-static void self_test(int part, ImuMsgSelfTestResult *res)
-{
+static void self_test(int part, ImuMsgSelfTestResult *res) {
     ImuMsgAck ack;
     size_t first;
     start(part, 0u);
@@ -308,8 +291,7 @@ static void self_test(int part, ImuMsgSelfTestResult *res)
     CHECK_INT(imu_msg_self_test_result_unpack(ack.data, ack.data_len, res), IMU_MSG_OK);
 }
 
-static void self_test_reads_the_chips_test_responses_and_passes(void)
-{
+static void self_test_reads_the_chips_test_responses_and_passes(void) {
     ImuMsgSelfTestResult res;
     self_test(IMU_HMC5883L, &res);
     CHECK_INT(res.passed, IMU_SELF_TEST_ACC | IMU_SELF_TEST_GYR | IMU_SELF_TEST_MAG);
@@ -325,8 +307,7 @@ static void self_test_reads_the_chips_test_responses_and_passes(void)
     CHECK_INT(res.mag_bias[0], 534); /* 1.16 Ga at the 5843's 460 LSB/Ga */
 }
 
-static void self_test_fails_a_chip_whose_response_is_out_of_limits(void)
-{
+static void self_test_fails_a_chip_whose_response_is_out_of_limits(void) {
     ImuMsgSelfTestResult res;
     rig.acc.self_test_counts[0] = 0; /* set after start(): self_test() re-initialises the rig, so patch in place */
     start(IMU_HMC5883L, 0u);
@@ -346,8 +327,7 @@ static void self_test_fails_a_chip_whose_response_is_out_of_limits(void)
     CHECK_INT(res.acc_delta[0], 10);
 }
 
-static void a_resent_self_test_is_answered_once_and_another_is_refused(void)
-{
+static void a_resent_self_test_is_answered_once_and_another_is_refused(void) {
     ImuMsgAck ack;
     size_t first;
     start(IMU_HMC5883L, 0u);
@@ -363,8 +343,7 @@ static void a_resent_self_test_is_answered_once_and_another_is_refused(void)
     CHECK_INT(ack.status, IMU_ACK_OK);
 }
 
-static void self_test_of_a_silent_chip_is_a_sensor_fault(void)
-{
+static void self_test_of_a_silent_chip_is_a_sensor_fault(void) {
     ImuMsgAck ack;
     start(IMU_HMC5883L, 0u);
     imu_emul_set_fault(&rig.mag.base, IMU_EMUL_ABSENT, 0u);
@@ -377,8 +356,7 @@ static void self_test_of_a_silent_chip_is_a_sensor_fault(void)
 
 /* ---- calibration blob ---------------------------------------------------------------------------------- */
 
-static void the_calibration_store_round_trips_in_chunks(void)
-{
+static void the_calibration_store_round_trips_in_chunks(void) {
     ImuMsgAck ack;
     uint8_t cmd[3 + 64], rd[3];
     unsigned chunk, i;
@@ -401,8 +379,7 @@ static void the_calibration_store_round_trips_in_chunks(void)
     CHECK_INT(app.cal_result, IMU_CALBLOB_EMPTY); /* no magic: not a blob, nominal scales stay */
 }
 
-static void calibration_requests_outside_the_store_are_invalid(void)
-{
+static void calibration_requests_outside_the_store_are_invalid(void) {
     ImuMsgAck ack;
     uint8_t rd[3] = {0xF0u, 0x01u, 64u}, wr[3 + 65] = {0};
     start(IMU_HMC5883L, 0u);
@@ -418,8 +395,7 @@ static void calibration_requests_outside_the_store_are_invalid(void)
 }
 
 /* A valid blob: identity matrices, zero offsets, the given scales (float32 LE), CRC. */
-static size_t make_blob(uint8_t *b, float acc_scale, uint32_t device)
-{
+static size_t make_blob(uint8_t *b, float acc_scale, uint32_t device) {
     float v[17 + 26];
     size_t i, n = sizeof v / sizeof v[0];
     uint16_t crc;
@@ -450,8 +426,7 @@ static size_t make_blob(uint8_t *b, float acc_scale, uint32_t device)
     return 18u + 4u * n;
 }
 
-static void a_valid_blob_replaces_the_nominal_scales(void)
-{
+static void a_valid_blob_replaces_the_nominal_scales(void) {
     uint8_t blob[512];
     size_t n;
     double acc[3], gyr[3], mag[3];
@@ -474,13 +449,9 @@ static void a_valid_blob_replaces_the_nominal_scales(void)
 
 /* ---- faults -------------------------------------------------------------------------------------------- */
 
-static void stream_for(uint32_t us)
-{
-    run_until(rig.time.now_us + us, 1000u);
-}
+static void stream_for(uint32_t us) { run_until(rig.time.now_us + us, 1000u); }
 
-static void a_failed_read_flags_the_sample_and_repeats_the_last_values(void)
-{
+static void a_failed_read_flags_the_sample_and_repeats_the_last_values(void) {
     ImuMsgAck ack;
     uint8_t c = IMU_STREAM_SAMPLES;
     ImuMsgSample s;
@@ -501,8 +472,7 @@ static void a_failed_read_flags_the_sample_and_repeats_the_last_values(void)
     CHECK_INT(app.sampler.faults, 0);
 }
 
-static void a_chip_that_stops_answering_is_a_fault_until_it_comes_back(void)
-{
+static void a_chip_that_stops_answering_is_a_fault_until_it_comes_back(void) {
     ImuMsgAck ack;
     uint8_t c = IMU_STREAM_SAMPLES;
     ImuMsgStatus st;
@@ -521,11 +491,10 @@ static void a_chip_that_stops_answering_is_a_fault_until_it_comes_back(void)
     stream_for(IMU_APP_RETRY_US + 20000u);
     CHECK_INT(app.sampler.faults, 0);
     CHECK_INT(count_type(IMU_MSG_STATUS, 0u), statuses + 1u); /* and when it cleared */
-    CHECK_INT(rig.gyr.resets, 2); /* started again: reset + configuration */
+    CHECK_INT(rig.gyr.resets, 2);                             /* started again: reset + configuration */
 }
 
-static void a_stuck_bus_is_recovered_with_clock_pulses_and_the_chips_restarted(void)
-{
+static void a_stuck_bus_is_recovered_with_clock_pulses_and_the_chips_restarted(void) {
     ImuMsgAck ack;
     uint8_t c = IMU_STREAM_SAMPLES;
     ImuMsgStatus st;
@@ -549,12 +518,11 @@ static void a_stuck_bus_is_recovered_with_clock_pulses_and_the_chips_restarted(v
     CHECK(st.i2c_errors >= 1u);
     CHECK_INT(command(IMU_MSG_GET_STATUS, NULL, 0u, 3u, &ack), IMU_ACK_OK);
     CHECK_INT(imu_msg_status_unpack(ack.data, ack.data_len, &st), IMU_MSG_OK);
-    CHECK_INT(st.faults, 0); /* reported once */
+    CHECK_INT(st.faults, 0);                     /* reported once */
     CHECK(count_type(IMU_MSG_SAMPLE, 0u) >= 4u); /* streaming went on */
 }
 
-static void the_app_asks_to_be_woken_for_the_next_grid_point(void)
-{
+static void the_app_asks_to_be_woken_for_the_next_grid_point(void) {
     ImuMsgAck ack;
     uint8_t c = IMU_STREAM_SAMPLES;
     start(IMU_HMC5883L, 0u);
@@ -565,8 +533,7 @@ static void the_app_asks_to_be_woken_for_the_next_grid_point(void)
     CHECK_INT(imu_app_wait_us(&app, 12000u), 0);
 }
 
-int main(void)
-{
+int main(void) {
     check_run("IDENTIFY reports the configuration and the shared schema",
               identify_reports_the_configuration_and_the_shared_schema);
     check_run("PING echoes the token with the device time", ping_echoes_the_token_with_the_device_time);
@@ -580,7 +547,8 @@ int main(void)
               a_full_transmit_buffer_counts_overruns_and_keeps_sequence_gaps);
     check_run("ATTITUDE frames carry a unit quaternion from the core filter",
               attitude_frames_carry_a_unit_quaternion_from_the_core_filter);
-    check_run("self-test reads the chips' test responses and passes", self_test_reads_the_chips_test_responses_and_passes);
+    check_run("self-test reads the chips' test responses and passes",
+              self_test_reads_the_chips_test_responses_and_passes);
     check_run("self-test fails a chip whose response is out of limits",
               self_test_fails_a_chip_whose_response_is_out_of_limits);
     check_run("a resent self-test is answered once, another is refused",

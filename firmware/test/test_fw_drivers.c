@@ -9,8 +9,7 @@ static Rig rig;
 
 /* ---- ADXL345 ------------------------------------------------------------------------------------------ */
 
-static void adxl345_is_configured_in_standby_then_set_measuring(void)
-{
+static void adxl345_is_configured_in_standby_then_set_measuring(void) {
     ImuAdxl345 dev;
     const ImuEmulDev *d = &rig.acc.base;
     rig_init(&rig, 2, 0u);
@@ -26,8 +25,7 @@ static void adxl345_is_configured_in_standby_then_set_measuring(void)
     CHECK_INT(d->log_val[imu_emul_find_write(d, 0x2D, 2u)], 0x08);
 }
 
-static void adxl345_rate_codes_match_the_data_sheet(void)
-{
+static void adxl345_rate_codes_match_the_data_sheet(void) {
     CHECK_INT(imu_adxl345_rate_code(25u), 0x08);
     CHECK_INT(imu_adxl345_rate_code(100u), 0x0A);
     CHECK_INT(imu_adxl345_rate_code(800u), 0x0D);
@@ -36,16 +34,14 @@ static void adxl345_rate_codes_match_the_data_sheet(void)
     CHECK_INT(imu_adxl345_format(3u), 0);
 }
 
-static void adxl345_with_another_devid_is_refused(void)
-{
+static void adxl345_with_another_devid_is_refused(void) {
     ImuAdxl345 dev;
     rig_init(&rig, 2, 0u);
     rig.acc.base.regs[0x00] = 0x00u;
     CHECK_INT(imu_adxl345_init(&dev, &rig.bus, IMU_ADXL345_ADDR), IMU_DRV_ERR_ID);
 }
 
-static void adxl345_reads_256_lsb_per_g_with_sign_in_every_range(void)
-{
+static void adxl345_reads_256_lsb_per_g_with_sign_in_every_range(void) {
     ImuAdxl345 dev;
     int16_t acc[3];
     rig_init(&rig, 2, 0u);
@@ -62,8 +58,7 @@ static void adxl345_reads_256_lsb_per_g_with_sign_in_every_range(void)
     CHECK(!imu_adxl345_saturated(16u, acc));
 }
 
-static void adxl345_clips_and_reports_saturation_at_2_g(void)
-{
+static void adxl345_clips_and_reports_saturation_at_2_g(void) {
     ImuAdxl345 dev;
     int16_t acc[3];
     rig_init(&rig, 2, 0u);
@@ -76,8 +71,7 @@ static void adxl345_clips_and_reports_saturation_at_2_g(void)
     CHECK(imu_adxl345_saturated(2u, acc));
 }
 
-static void adxl345_errors_are_returned_not_waited_for(void)
-{
+static void adxl345_errors_are_returned_not_waited_for(void) {
     ImuAdxl345 dev;
     int16_t acc[3] = {7, 7, 7};
     rig_init(&rig, 2, 0u);
@@ -95,8 +89,7 @@ static void adxl345_errors_are_returned_not_waited_for(void)
 
 /* ---- ITG-3200 ----------------------------------------------------------------------------------------- */
 
-static void itg3200_is_reset_then_clocked_from_the_x_gyro_pll(void)
-{
+static void itg3200_is_reset_then_clocked_from_the_x_gyro_pll(void) {
     ImuItg3200 dev;
     const ImuEmulDev *d = &rig.gyr.base;
     rig_init(&rig, 2, 0u);
@@ -104,31 +97,28 @@ static void itg3200_is_reset_then_clocked_from_the_x_gyro_pll(void)
     CHECK_INT(rig.gyr.resets, 1);
     CHECK(rig.time.now_us >= 2u * IMU_ITG3200_RESET_WAIT_US); /* waited after reset and after the clock switch */
     CHECK_INT(imu_itg3200_configure(&dev, 3u, 100u), IMU_DRV_OK);
-    CHECK_INT(d->regs[0x3E] & 0x07, 1);   /* CLK_SEL = PLL with X gyro reference, not the oscillator */
-    CHECK_INT(d->regs[0x16], 0x18 | 3);   /* FS_SEL = 3, DLPF_CFG = 3 */
-    CHECK_INT(d->regs[0x15], 9);          /* 1 kHz / (9 + 1) = 100 Hz */
+    CHECK_INT(d->regs[0x3E] & 0x07, 1); /* CLK_SEL = PLL with X gyro reference, not the oscillator */
+    CHECK_INT(d->regs[0x16], 0x18 | 3); /* FS_SEL = 3, DLPF_CFG = 3 */
+    CHECK_INT(d->regs[0x15], 9);        /* 1 kHz / (9 + 1) = 100 Hz */
     CHECK(imu_emul_find_write(d, 0x3E, 0u) < imu_emul_find_write(d, 0x3E, 1u));
     CHECK_INT(d->log_val[imu_emul_find_write(d, 0x3E, 0u)], 0x80);
 }
 
-static void itg3200_divider_keeps_the_output_rate_at_or_above_the_sample_rate(void)
-{
-    CHECK_INT(imu_itg3200_divider(0u, 800u), 9);   /* 8 kHz / 10 */
-    CHECK_INT(imu_itg3200_divider(3u, 800u), 0);   /* 1 kHz */
-    CHECK_INT(imu_itg3200_divider(3u, 25u), 39);   /* 25 Hz */
-    CHECK_INT(imu_itg3200_divider(0u, 25u), 255);  /* 31.25 Hz, the largest divider */
+static void itg3200_divider_keeps_the_output_rate_at_or_above_the_sample_rate(void) {
+    CHECK_INT(imu_itg3200_divider(0u, 800u), 9);  /* 8 kHz / 10 */
+    CHECK_INT(imu_itg3200_divider(3u, 800u), 0);  /* 1 kHz */
+    CHECK_INT(imu_itg3200_divider(3u, 25u), 39);  /* 25 Hz */
+    CHECK_INT(imu_itg3200_divider(0u, 25u), 255); /* 31.25 Hz, the largest divider */
 }
 
-static void itg3200_with_another_who_am_i_is_refused(void)
-{
+static void itg3200_with_another_who_am_i_is_refused(void) {
     ImuItg3200 dev;
     rig_init(&rig, 2, 0u);
     rig.gyr.base.regs[0x00] = 0x12u;
     CHECK_INT(imu_itg3200_init(&dev, &rig.bus, IMU_ITG3200_ADDR, &rig.clock), IMU_DRV_ERR_ID);
 }
 
-static void itg3200_reads_14_375_lsb_per_deg_s_and_the_temperature(void)
-{
+static void itg3200_reads_14_375_lsb_per_deg_s_and_the_temperature(void) {
     ImuItg3200 dev;
     int16_t gyr[3], temp = 0;
     rig_init(&rig, 2, 0u);
@@ -149,8 +139,7 @@ static void itg3200_reads_14_375_lsb_per_deg_s_and_the_temperature(void)
 
 /* ---- HMC58x3 ------------------------------------------------------------------------------------------ */
 
-static void hmc58x3_configuration_writes_rate_gain_and_starts_a_measurement(void)
-{
+static void hmc58x3_configuration_writes_rate_gain_and_starts_a_measurement(void) {
     ImuHmc58x3 dev;
     const ImuEmulDev *d = &rig.mag.base;
     rig_init(&rig, 2, 0u);
@@ -164,8 +153,7 @@ static void hmc58x3_configuration_writes_rate_gain_and_starts_a_measurement(void
     CHECK_INT(imu_hmc58x3_period_us(IMU_HMC5843, 6u), 20000);
 }
 
-static void hmc58x3_without_the_h43_id_is_refused(void)
-{
+static void hmc58x3_without_the_h43_id_is_refused(void) {
     ImuHmc58x3 dev;
     rig_init(&rig, 2, 0u);
     rig.mag.base.regs[0x0B] = (uint8_t)'5';
@@ -173,8 +161,7 @@ static void hmc58x3_without_the_h43_id_is_refused(void)
 }
 
 /* Read one triggered measurement of a part configured at gain 1, discarding the old-gain one first. */
-static void measure(ImuHmc58x3 *dev, int16_t mag[3])
-{
+static void measure(ImuHmc58x3 *dev, int16_t mag[3]) {
     uint8_t st = 0u;
     rig.time.now_us += 7000u;
     CHECK_INT(imu_hmc58x3_status(dev, &st), IMU_I2C_OK);
@@ -183,8 +170,7 @@ static void measure(ImuHmc58x3 *dev, int16_t mag[3])
     CHECK_INT(imu_hmc58x3_trigger(dev), IMU_I2C_OK);
 }
 
-static void both_hmc_parts_give_x_y_z_with_their_own_gains(void)
-{
+static void both_hmc_parts_give_x_y_z_with_their_own_gains(void) {
     int part;
     for (part = 1; part <= 2; part++) {
         ImuHmc58x3 dev;
@@ -201,8 +187,7 @@ static void both_hmc_parts_give_x_y_z_with_their_own_gains(void)
     }
 }
 
-static void the_first_hmc_measurement_after_a_gain_change_uses_the_old_gain(void)
-{
+static void the_first_hmc_measurement_after_a_gain_change_uses_the_old_gain(void) {
     ImuHmc58x3 dev;
     int16_t mag[3];
     rig_init(&rig, 2, 0u);
@@ -219,8 +204,7 @@ static void the_first_hmc_measurement_after_a_gain_change_uses_the_old_gain(void
     CHECK_INT(mag[0], 23);
 }
 
-static void hmc_output_stays_locked_until_all_six_bytes_are_read(void)
-{
+static void hmc_output_stays_locked_until_all_six_bytes_are_read(void) {
     ImuHmc58x3 dev;
     uint8_t part[3];
     int16_t mag[3];
@@ -240,8 +224,7 @@ static void hmc_output_stays_locked_until_all_six_bytes_are_read(void)
     CHECK_INT(mag[0], 436);
 }
 
-static void hmc_overflow_reads_minus_4096(void)
-{
+static void hmc_overflow_reads_minus_4096(void) {
     ImuHmc58x3 dev;
     int16_t mag[3];
     rig_init(&rig, 2, 0u);
@@ -254,8 +237,7 @@ static void hmc_overflow_reads_minus_4096(void)
     CHECK(imu_hmc58x3_overflow(mag));
 }
 
-static void hmc5843_never_gets_the_5883l_averaging_bits(void)
-{
+static void hmc5843_never_gets_the_5883l_averaging_bits(void) {
     ImuHmc58x3 dev;
     rig_init(&rig, 1, 0u);
     CHECK_INT(imu_hmc58x3_init(&dev, &rig.bus, IMU_HMC58X3_ADDR, IMU_HMC5843), IMU_DRV_OK);
@@ -268,9 +250,9 @@ static void hmc5843_never_gets_the_5883l_averaging_bits(void)
     CHECK_INT(rig.mag.base.regs[0x01], 0xA0);
 }
 
-int main(void)
-{
-    check_run("ADXL345 is configured in standby, then set measuring", adxl345_is_configured_in_standby_then_set_measuring);
+int main(void) {
+    check_run("ADXL345 is configured in standby, then set measuring",
+              adxl345_is_configured_in_standby_then_set_measuring);
     check_run("ADXL345 rate codes match the data sheet", adxl345_rate_codes_match_the_data_sheet);
     check_run("ADXL345 with another DEVID is refused", adxl345_with_another_devid_is_refused);
     check_run("ADXL345 reads 256 LSB/g with sign", adxl345_reads_256_lsb_per_g_with_sign_in_every_range);

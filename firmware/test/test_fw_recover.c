@@ -5,8 +5,7 @@
 
 static Rig rig;
 
-static void a_slave_stuck_mid_byte_is_clocked_free_and_a_stop_is_sent(void)
-{
+static void a_slave_stuck_mid_byte_is_clocked_free_and_a_stop_is_sent(void) {
     unsigned pulses = 99u;
     uint8_t id = 0u;
     rig_init(&rig, 2, 0u);
@@ -23,8 +22,7 @@ static void a_slave_stuck_mid_byte_is_clocked_free_and_a_stop_is_sent(void)
     CHECK_INT(id, 0xE5);
 }
 
-static void nine_pulses_free_a_slave_that_holds_for_a_whole_byte_and_ack(void)
-{
+static void nine_pulses_free_a_slave_that_holds_for_a_whole_byte_and_ack(void) {
     unsigned pulses = 0u;
     rig_init(&rig, 2, 0u);
     rig.fake.sda_held = 9u;
@@ -32,8 +30,7 @@ static void nine_pulses_free_a_slave_that_holds_for_a_whole_byte_and_ack(void)
     CHECK_INT(pulses, 9);
 }
 
-static void a_dead_slave_is_reported_after_nine_pulses(void)
-{
+static void a_dead_slave_is_reported_after_nine_pulses(void) {
     unsigned pulses = 0u;
     rig_init(&rig, 2, 0u);
     rig.fake.sda_held = 1000u;
@@ -42,8 +39,7 @@ static void a_dead_slave_is_reported_after_nine_pulses(void)
     CHECK_INT(rig.fake.stops, 0);
 }
 
-static void a_free_bus_gets_no_pulses_only_a_stop(void)
-{
+static void a_free_bus_gets_no_pulses_only_a_stop(void) {
     unsigned pulses = 99u;
     rig_init(&rig, 2, 0u);
     CHECK_INT(imu_i2c_recover(&rig.bus, &pulses), IMU_I2C_OK);
@@ -51,8 +47,7 @@ static void a_free_bus_gets_no_pulses_only_a_stop(void)
     CHECK_INT(rig.fake.stops, 1);
 }
 
-int main(void)
-{
+int main(void) {
     check_run("a slave stuck mid-byte is clocked free and a STOP is sent",
               a_slave_stuck_mid_byte_is_clocked_free_and_a_stop_is_sent);
     check_run("nine pulses free a slave that holds for a whole byte and ACK",

@@ -8,16 +8,14 @@
 #include "imuarm/ahrs.h"
 
 /* Small formatting without stdio (the device image has no printf). */
-static char *put_str(char *p, const char *s)
-{
+static char *put_str(char *p, const char *s) {
     while (*s != '\0') {
         *p++ = *s++;
     }
     return p;
 }
 
-static char *put_u32(char *p, uint32_t v)
-{
+static char *put_u32(char *p, uint32_t v) {
     char tmp[10];
     int n = 0;
     do {
@@ -31,8 +29,7 @@ static char *put_u32(char *p, uint32_t v)
 }
 
 /* The bytes of an imu_real (double: 16 hex digits, float: 8), most significant first. */
-static char *put_hex_real(char *p, const imu_real *x)
-{
+static char *put_hex_real(char *p, const imu_real *x) {
     static const char digits[] = "0123456789abcdef";
     uint8_t b[sizeof(imu_real)];
     size_t i;
@@ -44,14 +41,10 @@ static char *put_hex_real(char *p, const imu_real *x)
     return p;
 }
 
-static uint32_t ticks(const ImuVectorsIo *io)
-{
-    return io->ticks != NULL ? io->ticks(io->ticks_ctx) : 0u;
-}
+static uint32_t ticks(const ImuVectorsIo *io) { return io->ticks != NULL ? io->ticks(io->ticks_ctx) : 0u; }
 
 /* "Q <pass> <k> <w> <x> <y> <z> <status>" */
-static void write_q(const ImuVectorsIo *io, const char *name, unsigned k, const imu_real q[4], uint32_t status)
-{
+static void write_q(const ImuVectorsIo *io, const char *name, unsigned k, const imu_real q[4], uint32_t status) {
     char line[160], *p = line;
     int i;
     p = put_str(p, "Q ");
@@ -70,8 +63,7 @@ static void write_q(const ImuVectorsIo *io, const char *name, unsigned k, const 
 }
 
 /* "COST <pass> <updates> <total ticks> <min> <max>" */
-static void write_cost(const ImuVectorsIo *io, const char *name, const uint32_t v[4])
-{
+static void write_cost(const ImuVectorsIo *io, const char *name, const uint32_t v[4]) {
     char line[96], *p = put_str(line, "COST ");
     int i;
     p = put_str(p, name);
@@ -85,8 +77,7 @@ static void write_cost(const ImuVectorsIo *io, const char *name, const uint32_t 
 }
 
 /* One pass over the vectors (use_mag 0: the 6D run), as the firmware's attitude step does it. */
-static unsigned run_pass(const ImuVectorsIo *io, const char *name, int use_mag, ImuAhrs *ahrs)
-{
+static unsigned run_pass(const ImuVectorsIo *io, const char *name, int use_mag, ImuAhrs *ahrs) {
     ImuCal cal;
     uint32_t cost[4] = {IMU_VECTORS_N, 0u, UINT32_MAX, 0u}; /* updates, total, min, max ticks */
     unsigned k;
@@ -117,8 +108,7 @@ static unsigned run_pass(const ImuVectorsIo *io, const char *name, int use_mag, 
     return IMU_VECTORS_N + 1u;
 }
 
-unsigned imu_vectors_run(const ImuVectorsIo *io)
-{
+unsigned imu_vectors_run(const ImuVectorsIo *io) {
     static ImuAhrs ahrs; /* large: not on a small MCU stack */
     char line[48];
     char *p = put_str(line, "VECTORS ");

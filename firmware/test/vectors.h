@@ -12,7 +12,7 @@ extern "C" {
 typedef struct {
     void (*write)(void *ctx, const char *text);
     void *ctx;
-    uint32_t (*ticks)(void *ctx);  /* free-running, counting up */
+    uint32_t (*ticks)(void *ctx); /* free-running, counting up */
     void *ticks_ctx;
 } ImuVectorsIo;
 

@@ -85,8 +85,10 @@ def mag_part_and_gain(device):
     try:
         code, gain = int(device.get("mag_part", 2)), int(device.get("mag_gain", 1))
     except (TypeError, ValueError):
-        raise ValueError(f"device metadata: mag_part and mag_gain must be integers, got mag_part="
-                         f"{str(device.get('mag_part'))[:40]}, mag_gain={str(device.get('mag_gain'))[:40]}") from None
+        raise ValueError(
+            f"device metadata: mag_part and mag_gain must be integers, got mag_part="
+            f"{str(device.get('mag_part'))[:40]}, mag_gain={str(device.get('mag_gain'))[:40]}"
+        ) from None
     if code not in HMC_PART_CODES:
         raise ValueError(f"device metadata: mag_part must be 1 (HMC5843) or 2 (HMC5883L), got {code}")
     hmc_gain_lsb_per_ga(HMC_PART_CODES[code], gain)  # checks the gain code's range

@@ -25,7 +25,9 @@ def _add_sim_args(p: argparse.ArgumentParser) -> None:
 
 
 def _add_device_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--port", required=True, help="serial port of the handheld (or the path `imuarm sim device` printed)")
+    p.add_argument(
+        "--port", required=True, help="serial port of the handheld (or the path `imuarm sim device` printed)"
+    )
     p.add_argument("--baud", type=int, default=115200, help="baud rate of the port (default 115200)")
 
 
@@ -38,6 +40,7 @@ def _open(args) -> DeviceLink:
 def cmd_info(args) -> int:
     """Identify the device and print who it is and how it is set up."""
     from imuarm.protocol import messages as m
+
     link = _open(args)
     try:
         rtt_s, _ = link.ping()
@@ -57,6 +60,7 @@ def cmd_info(args) -> int:
 def cmd_record(args) -> int:
     """Stream from the device into an MCAP recording for a given time."""
     from imuarm.record import Recorder
+
     link = DeviceLink.open(args.port, args.baud)
     with Recorder(args.out, source=args.port) as rec:
         rec.attach(link)
@@ -79,6 +83,7 @@ def _stats_line(stats: dict) -> str:
 def cmd_decode(args) -> int:
     """Decode a raw byte capture or a recording: link statistics, and the samples as CSV if asked."""
     from imuarm.record import open_replay
+
     link = open_replay(args.input)
     fields = ["seq", "t_dev_s", "t_host_s", "ax", "ay", "az", "gx", "gy", "gz", "mx", "my", "mz", "temp", "flags"]
     out = None
@@ -100,8 +105,15 @@ def cmd_decode(args) -> int:
 def cmd_sim_device(args) -> int:
     """Serve the virtual handheld on a pseudo-terminal until interrupted."""
     from imuarm.sim.serve import serve_device
-    serve_device(model_path=args.device_model, seed=args.seed, faults_path=args.faults, speed=args.speed,
-                 link=args.link, seconds=args.seconds)
+
+    serve_device(
+        model_path=args.device_model,
+        seed=args.seed,
+        faults_path=args.faults,
+        speed=args.speed,
+        link=args.link,
+        seconds=args.seconds,
+    )
     return 0
 
 
@@ -112,6 +124,7 @@ def _recording_si(path: str, calibration_path: str | None):
     from imuarm import chips
     from imuarm.calibration import model as calmodel
     from imuarm.record import read_metadata, read_samples
+
     samples = read_samples(path)
     if len(samples) < 2:
         raise ValueError(f"{path}: fewer than 2 samples")
@@ -122,6 +135,7 @@ def _recording_si(path: str, calibration_path: str | None):
     t = np.array([s.t_dev_s for s in samples])
     if calibration_path:
         from imuarm.calibration import file as calfile
+
         cal = calfile.load(calibration_path)
     else:
         part, gain = chips.mag_part_and_gain(read_metadata(path).get("imuarm.device", {}))
@@ -137,6 +151,7 @@ def cmd_attitude(args) -> int:
 
     from imuarm.attitude.batch import check_method, estimate
     from imuarm.attitude.broad import errors_deg, load_trial
+
     check_method(args.method)  # a misspelt method fails before the input is read (ValueError naming the known ones)
     if args.input.endswith(".mat"):
         trial = load_trial(args.input)
@@ -155,31 +170,45 @@ def cmd_attitude(args) -> int:
     print(f"{args.method}: {len(q)} samples at {rate:.3f} Hz" + (f" -> {args.out}" if args.out else ""))
     if trial is not None:
         total, heading, incl = errors_deg(q, trial.quat, trial.movement)
-        print(f"against the optical ground truth: total {total:.2f}°, heading {heading:.2f}°, "
-              f"inclination {incl:.2f}° RMSE (BROAD metric)")
+        print(
+            f"against the optical ground truth: total {total:.2f}°, heading {heading:.2f}°, "
+            f"inclination {incl:.2f}° RMSE (BROAD metric)"
+        )
     return 0
 
 
 def cmd_teleop(args) -> int:
     """Teleoperate the arm with the handheld: live terminal view, keys e/d/space/r/q (docs/teleop.md)."""
     from imuarm.teleop.terminal import run_terminal
-    return run_terminal(port=args.port, baud=args.baud, robot_address=args.robot, calibration_path=args.calibration,
-                        mode=args.mode, config_path=args.config, record_path=args.record, seconds=args.seconds,
-                        engage=args.engage)
+
+    return run_terminal(
+        port=args.port,
+        baud=args.baud,
+        robot_address=args.robot,
+        calibration_path=args.calibration,
+        mode=args.mode,
+        config_path=args.config,
+        record_path=args.record,
+        seconds=args.seconds,
+        engage=args.engage,
+    )
 
 
 def cmd_noise(args) -> int:
     """Noise of a static recording: full covariances, Allan deviation figures, the ekf6 R; writes noise.yaml."""
     from imuarm.calibration import file as calfile
     from imuarm.calibration import noise, report
+
     cal = calfile.load(args.calibration) if args.calibration else None
     nm, curves = noise.noise_from_recording(args.input, cal)
     noise.save_noise(nm, args.out)
     for w in curves.warnings:
         print(f"warning: {w}")
-    print(f"gyro noise density {np.degrees(nm.gyr_noise_density).round(5)} °/s/√Hz, accel noise density "
-          f"{(np.asarray(nm.acc_noise_density) * 1e6 / 9.80665).round(1)} µg/√Hz, gyro bias instability "
-          f"{np.degrees(np.asarray(nm.gyr_bias_instability)).round(5)} °/s")
+    print(
+        f"gyro noise density {np.degrees(nm.gyr_noise_density).round(5)} °/s/√Hz, accel noise density "
+        f"{(np.asarray(nm.acc_noise_density) * 1e6 / 9.80665).round(1)} µg/√Hz, gyro bias instability "
+        f"{np.degrees(np.asarray(nm.gyr_bias_instability)).round(5)} °/s"
+    )
     if args.plot:
         print(f"Allan deviation plot: {report.plot_allan(curves, args.plot)}")
     print(f"wrote {args.out}")
@@ -189,6 +218,7 @@ def cmd_noise(args) -> int:
 def cmd_calibrate(args) -> int:
     """Calibrate with the arm (--plan seed|full), again from a recording, or hand-held (--plan tumble)."""
     from imuarm.calibration import cli as calcli
+
     calcli.run(args)
     return 0
 
@@ -196,16 +226,28 @@ def cmd_calibrate(args) -> int:
 def cmd_sim_cell(args) -> int:
     """Serve the whole simulated cell in real time until interrupted."""
     from imuarm.sim.serve import serve_cell
-    serve_cell(model_path=args.device_model, seed=args.seed, faults_path=args.faults, speed=args.speed,
-               link=args.link, seconds=args.seconds, host=args.host, port=args.port, monitor_port=args.monitor_port)
+
+    serve_cell(
+        model_path=args.device_model,
+        seed=args.seed,
+        faults_path=args.faults,
+        speed=args.speed,
+        link=args.link,
+        seconds=args.seconds,
+        host=args.host,
+        port=args.port,
+        monitor_port=args.monitor_port,
+    )
     return 0
 
 
 def cmd_demo(args) -> int:
     """The end-to-end job against the simulator (see imuarm.demo)."""
     from imuarm.demo import run_demo
-    return run_demo(out_dir=Path(args.out), seed=args.seed, realtime=args.realtime, seconds=args.seconds,
-                    speed=args.speed)
+
+    return run_demo(
+        out_dir=Path(args.out), seed=args.seed, realtime=args.realtime, seconds=args.seconds, speed=args.speed
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -238,12 +280,16 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--out", help="write t_s,qw,qx,qy,qz as CSV here")
     q.set_defaults(func=cmd_attitude)
 
-    q = sub.add_parser("calibrate", help="calibrate the handheld: on the arm (--plan seed|full), from a recording, "
-                                         "or hand-held (--plan tumble --input TABLE)",
-                       description="Calibrate the handheld: run a plan on the arm (--plan seed|full), solve a "
-                                   "recording of one again (--from-recording), or calibrate it hand-held from a "
-                                   "table (--plan tumble --input TABLE). Each plan's options are in its group below.")
+    q = sub.add_parser(
+        "calibrate",
+        help="calibrate the handheld: on the arm (--plan seed|full), from a recording, "
+        "or hand-held (--plan tumble --input TABLE)",
+        description="Calibrate the handheld: run a plan on the arm (--plan seed|full), solve a "
+        "recording of one again (--from-recording), or calibrate it hand-held from a "
+        "table (--plan tumble --input TABLE). Each plan's options are in its group below.",
+    )
     from imuarm.calibration import cli as calcli
+
     calcli.add_arguments(q)
     q.set_defaults(func=cmd_calibrate)
 
@@ -280,11 +326,18 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--out", default="out/demo", help="output folder (recordings, summary)")
     q.add_argument("--seed", type=int, default=1, help="seed of the simulated device and its noise")
     q.add_argument("--seconds", type=float, default=10.0, help="simulated seconds of streaming in part 1")
-    q.add_argument("--speed", type=float, default=1.0,
-                   help="with --realtime: simulated seconds per wall second (the calibration session is ~9 min of "
-                        "simulated time; the real-time simulator keeps up to about 2)")
-    q.add_argument("--realtime", action="store_true",
-                   help="run at wall-clock speed through the real pseudo-terminal instead of in lock-step")
+    q.add_argument(
+        "--speed",
+        type=float,
+        default=1.0,
+        help="with --realtime: simulated seconds per wall second (the calibration session is ~9 min of "
+        "simulated time; the real-time simulator keeps up to about 2)",
+    )
+    q.add_argument(
+        "--realtime",
+        action="store_true",
+        help="run at wall-clock speed through the real pseudo-terminal instead of in lock-step",
+    )
     q.set_defaults(func=cmd_demo)
     return p
 
@@ -292,6 +345,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(sys.argv[1:] if argv is None else list(argv))
     from imuarm.calibration.session import CalibrationError
+
     try:
         return args.func(args)
     except (DeviceError, TransportError, RobotError, CalibrationError, FileNotFoundError, ValueError, OSError) as exc:

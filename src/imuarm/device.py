@@ -61,7 +61,7 @@ class DeviceSample(NamedTuple):
     A NamedTuple (immutable, made in a fraction of a frozen dataclass's time: one per sample on the hot path)."""
 
     seq: int
-    t_dev_s: float   # device clock, unwrapped, seconds
+    t_dev_s: float  # device clock, unwrapped, seconds
     t_host_s: float  # host clock when its last byte arrived (transport.now())
     acc: tuple
     gyr: tuple
@@ -103,8 +103,9 @@ class _Sequencer:
 class DeviceLink:
     """Host end of the device protocol over any Transport (serial port, pseudo-terminal, simulation, replay)."""
 
-    def __init__(self, transport: Transport, *, timeout_s: float = 0.25, retries: int = 3,
-                 late_after_s: float = 0.1) -> None:
+    def __init__(
+        self, transport: Transport, *, timeout_s: float = 0.25, retries: int = 3, late_after_s: float = 0.1
+    ) -> None:
         self.transport = transport
         self.timeout_s = timeout_s
         self.retries = retries
@@ -130,6 +131,7 @@ class DeviceLink:
     def open(cls, port: str, baud: int = BAUD_DEFAULT, **kwargs) -> "DeviceLink":
         """Open a serial port (a real adapter or the pseudo-terminal of `imuarm sim device`)."""
         from imuarm.transport.serial_port import SerialTransport
+
         return cls(SerialTransport(port, baud), **kwargs)
 
     def close(self) -> None:
@@ -210,8 +212,9 @@ class DeviceLink:
 
     # ---- samples ---------------------------------------------------------------------------------------------
 
-    def samples(self, count: int | None = None, duration_s: float | None = None,
-                idle_timeout_s: float = 1.0) -> Iterator[DeviceSample]:
+    def samples(
+        self, count: int | None = None, duration_s: float | None = None, idle_timeout_s: float = 1.0
+    ) -> Iterator[DeviceSample]:
         """Yield samples as they arrive until `count` samples or `duration_s` of host time have passed.
 
         Raises DeviceError when nothing at all arrives for idle_timeout_s (stream silent: radio out of range?);
@@ -229,8 +232,9 @@ class DeviceLink:
             if not self._samples:
                 if self.poll(min(0.05, idle_timeout_s)) == 0 and not self._samples:
                     if self.transport.now() - t_idle > idle_timeout_s:
-                        raise DeviceError(f"no samples for {idle_timeout_s:.1f} s: is the device streaming and "
-                                          "within radio range?")
+                        raise DeviceError(
+                            f"no samples for {idle_timeout_s:.1f} s: is the device streaming and within radio range?"
+                        )
                     continue
             t_idle = self.transport.now()
             while self._samples and (count is None or n < count):
@@ -257,10 +261,15 @@ class DeviceLink:
             ack = self._wait_ack(type_, seq)
             if ack is not None:
                 return self._reply(cmd, ack)
-        mismatch = f" ({self.stats.version_mismatch} frames of another protocol version arrived)" \
-            if self.stats.version_mismatch else ""
-        raise NoReply(f"no reply to {cmd.NAME} after {self.retries + 1} tries of {self.timeout_s:.2f} s{mismatch}: "
-                      "is the device powered, on this port, at this baud rate?")
+        mismatch = (
+            f" ({self.stats.version_mismatch} frames of another protocol version arrived)"
+            if self.stats.version_mismatch
+            else ""
+        )
+        raise NoReply(
+            f"no reply to {cmd.NAME} after {self.retries + 1} tries of {self.timeout_s:.2f} s{mismatch}: "
+            "is the device powered, on this port, at this baud rate?"
+        )
 
     def _wait_ack(self, type_: int, seq: int) -> m.Ack | None:
         t_end = self.transport.now() + self.timeout_s
@@ -279,8 +288,10 @@ class DeviceLink:
         if status is None:
             raise DeviceError(f"device answered {cmd.NAME} with unknown status {ack.status}")
         if status == m.AckStatus.VERSION_MISMATCH:
-            raise ProtocolMismatch(f"the device does not speak protocol version {fr.PROTOCOL_VERSION}: update its "
-                                   "firmware or imuarm so that both match")
+            raise ProtocolMismatch(
+                f"the device does not speak protocol version {fr.PROTOCOL_VERSION}: update its "
+                "firmware or imuarm so that both match"
+            )
         if status != m.AckStatus.OK:
             raise CommandRejected(cmd.NAME, status)
         return m.decode_reply(ack)
@@ -292,7 +303,8 @@ class DeviceLink:
             raise ProtocolMismatch(
                 f"device speaks protocol v{info.protocol_version} with schema {info.schema_hash:08x}; this host "
                 f"speaks v{fr.PROTOCOL_VERSION} with schema {m.SCHEMA_HASH:08x}: the two were built from other "
-                "message definitions, update the firmware or imuarm")
+                "message definitions, update the firmware or imuarm"
+            )
         self.info = info
         return info
 
@@ -335,5 +347,5 @@ class DeviceLink:
     def write_calib(self, blob: bytes, offset: int = 0) -> None:
         """Write a calibration blob (in chunks of 64 bytes)."""
         for i in range(0, len(blob), m.CALIB_CHUNK_MAX):
-            chunk = blob[i:i + m.CALIB_CHUNK_MAX]
+            chunk = blob[i : i + m.CALIB_CHUNK_MAX]
             self.command(m.WriteCalib(offset + i, len(chunk), chunk))

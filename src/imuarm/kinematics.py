@@ -407,16 +407,21 @@ def singularity_distances(q: ArrayLike, model: C3Model | None = None) -> tuple[f
     return abs(math.sin(q[4])), abs(math.cos(q[2])), abs(float(_reach_along_arm(q, m)))
 
 
-def singularity_measures(q: ArrayLike, model: C3Model | None = None,
-                         jac: np.ndarray | None = None) -> SingularityMeasures:
+def singularity_measures(
+    q: ArrayLike, model: C3Model | None = None, jac: np.ndarray | None = None
+) -> SingularityMeasures:
     """Wrist, elbow and shoulder singularity measures and the manipulability at q (jac: ``jacobian(q, model)``
     when the caller has it already)."""
     m = _model(model)
     q = _joint_array(q)
     jac = jacobian(q, m) if jac is None else jac
     wrist, elbow, shoulder_m = singularity_distances(q, m)
-    return SingularityMeasures(wrist=wrist, elbow=elbow, shoulder_m=shoulder_m,
-                               manipulability=math.sqrt(max(float(np.linalg.det(jac @ jac.T)), 0.0)))
+    return SingularityMeasures(
+        wrist=wrist,
+        elbow=elbow,
+        shoulder_m=shoulder_m,
+        manipulability=math.sqrt(max(float(np.linalg.det(jac @ jac.T)), 0.0)),
+    )
 
 
 # ------------------------------------------------------------------------------------------------------ joint limits
@@ -498,8 +503,9 @@ def _wrist(r36: np.ndarray, q4_hint: np.ndarray) -> np.ndarray:
     theta5 = np.stack([np.arctan2(s5, r36[..., 2, 2]), np.arctan2(-s5, r36[..., 2, 2])], axis=-1)
     sign = np.array([1.0, -1.0])
     singular = (s5 < _WRIST_SINGULAR_SIN)[..., None]
-    theta4 = np.where(singular, -q4_hint[..., None],
-                      np.arctan2(sign * r36[..., 1, 2, None], sign * r36[..., 0, 2, None]))
+    theta4 = np.where(
+        singular, -q4_hint[..., None], np.arctan2(sign * r36[..., 1, 2, None], sign * r36[..., 0, 2, None])
+    )
     # θ6 from the exact remainder Ry(θ5)ᵀ·Rz(θ4)ᵀ·R36 = Rz(θ6), so a chosen θ4 still reproduces R36
     rest = np.swapaxes(_rot_z(theta4) @ _rot_y(theta5), -1, -2) @ r36[..., None, :, :]
     theta6 = np.arctan2(rest[..., 1, 0], rest[..., 0, 0])
@@ -555,9 +561,10 @@ def _limits_message(q: np.ndarray, m: C3Model) -> str:
     best = q[int(np.argmin(worst))]
     bad = [i for i in range(6) if limit_margin(best, m)[i] < -_LIMIT_TOL_RAD]
     deg = np.degrees
-    parts = ", ".join(
-        f"J{i + 1} = {deg(best[i]):.1f}° (limits {deg(m.q_min[i]):.0f}°…{deg(m.q_max[i]):.0f}°)" for i in bad
-    ) or "a J4/J6 split of its singular wrist that their limits do not allow"
+    parts = (
+        ", ".join(f"J{i + 1} = {deg(best[i]):.1f}° (limits {deg(m.q_min[i]):.0f}°…{deg(m.q_max[i]):.0f}°)" for i in bad)
+        or "a J4/J6 split of its singular wrist that their limits do not allow"
+    )
     return (
         f"target reachable but out of joint limits: every IK branch violates a limit; the closest "
         f"({configuration_flags(best, m).spel()}) needs {parts}"
@@ -611,8 +618,11 @@ def ik_all(
         raise KinematicsError(_unreachable_message(t, m))
     sols = _solutions(q, reach, m)
     if all_turns:
-        sols = [IkSolution(v, configuration_flags(v, m), bool(within_limits(v, m)), s.wrist_singular)
-                for s in sols for v in _turn_variants(s.q_rad, m)]
+        sols = [
+            IkSolution(v, configuration_flags(v, m), bool(within_limits(v, m)), s.wrist_singular)
+            for s in sols
+            for v in _turn_variants(s.q_rad, m)
+        ]
     if include_out_of_limits:
         return sols
     inside = [s for s in sols if s.within_limits]

@@ -42,10 +42,12 @@ def multiply(p: ArrayLike, q: ArrayLike) -> np.ndarray:
 
 def _product(pw, px, py, pz, qw, qx, qy, qz):
     """The components of p ⊗ q, from floats or from arrays alike."""
-    return (pw * qw - px * qx - py * qy - pz * qz,
-            pw * qx + px * qw + py * qz - pz * qy,
-            pw * qy - px * qz + py * qw + pz * qx,
-            pw * qz + px * qy - py * qx + pz * qw)
+    return (
+        pw * qw - px * qx - py * qy - pz * qz,
+        pw * qx + px * qw + py * qz - pz * qy,
+        pw * qy - px * qz + py * qw + pz * qx,
+        pw * qz + px * qy - py * qx + pz * qw,
+    )
 
 
 def conjugate(q: ArrayLike) -> np.ndarray:
@@ -102,9 +104,11 @@ def to_matrix(q: ArrayLike) -> np.ndarray:
 
 def _matrix_rows(w, x, y, z):
     """The rows of the rotation matrix of (w, x, y, z), from floats or from arrays alike."""
-    return ((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
-            (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
-            (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
+    return (
+        (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+        (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+        (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
+    )
 
 
 def from_matrix(rot: ArrayLike) -> np.ndarray:
@@ -130,12 +134,15 @@ def euler_to_quaternion(euler: ArrayLike) -> np.ndarray:
     cr, sr = np.cos(0.5 * e[..., 0]), np.sin(0.5 * e[..., 0])
     cp, sp = np.cos(0.5 * e[..., 1]), np.sin(0.5 * e[..., 1])
     cy, sy = np.cos(0.5 * e[..., 2]), np.sin(0.5 * e[..., 2])
-    return np.stack([
-        cy * cp * cr + sy * sp * sr,
-        cy * cp * sr - sy * sp * cr,
-        cy * sp * cr + sy * cp * sr,
-        sy * cp * cr - cy * sp * sr,
-    ], axis=-1)
+    return np.stack(
+        [
+            cy * cp * cr + sy * sp * sr,
+            cy * cp * sr - sy * sp * cr,
+            cy * sp * cr + sy * cp * sr,
+            sy * cp * cr - cy * sp * sr,
+        ],
+        axis=-1,
+    )
 
 
 def quaternion_to_euler(q: ArrayLike) -> np.ndarray:

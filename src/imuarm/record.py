@@ -24,9 +24,13 @@ SAMPLE_SCHEMA = {
     "description": "One device sample in raw counts (docs/recording.md)",
     "type": "object",
     "properties": {
-        "seq": {"type": "integer"}, "t_dev_s": {"type": "number"}, "t_host_s": {"type": "number"},
-        "acc": {"type": "array", "items": {"type": "integer"}}, "gyr": {"type": "array", "items": {"type": "integer"}},
-        "mag": {"type": "array", "items": {"type": "integer"}}, "temp": {"type": "integer"},
+        "seq": {"type": "integer"},
+        "t_dev_s": {"type": "number"},
+        "t_host_s": {"type": "number"},
+        "acc": {"type": "array", "items": {"type": "integer"}},
+        "gyr": {"type": "array", "items": {"type": "integer"}},
+        "mag": {"type": "array", "items": {"type": "integer"}},
+        "temp": {"type": "integer"},
         "flags": {"type": "integer"},
     },
 }
@@ -51,10 +55,13 @@ class Recorder:
         self._json_channels: dict[str, int] = {}
         self._link: DeviceLink | None = None
         self._session = {
-            "imuarm_version": imuarm.__version__, "protocol_version": str(fr.PROTOCOL_VERSION),
-            "schema_hash": f"{m.SCHEMA_HASH:08x}", "source": source,
+            "imuarm_version": imuarm.__version__,
+            "protocol_version": str(fr.PROTOCOL_VERSION),
+            "schema_hash": f"{m.SCHEMA_HASH:08x}",
+            "source": source,
             "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-            "wall_start_ns": str(self._t0_wall_ns)}
+            "wall_start_ns": str(self._t0_wall_ns),
+        }
 
     def attach(self, link: DeviceLink) -> "Recorder":
         """Record everything the link reads, writes and decodes from now on."""
@@ -85,8 +92,7 @@ class Recorder:
         self._add(topic, self._json_channels[topic], log_ns, json.dumps(obj).encode())
 
     def _add(self, topic: str, channel: int, log_ns: int, data: bytes) -> None:
-        self._writer.add_message(channel, log_time=log_ns, data=data, publish_time=log_ns,
-                                 sequence=self._count[topic])
+        self._writer.add_message(channel, log_time=log_ns, data=data, publish_time=log_ns, sequence=self._count[topic])
         self._count[topic] += 1
 
     def close(self) -> None:
@@ -117,8 +123,10 @@ def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:
 def read_samples(path: str | Path) -> list[DeviceSample]:
     """The decoded samples stored in a recording, in order."""
     with open(path, "rb") as f:
-        return [DeviceSample(**{k: tuple(v) if isinstance(v, list) else v for k, v in json.loads(msg.data).items()})
-                for _s, _c, msg in make_reader(f).iter_messages(topics=[TOPIC_SAMPLE])]
+        return [
+            DeviceSample(**{k: tuple(v) if isinstance(v, list) else v for k, v in json.loads(msg.data).items()})
+            for _s, _c, msg in make_reader(f).iter_messages(topics=[TOPIC_SAMPLE])
+        ]
 
 
 class ReplayTransport:
@@ -140,15 +148,17 @@ class ReplayTransport:
         wall0_ns = int(session.get("wall_start_ns", 0))
         host0_s = float(session.get("host_clock_start_s", 0.0))
         with open(path, "rb") as f:
-            chunks = [(host0_s + (msg.log_time - wall0_ns) * 1e-9, bytes(msg.data))
-                      for _s, _c, msg in make_reader(f).iter_messages(topics=[TOPIC_RX])]
+            chunks = [
+                (host0_s + (msg.log_time - wall0_ns) * 1e-9, bytes(msg.data))
+                for _s, _c, msg in make_reader(f).iter_messages(topics=[TOPIC_RX])
+            ]
         return cls(chunks)
 
     @classmethod
     def from_capture(cls, path: str | Path, chunk_size: int = 4096) -> "ReplayTransport":
         """A raw byte capture of the link (e.g. `cat /dev/ttyUSB0 > capture.bin`): no timestamps, one chunk at a time."""
         data = Path(path).read_bytes()
-        return cls([(0.0, data[i:i + chunk_size]) for i in range(0, len(data), chunk_size)])
+        return cls([(0.0, data[i : i + chunk_size]) for i in range(0, len(data), chunk_size)])
 
     def write(self, data: bytes) -> None:
         pass
@@ -181,5 +191,5 @@ def open_replay(path: str | Path) -> DeviceLink:
 def same_samples(a: list[DeviceSample], b: list[DeviceSample], host_tol_s: float = 1e-6) -> bool:
     """Equal samples, host times allowed to differ by the rounding of a recording's nanosecond log times."""
     return len(a) == len(b) and all(
-        x == y._replace(t_host_s=x.t_host_s) and abs(x.t_host_s - y.t_host_s) <= host_tol_s
-        for x, y in zip(a, b))
+        x == y._replace(t_host_s=x.t_host_s) and abs(x.t_host_s - y.t_host_s) <= host_tol_s for x, y in zip(a, b)
+    )

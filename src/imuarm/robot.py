@@ -48,8 +48,10 @@ class TcpLines:
         try:
             self._sock = socket.create_connection((host, port), timeout=timeout_s)
         except OSError as exc:
-            raise ConnectionLost(f"cannot connect to the controller at {host}:{port}: {exc.strerror or exc}; "
-                                 "is the program running and the port right?") from None
+            raise ConnectionLost(
+                f"cannot connect to the controller at {host}:{port}: {exc.strerror or exc}; "
+                "is the program running and the port right?"
+            ) from None
         self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self._buf = b""
         self.peer = f"{host}:{port}"
@@ -107,9 +109,16 @@ class RobotStatus:
         if len(f) < 19:
             raise RobotError(cp.ErrCode.MALFORMED, f"status with {len(f)} fields, expected 19")
         nums = [float(x) for x in f[1:16]]
-        return cls(state=f[0], q_rad=np.radians(nums[0:6]), tcp_pose=_pose_from_mm_deg(nums[6:12]),
-                   tcp_vel_m_s=np.array(nums[12:15]) * MM, power=f[16], error=int(f[17]), stop_reason=f[18],
-                   t_s=t_s)
+        return cls(
+            state=f[0],
+            q_rad=np.radians(nums[0:6]),
+            tcp_pose=_pose_from_mm_deg(nums[6:12]),
+            tcp_vel_m_s=np.array(nums[12:15]) * MM,
+            power=f[16],
+            error=int(f[17]),
+            stop_reason=f[18],
+            t_s=t_s,
+        )
 
 
 def _pose_from_mm_deg(v) -> np.ndarray:
@@ -157,7 +166,9 @@ class RobotClient:
         while True:
             line = self.lines.recv_line(max(0.0, deadline - self.lines.now()))
             if line is None:
-                raise ConnectionLost(f"no reply to {command} within {self.timeout_s if timeout_s is None else timeout_s:.1f} s")
+                raise ConnectionLost(
+                    f"no reply to {command} within {self.timeout_s if timeout_s is None else timeout_s:.1f} s"
+                )
             reply = cp.parse_reply(line)
             if reply.seq == seq:
                 if not reply.ok:
@@ -169,7 +180,9 @@ class RobotClient:
     def hello(self) -> tuple[str, ...]:
         values = self.request("HELLO", cp.PROTOCOL_VERSION)
         if len(values) < 4 or values[0] != "imuarm-ctrl" or values[1] != str(cp.PROTOCOL_VERSION):
-            raise RobotError(cp.ErrCode.VERSION, f"not an imuarm controller of protocol {cp.PROTOCOL_VERSION}: {values}")
+            raise RobotError(
+                cp.ErrCode.VERSION, f"not an imuarm controller of protocol {cp.PROTOCOL_VERSION}: {values}"
+            )
         self.info = values
         return values
 
@@ -245,7 +258,7 @@ class RobotClient:
         while True:
             v = self.request("LOGGET", first, 12)
             total, count = int(v[0]), int(v[1])
-            rows += [[float(x) for x in v[2 + 7 * i: 9 + 7 * i]] for i in range(count)]
+            rows += [[float(x) for x in v[2 + 7 * i : 9 + 7 * i]] for i in range(count)]
             first += count
             if count == 0 or first >= total:
                 break

@@ -38,7 +38,7 @@ def value_text(v, quote_strings: bool = True) -> str:
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(value_text(x, quote_strings) for x in v) + "]"
     if isinstance(v, str):
-        text = yaml.safe_dump(v, default_style='"' if quote_strings else None, width=10 ** 6)
+        text = yaml.safe_dump(v, default_style='"' if quote_strings else None, width=10**6)
         return text.strip().removesuffix("...").strip()
     if isinstance(v, numbers.Integral):
         return str(int(v))

@@ -29,6 +29,7 @@ def endpoint(request):
     from imuarm.sim.arm import ArmSim
     from imuarm.sim.controller import ControllerProgram
     from imuarm.sim.controller_server import ControllerServer, RealtimeController
+
     arm = ArmSim(q0_rad=START_Q_RAD)
     server = ControllerServer(ControllerProgram(arm), port=0, monitor_port=0)
     with RealtimeController(server, arm.advance):

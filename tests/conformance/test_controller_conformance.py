@@ -43,19 +43,22 @@ def test_another_protocol_version_is_refused(robot):
     assert (reply.seq, reply.ok, reply.code) == (7, False, cp.ErrCode.VERSION)
 
 
-@pytest.mark.parametrize("line, code, seq", [
-    ("hello\r\n", cp.ErrCode.MALFORMED, 0),
-    (",STATUS\r\n", cp.ErrCode.MALFORMED, 0),
-    ("0,STATUS\r\n", cp.ErrCode.MALFORMED, 0),
-    ("12,FLY,1,2\r\n", cp.ErrCode.UNKNOWN_COMMAND, 12),
-    ("13,GOJ,0,0,0\r\n", cp.ErrCode.FIELD_COUNT, 13),
-    ("14,GOJ,0,-30,60,0,-60,1e1\r\n", cp.ErrCode.BAD_FIELD, 14),
-    ("15,GOJ,0,-30,60,0,-60,abc\r\n", cp.ErrCode.BAD_FIELD, 15),
-    ("16,GOJ,0,-30,60,0,-60,1.1234567\r\n", cp.ErrCode.BAD_FIELD, 16),
-    ("17,MOTOR,MAYBE\r\n", cp.ErrCode.BAD_FIELD, 17),
-    ("18,VEL,0,0\r\n", cp.ErrCode.FIELD_COUNT, 18),
-    ("19,MOVE,1,2,3,4,5,6,XP\r\n", cp.ErrCode.BAD_FIELD, 19),
-])
+@pytest.mark.parametrize(
+    "line, code, seq",
+    [
+        ("hello\r\n", cp.ErrCode.MALFORMED, 0),
+        (",STATUS\r\n", cp.ErrCode.MALFORMED, 0),
+        ("0,STATUS\r\n", cp.ErrCode.MALFORMED, 0),
+        ("12,FLY,1,2\r\n", cp.ErrCode.UNKNOWN_COMMAND, 12),
+        ("13,GOJ,0,0,0\r\n", cp.ErrCode.FIELD_COUNT, 13),
+        ("14,GOJ,0,-30,60,0,-60,1e1\r\n", cp.ErrCode.BAD_FIELD, 14),
+        ("15,GOJ,0,-30,60,0,-60,abc\r\n", cp.ErrCode.BAD_FIELD, 15),
+        ("16,GOJ,0,-30,60,0,-60,1.1234567\r\n", cp.ErrCode.BAD_FIELD, 16),
+        ("17,MOTOR,MAYBE\r\n", cp.ErrCode.BAD_FIELD, 17),
+        ("18,VEL,0,0\r\n", cp.ErrCode.FIELD_COUNT, 18),
+        ("19,MOVE,1,2,3,4,5,6,XP\r\n", cp.ErrCode.BAD_FIELD, 19),
+    ],
+)
 def test_malformed_requests_are_refused_and_have_no_effect(robot, line, code, seq):
     before = robot.status()
     reply = raw(robot, line)
@@ -88,8 +91,10 @@ def test_targets_outside_limits_reach_or_workspace_are_refused_without_moving(ro
     before = robot.status()
     beyond_j1 = START_Q_RAD + np.radians([175.0, 0, 0, 0, 0, 0])
     far = _pose_m(2000, 0, 300, 0, 180, 0)  # 2 m away: beyond the C3's 0.665 m reach
-    for call, code in [(lambda: robot.go_joints(beyond_j1), cp.ErrCode.JOINT_LIMIT),
-                       (lambda: robot.go_pose(far), cp.ErrCode.UNREACHABLE)]:
+    for call, code in [
+        (lambda: robot.go_joints(beyond_j1), cp.ErrCode.JOINT_LIMIT),
+        (lambda: robot.go_pose(far), cp.ErrCode.UNREACHABLE),
+    ]:
         with pytest.raises(RobotError) as err:
             call()
         assert err.value.code == code
@@ -180,6 +185,7 @@ def test_a_dropped_command_connection_stops_the_arm(endpoint, monitor):
 
 def test_monitor_streams_state_at_100_hz_to_every_observer(endpoint, monitor):
     from imuarm.robot import Monitor
+
     second = Monitor.connect(endpoint[1])
     try:
         times = [monitor.read(1.0).t_s for _ in range(60)]

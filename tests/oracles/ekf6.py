@@ -55,22 +55,26 @@ def euler_trig(euler, cos_min: float) -> Trig:
 
 def w_matrix(t: Trig) -> np.ndarray:
     """Eq. 2: W(euler), the map from body rates to Euler rates."""
-    return np.array([
-        [1.0, t.sphi * t.tan_theta, t.cphi * t.tan_theta],
-        [0.0, t.cphi, -t.sphi],
-        [0.0, t.sphi * t.sec_theta, t.cphi * t.sec_theta],
-    ])
+    return np.array(
+        [
+            [1.0, t.sphi * t.tan_theta, t.cphi * t.tan_theta],
+            [0.0, t.cphi, -t.sphi],
+            [0.0, t.sphi * t.sec_theta, t.cphi * t.sec_theta],
+        ]
+    )
 
 
 def v_matrix(t: Trig, omega) -> np.ndarray:
     """Eq. 5: V = d(W ω)/d(euler); with a = q sφ + r cφ and b = q cφ − r sφ (docs/attitude.md)."""
     a = omega[1] * t.sphi + omega[2] * t.cphi
     b = omega[1] * t.cphi - omega[2] * t.sphi
-    return np.array([
-        [b * t.tan_theta, a * t.sec_theta * t.sec_theta, 0.0],
-        [-a, 0.0, 0.0],
-        [b * t.sec_theta, a * t.tan_theta * t.sec_theta, 0.0],
-    ])
+    return np.array(
+        [
+            [b * t.tan_theta, a * t.sec_theta * t.sec_theta, 0.0],
+            [-a, 0.0, 0.0],
+            [b * t.sec_theta, a * t.tan_theta * t.sec_theta, 0.0],
+        ]
+    )
 
 
 def euler_rate(euler, omega, cos_min: float):
@@ -105,8 +109,14 @@ def euler_to_quaternion(euler) -> np.ndarray:
     cr, sr = math.cos(0.5 * euler[0]), math.sin(0.5 * euler[0])
     cp, sp = math.cos(0.5 * euler[1]), math.sin(0.5 * euler[1])
     cy, sy = math.cos(0.5 * euler[2]), math.sin(0.5 * euler[2])
-    return np.array([cy * cp * cr + sy * sp * sr, cy * cp * sr - sy * sp * cr,
-                     cy * sp * cr + sy * cp * sr, sy * cp * cr - cy * sp * sr])
+    return np.array(
+        [
+            cy * cp * cr + sy * sp * sr,
+            cy * cp * sr - sy * sp * cr,
+            cy * sp * cr + sy * cp * sr,
+            sy * cp * cr - cy * sp * sr,
+        ]
+    )
 
 
 class Ekf6:

@@ -35,8 +35,19 @@ from imuarm.quaternion import quaternion_to_euler
 from imuarm.teleop.config import MODES, TeleopConfig
 from imuarm.teleop.laws import _check_quaternion, _one_quaternion  # input checks, not the law: shared
 
-__all__ = ["ROLL", "PITCH", "YAW", "NO_AXIS", "AXIS_NAMES", "LawOutput", "ControlLaw", "velocity_commands",
-           "wrap_angle", "law_angles", "within_deadbands"]
+__all__ = [
+    "ROLL",
+    "PITCH",
+    "YAW",
+    "NO_AXIS",
+    "AXIS_NAMES",
+    "LawOutput",
+    "ControlLaw",
+    "velocity_commands",
+    "wrap_angle",
+    "law_angles",
+    "within_deadbands",
+]
 
 ROLL, PITCH, YAW, NO_AXIS = 0, 1, 2, -1
 """Indices of the three input angles (and of the seed law's active axis; NO_AXIS: none)."""
@@ -91,7 +102,7 @@ def _continuous_speeds(a: np.ndarray, cfg: TeleopConfig, vmax: float) -> np.ndar
     db = _deadbands(cfg)
     u = np.clip((np.abs(a) - db) / (cfg.full_speed_angle_rad - db), 0.0, 1.0)
     if cfg.curve_exponent != 1.0:
-        u = u ** cfg.curve_exponent
+        u = u**cfg.curve_exponent
     return np.sign(a) * u * vmax
 
 
@@ -236,8 +247,9 @@ def _desired_continuous(a: np.ndarray, cfg: TeleopConfig, axes, signs, vmax: flo
 # --------------------------------------------------------------------------------------------------------- batch
 
 
-def velocity_commands(quat_wxyz: ArrayLike, rate_hz: float, mode: str | None = None,
-                      config: TeleopConfig | None = None) -> np.ndarray:
+def velocity_commands(
+    quat_wxyz: ArrayLike, rate_hz: float, mode: str | None = None, config: TeleopConfig | None = None
+) -> np.ndarray:
     """The law applied to a recording of attitudes (N, 4) at rate_hz, engaged at the first sample: (N, 3) mm/s.
 
     Equal, to the bit, to ``ControlLaw.engage(q[0])`` followed by ``step(q[k], 1/rate_hz)`` for every k (times

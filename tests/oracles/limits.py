@@ -30,15 +30,15 @@ def braking_speed(distance_m: float, decel_m_s2: float, reaction_time_s: float) 
     if distance_m <= 0.0:
         return 0.0
     # the root of v²/(2a) + v·t_r − d = 0, written without the cancellation of a·(−t_r + √(t_r² + 2d/a))
-    return 2.0 * distance_m / (reaction_time_s + math.sqrt(reaction_time_s ** 2 + 2.0 * distance_m / decel_m_s2))
+    return 2.0 * distance_m / (reaction_time_s + math.sqrt(reaction_time_s**2 + 2.0 * distance_m / decel_m_s2))
 
 
 @dataclass(frozen=True)
 class Kinematics:
-    jac_inv: np.ndarray | None   # None at a singularity (cond J ≥ _COND_SINGULAR)
+    jac_inv: np.ndarray | None  # None at a singularity (cond J ≥ _COND_SINGULAR)
     cond: float
     measures: kin.SingularityMeasures
-    measure_grads: np.ndarray    # (3, 6): ∂(wrist, elbow, shoulder_m)/∂q
+    measure_grads: np.ndarray  # (3, 6): ∂(wrist, elbow, shoulder_m)/∂q
 
 
 def kinematics_at(q: np.ndarray, model: kin.C3Model) -> Kinematics:
@@ -51,8 +51,11 @@ def kinematics_at(q: np.ndarray, model: kin.C3Model) -> Kinematics:
     grads = np.empty((3, 6))
     for j in range(6):
         ahead = kin.singularity_measures(q + h * np.eye(6)[j], model)
-        grads[:, j] = ((ahead.wrist - now.wrist) / h, (ahead.elbow - now.elbow) / h,
-                       (ahead.shoulder_m - now.shoulder_m) / h)
+        grads[:, j] = (
+            (ahead.wrist - now.wrist) / h,
+            (ahead.elbow - now.elbow) / h,
+            (ahead.shoulder_m - now.shoulder_m) / h,
+        )
     return Kinematics(jac_inv, cond, now, grads)
 
 
@@ -69,8 +72,14 @@ class Limits:
         v = self._clamp(np.asarray(v_in, float).reshape(3), self.config.speed_limit_m_s, "speed", 1e3, "mm/s", iv)
         w = None
         if w_in is not None:
-            w = self._clamp(np.asarray(w_in, float).reshape(3), self.config.angular_speed_limit_rad_s,
-                            "angular speed", 180.0 / math.pi, "°/s", iv)
+            w = self._clamp(
+                np.asarray(w_in, float).reshape(3),
+                self.config.angular_speed_limit_rad_s,
+                "angular speed",
+                180.0 / math.pi,
+                "°/s",
+                iv,
+            )
         v = self._workspace(v, p, iv)
         s = self._joint_scale(np.asarray(q, float), v, np.zeros(3) if w is None else w, iv)
         v = v * s
@@ -82,8 +91,13 @@ class Limits:
         n = math.sqrt(float(v.dot(v)))
         if n <= limit:
             return v.copy()
-        iv.append(Intervention(Code.SPEED_CLAMP, f"{what} {n * unit_scale:.0f} {unit} clamped to "
-                               f"{limit * unit_scale:.0f} {unit}", limit / n))
+        iv.append(
+            Intervention(
+                Code.SPEED_CLAMP,
+                f"{what} {n * unit_scale:.0f} {unit} clamped to {limit * unit_scale:.0f} {unit}",
+                limit / n,
+            )
+        )
         return v * (limit / n)
 
     def _workspace(self, v: np.ndarray, p: np.ndarray, iv) -> np.ndarray:
@@ -102,9 +116,14 @@ class Limits:
                 continue
             wall = f"{axis} {'max' if toward_max else 'min'} {(hi[i] if toward_max else lo[i]) * 1e3:.0f} mm"
             code = Code.WORKSPACE_HALT if vmax == 0.0 else Code.WORKSPACE_SLOWDOWN
-            iv.append(Intervention(code, f"workspace wall {wall} {max(d, 0.0) * 1e3:.1f} mm away: v{axis} "
-                                   f"{out[i] * 1e3:+.0f} → {math.copysign(vmax, out[i]) * 1e3:+.0f} mm/s",
-                                   vmax / abs(out[i])))
+            iv.append(
+                Intervention(
+                    code,
+                    f"workspace wall {wall} {max(d, 0.0) * 1e3:.1f} mm away: v{axis} "
+                    f"{out[i] * 1e3:+.0f} → {math.copysign(vmax, out[i]) * 1e3:+.0f} mm/s",
+                    vmax / abs(out[i]),
+                )
+            )
             out[i] = math.copysign(vmax, out[i])
         return np.array(out)
 
@@ -136,18 +155,33 @@ class Limits:
         now = kc.measures
         # ṁ = ∇m · q̇
         wrist_dot, elbow_dot, shoulder_dot = kc.measure_grads @ qdot
-        for name, joint, m, mdot, limit_rad in (("wrist", "J5 {:.1f}° from 0°", now.wrist, wrist_dot,
-                                                 cfg.wrist_singularity_rad),
-                                                ("elbow", "J3 {:.1f}° from 90°", now.elbow, elbow_dot,
-                                                 cfg.elbow_singularity_rad)):
-            yield (Code.SINGULARITY_SLOWDOWN, Code.SINGULARITY_HALT, m, math.sin(limit_rad), float(mdot),
-                   lambda name=name, joint=joint, m=m, limit_rad=limit_rad:
-                   f"{name} singularity: {joint.format(math.degrees(math.asin(min(m, 1.0))))} "
-                   f"(stop at {math.degrees(limit_rad):.1f}°)")
+        for name, joint, m, mdot, limit_rad in (
+            ("wrist", "J5 {:.1f}° from 0°", now.wrist, wrist_dot, cfg.wrist_singularity_rad),
+            ("elbow", "J3 {:.1f}° from 90°", now.elbow, elbow_dot, cfg.elbow_singularity_rad),
+        ):
+            yield (
+                Code.SINGULARITY_SLOWDOWN,
+                Code.SINGULARITY_HALT,
+                m,
+                math.sin(limit_rad),
+                float(mdot),
+                lambda name=name, joint=joint, m=m, limit_rad=limit_rad: (
+                    f"{name} singularity: {joint.format(math.degrees(math.asin(min(m, 1.0))))} "
+                    f"(stop at {math.degrees(limit_rad):.1f}°)"
+                ),
+            )
         m0 = cfg.shoulder_singularity_m
-        yield (Code.SINGULARITY_SLOWDOWN, Code.SINGULARITY_HALT, now.shoulder_m, m0, float(shoulder_dot),
-               lambda: f"shoulder singularity: wrist centre {now.shoulder_m * 1e3:.0f} mm from the J1 axis "
-                       f"(stop at {m0 * 1e3:.0f} mm)")
+        yield (
+            Code.SINGULARITY_SLOWDOWN,
+            Code.SINGULARITY_HALT,
+            now.shoulder_m,
+            m0,
+            float(shoulder_dot),
+            lambda: (
+                f"shoulder singularity: wrist centre {now.shoulder_m * 1e3:.0f} mm from the J1 axis "
+                f"(stop at {m0 * 1e3:.0f} mm)"
+            ),
+        )
 
     def _joint_limit_scale(self, q: np.ndarray, qdot: np.ndarray, iv) -> float:
         """Margin m = q_max − q (closing at −q̇) and q − q_min (closing at q̇); s = min(1, (m − m₀)/(−ṁ·T_h))."""
@@ -167,9 +201,15 @@ class Limits:
         for k in (k for k in range(12) if s[k] < 1.0):
             i, limit = k % 6, (model.q_max if k < 6 else model.q_min)[k % 6]
             code = Code.JOINT_LIMIT_HALT if s[k] == 0.0 else Code.JOINT_LIMIT_SLOWDOWN
-            iv.append(Intervention(code, f"J{i + 1} {math.degrees(m[k]):.1f}° from its {math.degrees(limit):+.0f}° "
-                                   f"limit (stop at {math.degrees(cfg.joint_margin_rad):.1f}°), closing at "
-                                   f"{math.degrees(-mdot[k]):.1f}°/s: speed × {s[k]:.2f}", float(s[k])))
+            iv.append(
+                Intervention(
+                    code,
+                    f"J{i + 1} {math.degrees(m[k]):.1f}° from its {math.degrees(limit):+.0f}° "
+                    f"limit (stop at {math.degrees(cfg.joint_margin_rad):.1f}°), closing at "
+                    f"{math.degrees(-mdot[k]):.1f}°/s: speed × {s[k]:.2f}",
+                    float(s[k]),
+                )
+            )
         return float(min(s))
 
     def _kinematics_at(self, q: np.ndarray) -> Kinematics:

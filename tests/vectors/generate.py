@@ -39,8 +39,9 @@ RECORDS = [
     m.Sample((0x7F, 0x100, -256), (1, -1, 255), (0, 0, 0), 32767, 0),
     m.Attitude((_f32(0.7071067811865476), 0.0, _f32(-0.7071067811865476), _f32(1e-7)), 0x03),
     m.Attitude((1.0, 0.0, 0.0, 0.0), 0),
-    m.Ack(0x41, 7, 0, m.IdentifyInfo(0xC0FFEE01, 1, 2, 3, 1, m.SCHEMA_HASH, 1, 1, 2, 3, 100, 16, 3, 1, 6, 1,
-                                     512).pack()),
+    m.Ack(
+        0x41, 7, 0, m.IdentifyInfo(0xC0FFEE01, 1, 2, 3, 1, m.SCHEMA_HASH, 1, 1, 2, 3, 100, 16, 3, 1, 6, 1, 512).pack()
+    ),
     m.Ack(0x44, 65535, 3, b""),
     m.Status(0x05, 65535, 2, 0, 4294967295),
     m.Ping(0xDEADBEEF),
@@ -60,9 +61,20 @@ RECORDS = [
 ]
 
 # Hand-worked COBS cases (the examples of Cheshire & Baker's encoding rules).
-COBS_CASES = [b"", b"\x00", b"\x00\x00", b"\x11\x22\x00\x33", b"\x11\x22\x33\x44", b"\x11\x00\x00\x00",
-              bytes(range(1, 254)), bytes(range(1, 255)), bytes(range(1, 256)), bytes(range(0, 256)),
-              bytes(range(2, 256)) + b"\x00", bytes(range(3, 256)) + b"\x00\x01"]
+COBS_CASES = [
+    b"",
+    b"\x00",
+    b"\x00\x00",
+    b"\x11\x22\x00\x33",
+    b"\x11\x22\x33\x44",
+    b"\x11\x00\x00\x00",
+    bytes(range(1, 254)),
+    bytes(range(1, 255)),
+    bytes(range(1, 256)),
+    bytes(range(0, 256)),
+    bytes(range(2, 256)) + b"\x00",
+    bytes(range(3, 256)) + b"\x00\x01",
+]
 
 CRC_CASES = [b"123456789", b"", b"\x00", b"\xff\xff", bytes(range(32))]
 
@@ -88,14 +100,18 @@ def _bad_cases() -> list[tuple[bytes, str]]:
 
 def lines() -> list[str]:
     """Every record line of frames.txt, in order."""
-    out = ["# Golden vectors of the device protocol; written by tests/vectors/generate.py, do not edit.",
-           f"schema_hash {m.SCHEMA_HASH:08x}"]
+    out = [
+        "# Golden vectors of the device protocol; written by tests/vectors/generate.py, do not edit.",
+        f"schema_hash {m.SCHEMA_HASH:08x}",
+    ]
     out += [f"crc {_hex(d)} {fr.crc16(d):04x}" for d in CRC_CASES]
     out += [f"cobs {_hex(d)} {_hex(fr.cobs_encode(d))}" for d in COBS_CASES]
     for i, rec in enumerate(RECORDS):
         payload = rec.pack()
-        out.append(f"msg {rec.NAME} {_hex(payload)} "
-                   + " ".join(f"{name}={_value(getattr(rec, name))}" for name, _, _ in rec.FIELDS))
+        out.append(
+            f"msg {rec.NAME} {_hex(payload)} "
+            + " ".join(f"{name}={_value(getattr(rec, name))}" for name, _, _ in rec.FIELDS)
+        )
         if rec.NAME in m.MsgType.__members__:
             seq, t_us = (i * 7919) % 65536, (i * 2654435761) % 2**32
             wire = m.encode(rec, seq, t_us)

@@ -35,8 +35,9 @@ def _names_of(title: str) -> tuple[list[str], str]:
         if title.endswith(" " + k):
             title, kind = title[: -len(k) - 1].strip(), k
             break
-    kind = {"Statements": "Statement", "Statment": "Statement", "Functions": "Function",
-            "function": "Function"}.get(kind, kind)
+    kind = {"Statements": "Statement", "Statment": "Statement", "Functions": "Function", "function": "Function"}.get(
+        kind, kind
+    )
     if title.startswith("!"):  # "!...! Parallel Processing" is punctuation, not a name
         return [], kind
     parts = re.split(r"\s*(?:\.\.\.|…|,)\s*", title)
@@ -76,7 +77,7 @@ def general_constants(lines: list[str]) -> list[tuple[str, str, int]]:
     heads = [i for i, ln in enumerate(lines) if ln.strip() == "7.1 Appendix D: Predefined Constants"]
     if not heads:
         return []
-    body = [ln.strip() for ln in lines[heads[-1] + 1:] if ln.strip()]
+    body = [ln.strip() for ln in lines[heads[-1] + 1 :] if ln.strip()]
     page = 995  # the page of Appendix D's table (contents: "7.1 Appendix D: Predefined Constants 995")
     out = []
     for i, s in enumerate(body[:-1]):

@@ -31,16 +31,59 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 KEYWORDS_TSV = HERE / "keywords.tsv"
 
-TYPES = ("Boolean", "Byte", "Double", "Int32", "Int64", "Integer", "Long", "Real", "Short", "String", "UByte",
-         "UInt32", "UInt64", "UShort")
-TYPE_PAGES = {"Boolean": 167, "Byte": 181, "Double": 291, "Int32": 442, "Int64": 443, "Integer": 444, "Long": 522,
-              "Real": 672, "Short": 757, "String": 796, "UByte": 861, "UInt32": 863, "UInt64": 864, "UShort": 867}
+TYPES = (
+    "Boolean",
+    "Byte",
+    "Double",
+    "Int32",
+    "Int64",
+    "Integer",
+    "Long",
+    "Real",
+    "Short",
+    "String",
+    "UByte",
+    "UInt32",
+    "UInt64",
+    "UShort",
+)
+TYPE_PAGES = {
+    "Boolean": 167,
+    "Byte": 181,
+    "Double": 291,
+    "Int32": 442,
+    "Int64": 443,
+    "Integer": 444,
+    "Long": 522,
+    "Real": 672,
+    "Short": 757,
+    "String": 796,
+    "UByte": 861,
+    "UInt32": 863,
+    "UInt64": 864,
+    "UShort": 867,
+}
 
 # Words of statement syntax that have no section of their own, with the page whose syntax shows them.
 SYNTAX_WORDS = {
-    "as": 347, "byref": 347, "byval": 347, "preserve": 351, "to": 344, "step": 344, "while": 289, "until": 289,
-    "else": 419, "elseif": 419, "rot": 551, "normal": 912, "nopause": 912, "noemgabort": 912, "server": 577,
-    "client": 577, "none": 726, "forced": 639,
+    "as": 347,
+    "byref": 347,
+    "byval": 347,
+    "preserve": 351,
+    "to": 344,
+    "step": 344,
+    "while": 289,
+    "until": 289,
+    "else": 419,
+    "elseif": 419,
+    "rot": 551,
+    "normal": 912,
+    "nopause": 912,
+    "noemgabort": 912,
+    "server": 577,
+    "client": 577,
+    "none": 726,
+    "forced": 639,
 }
 
 # EPSON RC+ 5.0 array limits (ref. B-2 "General Differences", pp. 966-967): (global?, string?) -> elements
@@ -83,6 +126,7 @@ def _kw_ref(name: str) -> str:
 
 # ---- reading SPEL+ lines -----------------------------------------------------------------------------------------
 
+
 def strip_comment(line: str) -> tuple[str, str]:
     """(code, comment) of a line; a ' inside a string literal is not a comment (ref. p58: text after ' is dropped)."""
     in_string = False
@@ -90,7 +134,7 @@ def strip_comment(line: str) -> tuple[str, str]:
         if ch == '"':
             in_string = not in_string
         elif ch == "'" and not in_string:
-            return line[:i].rstrip(), line[i + 1:]
+            return line[:i].rstrip(), line[i + 1 :]
     return line.rstrip(), ""
 
 
@@ -133,9 +177,11 @@ class Line:
 @dataclass
 class Program:
     lines: list[Line]
-    defines: dict[str, tuple[str, int, str]]           # lower name -> (name, line, value) ; value text
-    functions: dict[str, tuple[str, str, int]]          # lower name -> (name, file, line)
-    variables: dict[tuple[str | None, str], tuple[str, str, int, str]]  # (function|None, lower) -> (name, file, line, type)
+    defines: dict[str, tuple[str, int, str]]  # lower name -> (name, line, value) ; value text
+    functions: dict[str, tuple[str, str, int]]  # lower name -> (name, file, line)
+    variables: dict[
+        tuple[str | None, str], tuple[str, str, int, str]
+    ]  # (function|None, lower) -> (name, file, line, type)
     labels: dict[tuple[str, str], tuple[str, str, int]]  # (function, lower) -> (name, file, line)
 
 
@@ -185,6 +231,7 @@ def read_program(paths: list[Path]) -> Program:
 
 # ---- rules -------------------------------------------------------------------------------------------------------
 
+
 def check_collisions(prog: Program) -> list[Finding]:
     out = []
     kw = keywords()
@@ -195,19 +242,33 @@ def check_collisions(prog: Program) -> list[Finding]:
     for name, f, n, what in declared:
         if name.lower() in kw or name.lower().rstrip("$") in kw and not name.endswith("$"):
             ref, page = _kw_ref(name)
-            out.append(Finding(f, n, "keyword-collision", f"{what} '{name}' is the SPEL+ keyword {ref}; rename it",
-                               page))
+            out.append(
+                Finding(f, n, "keyword-collision", f"{what} '{name}' is the SPEL+ keyword {ref}; rename it", page)
+            )
         elif name.lower() in SYNTAX_WORDS:
-            out.append(Finding(f, n, "keyword-collision", f"{what} '{name}' is a word of SPEL+ syntax; rename it",
-                               f"p{SYNTAX_WORDS[name.lower()]}"))
+            out.append(
+                Finding(
+                    f,
+                    n,
+                    "keyword-collision",
+                    f"{what} '{name}' is a word of SPEL+ syntax; rename it",
+                    f"p{SYNTAX_WORDS[name.lower()]}",
+                )
+            )
     return out
 
 
 def _known(prog: Program, name: str, function: str | None) -> bool:
     low = name.lower()
-    return (low in keywords() or low in SYNTAX_WORDS or low in prog.defines or low in prog.functions
-            or (function, low) in prog.variables or (None, low) in prog.variables
-            or (function, low) in prog.labels)
+    return (
+        low in keywords()
+        or low in SYNTAX_WORDS
+        or low in prog.defines
+        or low in prog.functions
+        or (function, low) in prog.variables
+        or (None, low) in prog.variables
+        or (function, low) in prog.labels
+    )
 
 
 def check_names(prog: Program) -> list[Finding]:
@@ -221,12 +282,18 @@ def check_names(prog: Program) -> list[Finding]:
             name = m.group(1)
             if re.fullmatch(r"[Ee]\d*", name) and m.start() > 0 and code[m.start() - 1].isdigit():
                 continue  # the exponent of a number literal
-            if name.lower() == "line" and re.match(r"\s+Input\b", code[m.end():], flags=re.I):
+            if name.lower() == "line" and re.match(r"\s+Input\b", code[m.end() :], flags=re.I):
                 continue  # the first word of Line Input (ref. p506, p507)
             if not _known(prog, name, ln.function):
-                out.append(Finding(ln.file, ln.number, "unknown-name",
-                                   f"'{name}' is neither declared by the program nor a keyword of the reference",
-                                   "keywords.tsv"))
+                out.append(
+                    Finding(
+                        ln.file,
+                        ln.number,
+                        "unknown-name",
+                        f"'{name}' is neither declared by the program nor a keyword of the reference",
+                        "keywords.tsv",
+                    )
+                )
     return out
 
 
@@ -244,8 +311,10 @@ def _motion_form(word: str, rest: str, page: int) -> str | None:
     if len(parts) == 2:
         cond = parts[1].strip()
         if cond and not re.fullmatch(r"Sw\(.+\)\s*=\s*(?:On|Off)", cond, flags=re.I):
-            return (f"{word} documents only a bare Till or Till Sw(n) = On|Off on its line, not Till {cond}: set "
-                    f"the condition with the Till statement (p829) and end the motion with a bare Till")
+            return (
+                f"{word} documents only a bare Till or Till Sw(n) = On|Off on its line, not Till {cond}: set "
+                f"the condition with the Till statement (p829) and end the motion with a bare Till"
+            )
     return None
 
 
@@ -262,8 +331,14 @@ def _nargs(rest: str, allowed: tuple[int, ...]) -> str | None:
 STATEMENT_FORMS = {
     "go": (353, lambda r: _motion_form("Go", r, 353)),
     "move": (551, lambda r: _motion_form("Move", r, 551)),
-    "till": (829, lambda r: _re_form(r"(?:Sw|In|InW|Oport|Out|OutW|MemSw|MemIn|MemInW|Ctr)\(.+\)\s*"
-                                      r"(?:=|<>|>=|>|<|<=)\s*.+", r)),
+    "till": (
+        829,
+        lambda r: _re_form(
+            r"(?:Sw|In|InW|Oport|Out|OutW|MemSw|MemIn|MemInW|Ctr)\(.+\)\s*"
+            r"(?:=|<>|>=|>|<|<=)\s*.+",
+            r,
+        ),
+    ),
     "speed": (778, lambda r: _nargs(r, (1, 3))),
     "speeds": (787, lambda r: _nargs(r, (1, 3))),
     "speedr": (783, lambda r: _nargs(r, (1,))),
@@ -273,7 +348,10 @@ STATEMENT_FORMS = {
     "power": (639, lambda r: _re_form(r"(?:High|Low)(?:\s*,\s*Forced)?", r)),
     "motor": (549, lambda r: _re_form(r"(?:On|Off)", r)),
     "reset": (686, lambda r: _re_form(r"(?:Error)?", r)),
-    "xqt": (912, lambda r: _re_form(r"(?:[^,]+,\s*)?[A-Za-z_]\w*(?:\(.*\))?(?:\s*,\s*(?:Normal|NoPause|NoEmgAbort))?", r)),
+    "xqt": (
+        912,
+        lambda r: _re_form(r"(?:[^,]+,\s*)?[A-Za-z_]\w*(?:\(.*\))?(?:\s*,\s*(?:Normal|NoPause|NoEmgAbort))?", r),
+    ),
     "quit": (664, lambda r: _re_form(r"[A-Za-z_]\w*|\d+", r)),
     "memon": (539, lambda r: _nargs(r, (1,))),
     "memoff": (537, lambda r: _nargs(r, (1,))),
@@ -324,8 +402,15 @@ def check_forms(prog: Program) -> list[Finding]:
             continue
         if s.startswith("#"):
             if not re.fullmatch(r'#define\s+[A-Za-z_]\w*\s+\S.*|#include\s+"[^"]+"', s):
-                out.append(Finding(ln.file, ln.number, "statement-form", "expected #define NAME text or "
-                                   '#include "file"', "p58, p62"))
+                out.append(
+                    Finding(
+                        ln.file,
+                        ln.number,
+                        "statement-form",
+                        'expected #define NAME text or #include "file"',
+                        "p58, p62",
+                    )
+                )
             continue
         m = re.match(r"([A-Za-z_]\w*\$?)\s*(.*)$", s)
         if not m:
@@ -347,9 +432,15 @@ def check_forms(prog: Program) -> list[Finding]:
             continue  # a call of the program's own function without Call (ref. Call p184)
         elif low in kw:
             ref, page = _kw_ref(word)
-            out.append(Finding(ln.file, ln.number, "statement-form",
-                               f"{ref}: no documented form of it is in the checker's table; read its page and add one",
-                               page))
+            out.append(
+                Finding(
+                    ln.file,
+                    ln.number,
+                    "statement-form",
+                    f"{ref}: no documented form of it is in the checker's table; read its page and add one",
+                    page,
+                )
+            )
         else:
             out.append(Finding(ln.file, ln.number, "statement-form", f"unknown statement '{word}'", "chapter 3"))
     return out
@@ -374,8 +465,15 @@ def check_limits(prog: Program) -> list[Finding]:
     for ln in prog.lines:
         for lit in re.findall(r'"([^"]*)"', ln.code):
             if len(lit) > STRING_MAX:
-                out.append(Finding(ln.file, ln.number, "rc5-limit",
-                                   f"string literal of {len(lit)} characters; a string holds {STRING_MAX}", "p796"))
+                out.append(
+                    Finding(
+                        ln.file,
+                        ln.number,
+                        "rc5-limit",
+                        f"string literal of {len(lit)} characters; a string holds {STRING_MAX}",
+                        "p796",
+                    )
+                )
         m = DECL.match(ln.code)
         if not m:
             continue
@@ -387,25 +485,48 @@ def check_limits(prog: Program) -> list[Finding]:
                 continue
             name, dims = dm.group(1), dm.group(2)
             if len(name.rstrip("$")) > NAME_MAX["variable"]:
-                out.append(Finding(ln.file, ln.number, "rc5-limit", f"variable name '{name}' is longer than "
-                                   f"{NAME_MAX['variable']} characters", "p351"))
+                out.append(
+                    Finding(
+                        ln.file,
+                        ln.number,
+                        "rc5-limit",
+                        f"variable name '{name}' is longer than {NAME_MAX['variable']} characters",
+                        "p351",
+                    )
+                )
             if is_string and not name.endswith("$"):
-                out.append(Finding(ln.file, ln.number, "statement-form",
-                                   f"String variable '{name}' must end in $", "p796"))
+                out.append(
+                    Finding(ln.file, ln.number, "statement-form", f"String variable '{name}' must end in $", "p796")
+                )
             if dims is None or not dims.strip():
                 continue
             bounds = [_int_value(prog, d) for d in split_top(dims)]
             if any(b is None for b in bounds):
-                out.append(Finding(ln.file, ln.number, "rc5-limit",
-                                   f"array '{name}': bound '{dims}' is not a number or a numeric #define", "p351"))
+                out.append(
+                    Finding(
+                        ln.file,
+                        ln.number,
+                        "rc5-limit",
+                        f"array '{name}': bound '{dims}' is not a number or a numeric #define",
+                        "p351",
+                    )
+                )
                 continue
             elements = math.prod(b + 1 for b in bounds)
             limit = RC5_ARRAY_LIMITS[(is_global, is_string)]
             if elements > limit:
                 scope = "global" if is_global else "local"
                 kind = "string" if is_string else "non-string"
-                out.append(Finding(ln.file, ln.number, "rc5-limit", f"array '{name}' has {elements} elements; EPSON "
-                                   f"RC+ 5.0 allows {limit} for a {scope} {kind} array", "B-2 pp. 966-967"))
+                out.append(
+                    Finding(
+                        ln.file,
+                        ln.number,
+                        "rc5-limit",
+                        f"array '{name}' has {elements} elements; EPSON "
+                        f"RC+ 5.0 allows {limit} for a {scope} {kind} array",
+                        "B-2 pp. 966-967",
+                    )
+                )
     for name, f, n in prog.functions.values():
         if len(name.rstrip("$")) > NAME_MAX["function"]:
             out.append(Finding(f, n, "rc5-limit", f"function name '{name}' is longer than 64 characters", "p347"))
@@ -420,9 +541,16 @@ def check_int16(prog: Program) -> list[Finding]:
     for ln in prog.lines:
         code = blank_strings(ln.code)
         if re.search(r"\bInt\s*\(", code, flags=re.I) and not re.match(r"\s*int16:\s*\S", ln.comment):
-            out.append(Finding(ln.file, ln.number, "int16", "Int returns an Integer (-32768..32767): say why the "
-                               "value fits with a comment \"' int16: <why>\", or use a Long computation",
-                               "p441, p444"))
+            out.append(
+                Finding(
+                    ln.file,
+                    ln.number,
+                    "int16",
+                    "Int returns an Integer (-32768..32767): say why the "
+                    'value fits with a comment "\' int16: <why>", or use a Long computation',
+                    "p441, p444",
+                )
+            )
     return out
 
 
@@ -452,9 +580,17 @@ def check_real(prog: Program) -> list[Finding]:
         if not m or ln.code.startswith(("If", "ElseIf", "For", "Do", "Loop")):
             continue
         if _var_type(prog, m.group(1), ln.function) == "Real" and REAL_SOURCES.search(m.group(2)):
-            out.append(Finding(ln.file, ln.number, "real-digits", f"Real '{m.group(1)}' takes a clock or a "
-                               "coordinate in mm: 6 digits lose milliseconds after 1000 s and 0.01 mm above 1000 "
-                               "mm; declare it Double", "p672, B-2 p966"))
+            out.append(
+                Finding(
+                    ln.file,
+                    ln.number,
+                    "real-digits",
+                    f"Real '{m.group(1)}' takes a clock or a "
+                    "coordinate in mm: 6 digits lose milliseconds after 1000 s and 0.01 mm above 1000 "
+                    "mm; declare it Double",
+                    "p672, B-2 p966",
+                )
+            )
     return out
 
 

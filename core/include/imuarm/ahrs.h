@@ -11,29 +11,28 @@
 extern "C" {
 #endif
 
-
 /* Status bits of imu_ahrs_get_status(). */
-#define IMU_AHRS_INITIALISING 0x01u /* the estimate is still converging from its start (first tau_acc / tau_mag) */
-#define IMU_AHRS_AT_REST 0x02u      /* gyro and accelerometer steady for rest_min_s: bias is measured directly */
+#define IMU_AHRS_INITIALISING 0x01u  /* the estimate is still converging from its start (first tau_acc / tau_mag) */
+#define IMU_AHRS_AT_REST 0x02u       /* gyro and accelerometer steady for rest_min_s: bias is measured directly */
 #define IMU_AHRS_MAG_DISTURBED 0x04u /* field norm or dip away from the learned reference: heading not corrected */
 #define IMU_AHRS_ACC_REJECTED 0x08u  /* sustained acceleration: the inclination correction was skipped */
 
 /* Parameters of the filter. Units are in the names; the defaults (imu_ahrs_settings_default) are documented
  * with their reasons in docs/attitude.md. A time constant of 0 switches that correction off. */
 typedef struct {
-    imu_real tau_acc_s;             /* time constant of the accelerometer low-pass in the almost-inertial frame */
-    imu_real tau_mag_s;             /* steady-state time constant of the heading correction */
-    imu_real gravity_m_s2;          /* local gravity, for acceleration rejection */
-    imu_real acc_rejection_m_s2;    /* reject inclination corrections when |low-passed acc| - g exceeds this */
-    imu_real rest_gyr_rad_s;        /* rest: RMS of the bias-corrected rate below this */
-    imu_real rest_acc_m_s2;         /* rest: RMS deviation of the accelerometer from its low-pass below this */
-    imu_real rest_min_s;            /* rest: both steady for at least this long */
-    imu_real rest_filter_tau_s;     /* time constant of the rest detector's low-pass */
-    imu_real bias_sigma_init_rad_s; /* prior standard deviation of the gyro bias (also the cap of its variance) */
+    imu_real tau_acc_s;               /* time constant of the accelerometer low-pass in the almost-inertial frame */
+    imu_real tau_mag_s;               /* steady-state time constant of the heading correction */
+    imu_real gravity_m_s2;            /* local gravity, for acceleration rejection */
+    imu_real acc_rejection_m_s2;      /* reject inclination corrections when |low-passed acc| - g exceeds this */
+    imu_real rest_gyr_rad_s;          /* rest: RMS of the bias-corrected rate below this */
+    imu_real rest_acc_m_s2;           /* rest: RMS deviation of the accelerometer from its low-pass below this */
+    imu_real rest_min_s;              /* rest: both steady for at least this long */
+    imu_real rest_filter_tau_s;       /* time constant of the rest detector's low-pass */
+    imu_real bias_sigma_init_rad_s;   /* prior standard deviation of the gyro bias (also the cap of its variance) */
     imu_real bias_drift_rad_s_sqrt_s; /* bias random walk, rad/s per sqrt(s) */
     imu_real bias_sigma_rest_rad_s_sqrt_s;   /* noise of the rest measurement of the bias, rad/s per sqrt(s) */
     imu_real bias_sigma_motion_rad_s_sqrt_s; /* noise of the in-motion (inclination) measurement, rad/s per sqrt(s) */
-    imu_real bias_max_rad_s;        /* bias estimate clipped to +-this per axis */
+    imu_real bias_max_rad_s;                 /* bias estimate clipped to +-this per axis */
     imu_real mag_norm_rel;          /* disturbed when |m| differs from the reference by more than this fraction */
     imu_real mag_dip_rad;           /* disturbed when the dip differs from the reference by more than this */
     imu_real mag_new_s;             /* accept a new, consistent field after this long (while moving) */
@@ -50,10 +49,10 @@ extern const ImuAhrsSettings imu_ahrs_settings_default;
 
 /* Coefficients derived from the settings (and, for acc_lp, the gyro period: recomputed when dt changes). */
 typedef struct {
-    imu_real dt_s;        /* gyro sample period the coefficients are for */
-    imu_real acc_lp[3];   /* second-order low-pass of the accelerometer (lp2_step in ahrs.c), per sample */
-    imu_real slow_lp[3];  /* the same low-pass at the slow-step period */
-    imu_real k_rest;      /* rest low-pass gain per slow step */
+    imu_real dt_s;         /* gyro sample period the coefficients are for */
+    imu_real acc_lp[3];    /* second-order low-pass of the accelerometer (lp2_step in ahrs.c), per sample */
+    imu_real slow_lp[3];   /* the same low-pass at the slow-step period */
+    imu_real k_rest;       /* rest low-pass gain per slow step */
     imu_real inv_tau_mag2; /* 1 / tau_mag^2, the heading's process noise in normalised units */
 } ImuAhrsCoeffs;
 
@@ -78,14 +77,14 @@ typedef struct {
     ImuAhrsSettings settings;
     ImuAhrsCoeffs coeffs;
     /* orientation: q = q_head (+) q_inc (+) q_gyr, body -> almost-inertial -> inclination-corrected -> ENU */
-    imu_real q_gyr[4];     /* strapdown integration of the bias-corrected gyro */
-    imu_real q_inc[4];     /* inclination correction */
-    imu_real q_head[2];    /* heading correction (w, z) about the earth vertical */
-    imu_real q6[4];        /* q_inc (+) q_gyr, kept up to date */
-    imu_real gyr[3];       /* last bias-corrected rate, rad/s */
+    imu_real q_gyr[4];  /* strapdown integration of the bias-corrected gyro */
+    imu_real q_inc[4];  /* inclination correction */
+    imu_real q_head[2]; /* heading correction (w, z) about the earth vertical */
+    imu_real q6[4];     /* q_inc (+) q_gyr, kept up to date */
+    imu_real gyr[3];    /* last bias-corrected rate, rad/s */
     /* accelerometer low-pass in the almost-inertial frame: output and its rate */
     imu_real acc_lp[3], acc_lp_rate[3];
-    imu_real acc_init_s;   /* time since the first accelerometer sample */
+    imu_real acc_init_s; /* time since the first accelerometer sample */
     int32_t acc_init_n;
     /* gyro bias Kalman filter */
     imu_real bias[3];
@@ -97,18 +96,18 @@ typedef struct {
     imu_real rest_s;
     int rest_started;
     /* heading Kalman filter and magnetic disturbance logic */
-    imu_real head_p;       /* variance of the heading (normalised: measurement noise density 1) */
-    imu_real mag_dt_s;     /* time since the last magnetometer sample */
+    imu_real head_p;                    /* variance of the heading (normalised: measurement noise density 1) */
+    imu_real mag_dt_s;                  /* time since the last magnetometer sample */
     imu_real mag_ref_norm, mag_ref_dip; /* learned reference (dip in rad); norm <= 0: none yet */
-    imu_real mag_ref_s;    /* how long the reference has been averaged */
+    imu_real mag_ref_s;                 /* how long the reference has been averaged */
     imu_real mag_cand_norm, mag_cand_dip, mag_cand_s; /* candidate new reference and how long it held */
-    imu_real mag_init_s;   /* time since the first magnetometer sample */
+    imu_real mag_init_s;                              /* time since the first magnetometer sample */
     imu_real mag_undist_s, mag_reject_s;
     int mag_disturbed;
     int mag_seen;
     /* magnetometer latency estimator */
     imu_real delay_s;
-    imu_real delay_rc, delay_cc;  /* forgetting sums */
+    imu_real delay_rc, delay_cc; /* forgetting sums */
     imu_real mag_e_lp[3], cross_e_lp[3];
     int acc_rejected;
     ImuAhrsWindow win;
@@ -132,8 +131,7 @@ void imu_ahrs_update_acc(ImuAhrs *ahrs, const imu_real acc[3]);
 /* Correct heading with a magnetometer sample (any unit, body frame, calibrated). Never call it for 6D. */
 void imu_ahrs_update_mag(ImuAhrs *ahrs, const imu_real mag[3]);
 /* gyr, then acc, then mag (mag may be NULL: no new magnetometer sample). */
-void imu_ahrs_update(ImuAhrs *ahrs, const imu_real gyr[3], const imu_real acc[3], const imu_real mag[3],
-                     imu_real dt_s);
+void imu_ahrs_update(ImuAhrs *ahrs, const imu_real gyr[3], const imu_real acc[3], const imu_real mag[3], imu_real dt_s);
 
 /* Orientation (w, x, y, z), Hamilton, body -> ENU earth. */
 void imu_ahrs_get_quaternion(const ImuAhrs *ahrs, imu_real q[4]);
@@ -154,8 +152,8 @@ void imu_ahrs_set_bias(ImuAhrs *ahrs, const imu_real bias[3], imu_real sigma_rad
  * A row of acc or mag holding a NaN means "no sample of that sensor here" (sensors at different rates).
  * quat (n x 4) receives the orientation after each sample; status (n) and bias (n x 3) may be NULL.
  * The filter continues from its current state, so calling it in pieces equals one call. */
-ImuAhrsResult imu_ahrs_batch(ImuAhrs *ahrs, const imu_real *gyr, const imu_real *acc, const imu_real *mag,
-                             size_t n, imu_real dt_s, imu_real *quat, uint8_t *status, imu_real *bias);
+ImuAhrsResult imu_ahrs_batch(ImuAhrs *ahrs, const imu_real *gyr, const imu_real *acc, const imu_real *mag, size_t n,
+                             imu_real dt_s, imu_real *quat, uint8_t *status, imu_real *bias);
 
 /* Offline (non-causal) estimate of a whole recording: forward pass to converge, backward pass, second
  * forward pass started from the backward pass's end state, and the two directions averaged per sample.

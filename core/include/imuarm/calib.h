@@ -42,8 +42,8 @@ typedef struct {
     double g_sensitivity[3][3]; /* G of the gyro, (rad/s)/(m/s^2), against the calibrated specific force */
     int has_mag;                /* 1: mag is a calibration; 0: none (imu_cal_apply refuses magnetometer counts) */
     ImuCalMagnetometer mag;
-    int has_mount;              /* 1: mount is the mounting rotation; 0: the mount frame is the sensor frame */
-    double mount[3][3];         /* v_mount = mount v_sensor (Calibration.mounting_rotation), row-major */
+    int has_mount;      /* 1: mount is the mounting rotation; 0: the mount frame is the sensor frame */
+    double mount[3][3]; /* v_mount = mount v_sensor (Calibration.mounting_rotation), row-major */
 } ImuCal;
 
 /* Which frame imu_cal_apply returns. */

@@ -11,7 +11,6 @@
 extern "C" {
 #endif
 
-
 /* Indices into the state x, the measurement z and the rows of the covariance P. */
 enum {
     IMU_EKF6_ROLL = 0, /* phi [rad], in (-pi, pi] */

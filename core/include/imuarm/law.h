@@ -53,20 +53,20 @@ extern const ImuLawSettings imu_law_settings_default;
 
 /* One step of the law. */
 typedef struct {
-    double angles_rad[3]; /* roll, pitch, yaw relative to engage wrapped into [-pi, pi) */
-    int axis;             /* seed: IMU_LAW_ROLL / PITCH / YAW or IMU_LAW_NO_AXIS; continuous: IMU_LAW_NO_AXIS */
-    double v_m_s[3];      /* TCP velocity, robot frame */
+    double angles_rad[3];  /* roll, pitch, yaw relative to engage wrapped into [-pi, pi) */
+    int axis;              /* seed: IMU_LAW_ROLL / PITCH / YAW or IMU_LAW_NO_AXIS; continuous: IMU_LAW_NO_AXIS */
+    double v_m_s[3];       /* TCP velocity, robot frame */
     double omega_rad_s[3]; /* TCP angular velocity, robot frame (zero unless orientation is selected) */
 } ImuLawOutput;
 
 /* The law. Treat the fields as private: use the functions below. */
 typedef struct {
     ImuLawSettings settings;
-    int engaged;          /* 1 between engage and disengage */
-    double yaw_ref_rad;   /* yaw at engage (0 when not engaged) */
-    ImuLawTarget target;  /* kept over engage/disengage */
-    int axis;             /* seed: the active axis of the last step */
-    double v_m_s[3];      /* continuous: the last commands, the rate limiter's state */
+    int engaged;         /* 1 between engage and disengage */
+    double yaw_ref_rad;  /* yaw at engage (0 when not engaged) */
+    ImuLawTarget target; /* kept over engage/disengage */
+    int axis;            /* seed: the active axis of the last step */
+    double v_m_s[3];     /* continuous: the last commands, the rate limiter's state */
     double omega_rad_s[3];
 } ImuLaw;
 
@@ -86,8 +86,7 @@ ImuLawResult imu_law_step(ImuLaw *law, const double q_wxyz[4], double dt_s, ImuL
 /* The law over n attitudes (n x 4, row-major), engaged at the first, dt_s apart: v_m_s gets n x 3 m/s.
  * Exactly imu_law_init + engage(q[0]) + step(q[k], dt_s) for every k. BAD_ARGUMENT at a non-finite row (the
  * rows before it are written). */
-ImuLawResult imu_law_batch(const ImuLawSettings *settings, const double *q_wxyz, size_t n, double dt_s,
-                           double *v_m_s);
+ImuLawResult imu_law_batch(const ImuLawSettings *settings, const double *q_wxyz, size_t n, double dt_s, double *v_m_s);
 
 /* Z-Y-X Euler angles (roll, pitch, yaw) of a body -> earth quaternion (w, x, y, z); pitch in [-pi/2, pi/2]. */
 void imu_law_euler(const double q_wxyz[4], double euler_rad[3]);

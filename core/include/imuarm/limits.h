@@ -29,10 +29,10 @@ extern "C" {
 #define IMU_LIMITS_WALL_X 0x00000004u        /* workspace, x component; WALL_X << i for axis i */
 #define IMU_LIMITS_WALL_Y 0x00000008u
 #define IMU_LIMITS_WALL_Z 0x00000010u
-#define IMU_LIMITS_SINGULAR 0x00000020u      /* no J⁻¹ (cond J too large): the twist is held, nothing else checked */
-#define IMU_LIMITS_JOINT_0 0x00000100u       /* joint limit k (JOINT_0 << k), k as in ImuLimitsOutput.joint_* */
+#define IMU_LIMITS_SINGULAR 0x00000020u /* no J⁻¹ (cond J too large): the twist is held, nothing else checked */
+#define IMU_LIMITS_JOINT_0 0x00000100u  /* joint limit k (JOINT_0 << k), k as in ImuLimitsOutput.joint_* */
 #define IMU_LIMITS_JOINT_ANY 0x000FFF00u
-#define IMU_LIMITS_WRIST 0x00100000u         /* measure j (WRIST << j), j = IMU_LIMITS_M_WRIST, ... */
+#define IMU_LIMITS_WRIST 0x00100000u /* measure j (WRIST << j), j = IMU_LIMITS_M_WRIST, ... */
 #define IMU_LIMITS_ELBOW 0x00200000u
 #define IMU_LIMITS_SHOULDER 0x00400000u
 
@@ -70,9 +70,9 @@ typedef struct {
 /* The kinematic terms at the measured joints q (one robot state). */
 typedef struct {
     double q_rad[IMU_LIMITS_N_JOINTS];
-    int singular;                               /* 1: no usable J⁻¹ (cond J too large): any motion is held */
-    double jac_inv[IMU_LIMITS_N_JOINTS][6];     /* J⁻¹, q̇ = J⁻¹·[v; ω] (unused when singular) */
-    double measures[IMU_LIMITS_N_MEASURES];     /* wrist, elbow, shoulder_m at q */
+    int singular;                           /* 1: no usable J⁻¹ (cond J too large): any motion is held */
+    double jac_inv[IMU_LIMITS_N_JOINTS][6]; /* J⁻¹, q̇ = J⁻¹·[v; ω] (unused when singular) */
+    double measures[IMU_LIMITS_N_MEASURES]; /* wrist, elbow, shoulder_m at q */
     double measure_grads[IMU_LIMITS_N_MEASURES][IMU_LIMITS_N_JOINTS]; /* ∂m/∂q, so ṁ = ∇m·q̇ */
 } ImuLimitsKinematics;
 
@@ -86,23 +86,23 @@ typedef struct {
 
 /* What one step did, with the numbers a report needs. Entries of a limit that did not act hold its factor 1. */
 typedef struct {
-    uint32_t acted;                 /* IMU_LIMITS_* bits */
-    double v_m_s[3];                /* the command: v after all limits */
-    double omega_rad_s[3];          /* ω after all limits (zeros when no ω was given) */
-    double speed_m_s;               /* |v| given */
-    double speed_scale;             /* speed_limit / |v| when clamped, else 1 */
-    double angular_speed_rad_s;     /* |ω| given (0 without ω) */
+    uint32_t acted;             /* IMU_LIMITS_* bits */
+    double v_m_s[3];            /* the command: v after all limits */
+    double omega_rad_s[3];      /* ω after all limits (zeros when no ω was given) */
+    double speed_m_s;           /* |v| given */
+    double speed_scale;         /* speed_limit / |v| when clamped, else 1 */
+    double angular_speed_rad_s; /* |ω| given (0 without ω) */
     double angular_scale;
-    double wall_speed_in_m_s[3];    /* component of v entering the workspace stage (after the clamp) */
-    double wall_distance_m[3];      /* distance to the wall that component heads for (0 when it is 0) */
-    double wall_speed_max_m_s[3];   /* the braking speed at that distance */
-    double wall_scale[3];           /* braking speed / |component| where the wall acted, else 1 */
-    double joint_margin_rad[IMU_LIMITS_N_JOINT_LIMITS];  /* m: q_max − q (k < 6), q − q_min (k ≥ 6) */
+    double wall_speed_in_m_s[3];  /* component of v entering the workspace stage (after the clamp) */
+    double wall_distance_m[3];    /* distance to the wall that component heads for (0 when it is 0) */
+    double wall_speed_max_m_s[3]; /* the braking speed at that distance */
+    double wall_scale[3];         /* braking speed / |component| where the wall acted, else 1 */
+    double joint_margin_rad[IMU_LIMITS_N_JOINT_LIMITS];    /* m: q_max − q (k < 6), q − q_min (k ≥ 6) */
     double joint_closing_rad_s[IMU_LIMITS_N_JOINT_LIMITS]; /* −ṁ: > 0 when closing on the limit */
     double joint_scale[IMU_LIMITS_N_JOINT_LIMITS];
-    double measure_closing[IMU_LIMITS_N_MEASURES];  /* −ṁ of each singularity measure */
+    double measure_closing[IMU_LIMITS_N_MEASURES]; /* −ṁ of each singularity measure */
     double measure_scale[IMU_LIMITS_N_MEASURES];
-    double scale;                   /* the one factor of joints and singularities applied to the twist */
+    double scale; /* the one factor of joints and singularities applied to the twist */
 } ImuLimitsOutput;
 
 typedef enum { IMU_LIMITS_OK = 0, IMU_LIMITS_BAD_SETTINGS = 1, IMU_LIMITS_BAD_ARGUMENT = 2 } ImuLimitsResult;

@@ -53,8 +53,8 @@ typedef enum {
 /* Outcome of an unpack. */
 typedef enum {
     IMU_MSG_OK = 0,
-    IMU_MSG_ERR_LENGTH = 1,  /* payload length wrong for the message (answer BAD_LENGTH) */
-    IMU_MSG_ERR_RANGE = 2    /* a length field disagrees with the bytes or exceeds what the message holds */
+    IMU_MSG_ERR_LENGTH = 1, /* payload length wrong for the message (answer BAD_LENGTH) */
+    IMU_MSG_ERR_RANGE = 2   /* a length field disagrees with the bytes or exceeds what the message holds */
 } ImuMsgResult;
 
 /* Payload sizes in bytes; *_HEADER_LEN is the fixed part before variable data. */
@@ -73,7 +73,7 @@ typedef enum {
 #define IMU_MSG_CALIB_DATA_HEADER_LEN 3u
 #define IMU_MSG_CALIB_WRITTEN_LEN 3u
 #define IMU_MSG_ACK_DATA_MAX (IMU_MAX_PAYLOAD - IMU_MSG_ACK_HEADER_LEN) /* 76 */
-#define IMU_CALIB_CHUNK_MAX 64u  /* largest READ_CALIB/WRITE_CALIB `length` */
+#define IMU_CALIB_CHUNK_MAX 64u                                         /* largest READ_CALIB/WRITE_CALIB `length` */
 
 /* SAMPLE.flags bits. */
 #define IMU_SAMPLE_MAG_FRESH 0x01u
@@ -108,73 +108,73 @@ typedef enum {
 
 /* SAMPLE: raw counts of one sample. */
 typedef struct {
-    int16_t acc[3];  /* ADXL345 X, Y, Z, full resolution, ≈256 LSB/g */
-    int16_t gyr[3];  /* ITG-3200 X, Y, Z, 14.375 LSB/(°/s) */
-    int16_t mag[3];  /* HMC58x3 X, Y, Z (already in X, Y, Z order), LSB per mag_gain */
-    int16_t temp;    /* ITG-3200 TEMP_OUT: T = 35 °C + (temp + 13200) / 280 */
-    uint8_t flags;   /* IMU_SAMPLE_* bits */
+    int16_t acc[3]; /* ADXL345 X, Y, Z, full resolution, ≈256 LSB/g */
+    int16_t gyr[3]; /* ITG-3200 X, Y, Z, 14.375 LSB/(°/s) */
+    int16_t mag[3]; /* HMC58x3 X, Y, Z (already in X, Y, Z order), LSB per mag_gain */
+    int16_t temp;   /* ITG-3200 TEMP_OUT: T = 35 °C + (temp + 13200) / 280 */
+    uint8_t flags;  /* IMU_SAMPLE_* bits */
 } ImuMsgSample;
 
 /* ATTITUDE: on-board filter output. */
 typedef struct {
-    float q[4];      /* w, x, y, z; unit quaternion, sensor -> ENU earth */
-    uint8_t status;  /* IMU_ATTITUDE_* bits */
+    float q[4];     /* w, x, y, z; unit quaternion, sensor -> ENU earth */
+    uint8_t status; /* IMU_ATTITUDE_* bits */
 } ImuMsgAttitude;
 
 /* ACK: acknowledgement of one command and its reply data. */
 typedef struct {
-    uint8_t cmd_type;  /* type of the acknowledged command */
-    uint16_t cmd_seq;  /* seq of the acknowledged command */
-    uint8_t status;    /* ImuAckStatus */
-    uint8_t data[IMU_MSG_ACK_DATA_MAX];  /* reply record of the command when status is OK */
-    size_t data_len;   /* bytes in data */
+    uint8_t cmd_type;                   /* type of the acknowledged command */
+    uint16_t cmd_seq;                   /* seq of the acknowledged command */
+    uint8_t status;                     /* ImuAckStatus */
+    uint8_t data[IMU_MSG_ACK_DATA_MAX]; /* reply record of the command when status is OK */
+    size_t data_len;                    /* bytes in data */
 } ImuMsgAck;
 
 /* STATUS: device health; counters saturate. */
 typedef struct {
-    uint8_t faults;          /* IMU_FAULT_* bits */
-    uint16_t i2c_errors;     /* failed bus transactions */
-    uint16_t rx_bad_frames;  /* corrupt frames the device received */
-    uint16_t tx_overruns;    /* frames not sent because the UART buffer was full */
-    uint32_t samples;        /* samples taken since start */
+    uint8_t faults;         /* IMU_FAULT_* bits */
+    uint16_t i2c_errors;    /* failed bus transactions */
+    uint16_t rx_bad_frames; /* corrupt frames the device received */
+    uint16_t tx_overruns;   /* frames not sent because the UART buffer was full */
+    uint32_t samples;       /* samples taken since start */
 } ImuMsgStatus;
 
 /* PING command and its reply record. */
 typedef struct {
-    uint32_t token;  /* echoed by the device */
+    uint32_t token; /* echoed by the device */
 } ImuMsgPing;
 
 /* START_STREAM command. */
 typedef struct {
-    uint8_t content;  /* IMU_STREAM_* bits */
+    uint8_t content; /* IMU_STREAM_* bits */
 } ImuMsgStartStream;
 
 /* SET_RATE command. */
 typedef struct {
-    uint16_t rate_hz;  /* one of 25, 50, 100, 200, 400, 800 */
+    uint16_t rate_hz; /* one of 25, 50, 100, 200, 400, 800 */
 } ImuMsgSetRate;
 
 /* SET_RANGES command. */
 typedef struct {
-    uint8_t acc_range_g;  /* 2, 4, 8 or 16 */
-    uint8_t gyr_dlpf;     /* ITG-3200 DLPF_CFG 0..6 */
-    uint8_t mag_gain;     /* HMC GN 0..7 */
-    uint8_t mag_rate;     /* HMC DO 0..6 */
+    uint8_t acc_range_g; /* 2, 4, 8 or 16 */
+    uint8_t gyr_dlpf;    /* ITG-3200 DLPF_CFG 0..6 */
+    uint8_t mag_gain;    /* HMC GN 0..7 */
+    uint8_t mag_rate;    /* HMC DO 0..6 */
 } ImuMsgSetRanges;
 
 /* READ_CALIB command; the same layout is the CALIB_WRITTEN reply of WRITE_CALIB. */
 typedef struct {
-    uint16_t offset;  /* byte offset into the calibration blob */
-    uint8_t length;   /* bytes, <= IMU_CALIB_CHUNK_MAX */
+    uint16_t offset; /* byte offset into the calibration blob */
+    uint8_t length;  /* bytes, <= IMU_CALIB_CHUNK_MAX */
 } ImuMsgReadCalib;
 
 typedef ImuMsgReadCalib ImuMsgCalibWritten;
 
 /* WRITE_CALIB command; the same layout is the CALIB_DATA reply of READ_CALIB. */
 typedef struct {
-    uint16_t offset;                    /* byte offset into the calibration blob */
-    uint8_t length;                     /* bytes in data, <= IMU_CALIB_CHUNK_MAX */
-    uint8_t data[IMU_CALIB_CHUNK_MAX];  /* the blob's bytes */
+    uint16_t offset;                   /* byte offset into the calibration blob */
+    uint8_t length;                    /* bytes in data, <= IMU_CALIB_CHUNK_MAX */
+    uint8_t data[IMU_CALIB_CHUNK_MAX]; /* the blob's bytes */
 } ImuMsgWriteCalib;
 
 typedef ImuMsgWriteCalib ImuMsgCalibData;
@@ -185,27 +185,27 @@ typedef struct {
     uint8_t fw_major;
     uint8_t fw_minor;
     uint8_t fw_patch;
-    uint8_t protocol_version;  /* IMU_PROTOCOL_VERSION */
-    uint32_t schema_hash;      /* IMU_SCHEMA_HASH */
-    uint8_t acc_part;          /* IMU_PART_ADXL345 */
-    uint8_t gyr_part;          /* IMU_PART_ITG3200 */
-    uint8_t mag_part;          /* IMU_PART_HMC5843 or IMU_PART_HMC5883L */
-    uint8_t capabilities;      /* IMU_CAP_* bits */
+    uint8_t protocol_version; /* IMU_PROTOCOL_VERSION */
+    uint32_t schema_hash;     /* IMU_SCHEMA_HASH */
+    uint8_t acc_part;         /* IMU_PART_ADXL345 */
+    uint8_t gyr_part;         /* IMU_PART_ITG3200 */
+    uint8_t mag_part;         /* IMU_PART_HMC5843 or IMU_PART_HMC5883L */
+    uint8_t capabilities;     /* IMU_CAP_* bits */
     uint16_t rate_hz;
     uint8_t acc_range_g;
     uint8_t gyr_dlpf;
     uint8_t mag_gain;
     uint8_t mag_rate;
-    uint8_t streaming;         /* IMU_STREAM_* bits now on */
-    uint16_t calib_size;       /* bytes of the calibration blob */
+    uint8_t streaming;   /* IMU_STREAM_* bits now on */
+    uint16_t calib_size; /* bytes of the calibration blob */
 } ImuMsgIdentifyInfo;
 
 /* SELF_TEST_RESULT: reply record of SELF_TEST. */
 typedef struct {
-    uint8_t passed;        /* IMU_SELF_TEST_* bits */
-    int16_t acc_delta[3];  /* self-test on - off, LSB */
-    int16_t mag_bias[3];   /* positive-bias reading, LSB */
-    int16_t gyr_temp;      /* ITG-3200 TEMP_OUT */
+    uint8_t passed;       /* IMU_SELF_TEST_* bits */
+    int16_t acc_delta[3]; /* self-test on - off, LSB */
+    int16_t mag_bias[3];  /* positive-bias reading, LSB */
+    int16_t gyr_temp;     /* ITG-3200 TEMP_OUT */
 } ImuMsgSelfTestResult;
 
 /**

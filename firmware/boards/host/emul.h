@@ -14,10 +14,10 @@ extern "C" {
 
 /* The physics a chip senses at time t_s: what a real board would feel. */
 typedef struct {
-    double acc_m_s2[3];   /* specific force, body frame */
-    double gyr_rad_s[3];  /* angular rate, body frame (any bias included) */
-    double mag_ut[3];     /* magnetic field, body frame */
-    double temp_c;        /* die temperature */
+    double acc_m_s2[3];  /* specific force, body frame */
+    double gyr_rad_s[3]; /* angular rate, body frame (any bias included) */
+    double mag_ut[3];    /* magnetic field, body frame */
+    double temp_c;       /* die temperature */
 } ImuTruth;
 
 typedef struct {
@@ -28,10 +28,10 @@ typedef struct {
 /* Faults a chip can be told to show on its next transactions. */
 typedef enum {
     IMU_EMUL_OK = 0,
-    IMU_EMUL_NACK,     /* NACK the address `count` times (0: until cleared) */
-    IMU_EMUL_TIMEOUT,  /* stretch the clock past the port's bound `count` times (0: until cleared) */
-    IMU_EMUL_ABSENT,   /* not on the bus at all (NACK until cleared) */
-    IMU_EMUL_STUCK     /* on the next read, stop mid-byte holding SDA low for `stuck_bits` SCL pulses */
+    IMU_EMUL_NACK,    /* NACK the address `count` times (0: until cleared) */
+    IMU_EMUL_TIMEOUT, /* stretch the clock past the port's bound `count` times (0: until cleared) */
+    IMU_EMUL_ABSENT,  /* not on the bus at all (NACK until cleared) */
+    IMU_EMUL_STUCK    /* on the next read, stop mid-byte holding SDA low for `stuck_bits` SCL pulses */
 } ImuEmulFault;
 
 #define IMU_EMUL_LOG 64u
@@ -44,45 +44,45 @@ struct ImuEmulDev {
     uint8_t regs[256];
     const ImuTruthSource *truth;
     void (*update)(ImuEmulDev *d, uint64_t t_us);                 /* conversions due by t_us */
-    uint8_t (*read_reg)(ImuEmulDev *d, uint8_t reg);               /* one byte out, with side effects */
-    void (*write_reg)(ImuEmulDev *d, uint8_t reg, uint8_t value);  /* one byte in, with side effects */
-    uint8_t (*next_reg)(uint8_t reg);                              /* auto-increment */
-    uint64_t t_us;        /* the chip's time (the bus clock, unwrapped) */
-    uint32_t last_clock;  /* last raw bus-clock reading */
+    uint8_t (*read_reg)(ImuEmulDev *d, uint8_t reg);              /* one byte out, with side effects */
+    void (*write_reg)(ImuEmulDev *d, uint8_t reg, uint8_t value); /* one byte in, with side effects */
+    uint8_t (*next_reg)(uint8_t reg);                             /* auto-increment */
+    uint64_t t_us;                                                /* the chip's time (the bus clock, unwrapped) */
+    uint32_t last_clock;                                          /* last raw bus-clock reading */
     int clock_started;
     ImuEmulFault fault;
     unsigned fault_count;
     unsigned stuck_bits;
     uint32_t noise_state;
-    int noise_lsb;        /* +-amplitude of the white noise added to each conversion, counts */
+    int noise_lsb; /* +-amplitude of the white noise added to each conversion, counts */
     uint32_t reads, writes, conversions;
-    uint8_t log_reg[IMU_EMUL_LOG], log_val[IMU_EMUL_LOG];  /* register writes in order */
-    unsigned log_n;       /* writes logged (saturates at IMU_EMUL_LOG) */
+    uint8_t log_reg[IMU_EMUL_LOG], log_val[IMU_EMUL_LOG]; /* register writes in order */
+    unsigned log_n;                                       /* writes logged (saturates at IMU_EMUL_LOG) */
 };
 
 typedef struct {
     ImuEmulDev base;
-    int self_test_counts[3];  /* output change with SELF_TEST set, full-resolution LSB */
-    uint64_t index;           /* index of the last conversion written (time * ODR) */
+    int self_test_counts[3]; /* output change with SELF_TEST set, full-resolution LSB */
+    uint64_t index;          /* index of the last conversion written (time * ODR) */
     int converted;
 } ImuEmulAdxl345;
 
 typedef struct {
     ImuEmulDev base;
-    uint32_t resets;          /* H_RESET writes seen */
-    int16_t bias_counts[3];   /* zero-rate offset added to every conversion */
+    uint32_t resets;        /* H_RESET writes seen */
+    int16_t bias_counts[3]; /* zero-rate offset added to every conversion */
     uint64_t index;
     int converted;
 } ImuEmulItg3200;
 
 typedef struct {
     ImuEmulDev base;
-    int part;                 /* 1 HMC5843, 2 HMC5883L (ImuHmcPart) */
-    uint8_t gain_applied;     /* gain of the next conversion: a new CRB takes effect one conversion late */
+    int part;             /* 1 HMC5843, 2 HMC5883L (ImuHmcPart) */
+    uint8_t gain_applied; /* gain of the next conversion: a new CRB takes effect one conversion late */
     int single_pending;
     uint64_t single_done_us;
     uint64_t cont_index;
-    uint8_t read_mask;        /* data registers read since the last update: 0 < mask < 0x3F is the LOCK */
+    uint8_t read_mask; /* data registers read since the last update: 0 < mask < 0x3F is the LOCK */
     double self_test_ga[3];
 } ImuEmulHmc58x3;
 
@@ -91,7 +91,7 @@ typedef struct {
     ImuEmulDev *devs[4];
     unsigned n;
     const ImuClock *clock;
-    unsigned sda_held;        /* SCL pulses until the stuck slave lets go of SDA */
+    unsigned sda_held; /* SCL pulses until the stuck slave lets go of SDA */
     int scl, sda_out;
     unsigned scl_pulses, stops, controller_resets;
     uint32_t transactions, failures;

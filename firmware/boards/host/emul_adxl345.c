@@ -2,18 +2,23 @@
 #include "emul.h"
 #include "imuarm/chips.h"
 
-enum { DEVID = 0x00, BW_RATE = 0x2C, POWER_CTL = 0x2D, INT_SOURCE = 0x30, DATA_FORMAT = 0x31, DATAX0 = 0x32,
-       FIFO_STATUS = 0x39 };
+enum {
+    DEVID = 0x00,
+    BW_RATE = 0x2C,
+    POWER_CTL = 0x2D,
+    INT_SOURCE = 0x30,
+    DATA_FORMAT = 0x31,
+    DATAX0 = 0x32,
+    FIFO_STATUS = 0x39
+};
 
 /* Index of the conversion in progress at t_us: ODR of BW_RATE code c is 3200 / 2^(15 - c) Hz. */
-static uint64_t conversion_index(const ImuEmulDev *d, uint64_t t_us)
-{
+static uint64_t conversion_index(const ImuEmulDev *d, uint64_t t_us) {
     unsigned code = d->regs[BW_RATE] & 0x0Fu;
     return t_us * 3200u / (1000000ull << (15u - code));
 }
 
-static void convert(ImuEmulAdxl345 *c, uint64_t t_us)
-{
+static void convert(ImuEmulAdxl345 *c, uint64_t t_us) {
     ImuEmulDev *d = &c->base;
     ImuTruth truth;
     uint8_t fmt = d->regs[DATA_FORMAT];
@@ -39,8 +44,7 @@ static void convert(ImuEmulAdxl345 *c, uint64_t t_us)
     d->conversions++;
 }
 
-static void update(ImuEmulDev *d, uint64_t t_us)
-{
+static void update(ImuEmulDev *d, uint64_t t_us) {
     ImuEmulAdxl345 *c = (ImuEmulAdxl345 *)d;
     uint64_t idx;
     if (!(d->regs[POWER_CTL] & 0x08u)) {
@@ -56,29 +60,23 @@ static void update(ImuEmulDev *d, uint64_t t_us)
     }
 }
 
-static uint8_t read_reg(ImuEmulDev *d, uint8_t reg)
-{
+static uint8_t read_reg(ImuEmulDev *d, uint8_t reg) {
     if (reg >= DATAX0 && reg < DATAX0 + 6) {
         d->regs[INT_SOURCE] &= (uint8_t)~0x80u;
     }
     return d->regs[reg];
 }
 
-static void write_reg(ImuEmulDev *d, uint8_t reg, uint8_t value)
-{
+static void write_reg(ImuEmulDev *d, uint8_t reg, uint8_t value) {
     if (reg == DEVID || reg == INT_SOURCE || reg == FIFO_STATUS || (reg >= DATAX0 && reg < DATAX0 + 6)) {
         return; /* read-only */
     }
     d->regs[reg] = value;
 }
 
-static uint8_t next_reg(uint8_t reg)
-{
-    return (uint8_t)(reg + 1u);
-}
+static uint8_t next_reg(uint8_t reg) { return (uint8_t)(reg + 1u); }
 
-void imu_emul_adxl345_init(ImuEmulAdxl345 *chip, const ImuTruthSource *truth)
-{
+void imu_emul_adxl345_init(ImuEmulAdxl345 *chip, const ImuTruthSource *truth) {
     ImuEmulDev *d = &chip->base;
     imu_emul_base_init(d, 0x53u, truth);
     d->update = update;

@@ -4,16 +4,14 @@
 
 #include "emul.h"
 
-void imu_emul_base_init(ImuEmulDev *d, uint8_t addr, const ImuTruthSource *truth)
-{
+void imu_emul_base_init(ImuEmulDev *d, uint8_t addr, const ImuTruthSource *truth) {
     memset(d, 0, sizeof *d);
     d->addr = addr;
     d->truth = truth;
     d->noise_state = 0x9E3779B9u ^ addr;
 }
 
-void imu_emul_sense(const ImuEmulDev *d, uint64_t t_us, ImuTruth *out)
-{
+void imu_emul_sense(const ImuEmulDev *d, uint64_t t_us, ImuTruth *out) {
     memset(out, 0, sizeof *out);
     out->temp_c = 25.0;
     if (d->truth != NULL && d->truth->sense != NULL) {
@@ -21,8 +19,7 @@ void imu_emul_sense(const ImuEmulDev *d, uint64_t t_us, ImuTruth *out)
     }
 }
 
-int imu_emul_noise(ImuEmulDev *d)
-{
+int imu_emul_noise(ImuEmulDev *d) {
     uint32_t x = d->noise_state;
     if (d->noise_lsb <= 0) {
         return 0;
@@ -35,24 +32,16 @@ int imu_emul_noise(ImuEmulDev *d)
     return (int)(x % (uint32_t)(2 * d->noise_lsb + 1)) - d->noise_lsb;
 }
 
-long imu_emul_round(double x)
-{
-    return (long)floor(x + 0.5);
-}
+long imu_emul_round(double x) { return (long)floor(x + 0.5); }
 
-long imu_emul_clip(long v, long lo, long hi)
-{
-    return v < lo ? lo : (v > hi ? hi : v);
-}
+long imu_emul_clip(long v, long lo, long hi) { return v < lo ? lo : (v > hi ? hi : v); }
 
-void imu_emul_set_fault(ImuEmulDev *dev, ImuEmulFault fault, unsigned count)
-{
+void imu_emul_set_fault(ImuEmulDev *dev, ImuEmulFault fault, unsigned count) {
     dev->fault = fault;
     dev->fault_count = count;
 }
 
-int imu_emul_find_write(const ImuEmulDev *dev, uint8_t reg, unsigned n)
-{
+int imu_emul_find_write(const ImuEmulDev *dev, uint8_t reg, unsigned n) {
     unsigned i;
     for (i = 0u; i < dev->log_n; i++) {
         if (dev->log_reg[i] == reg && n-- == 0u) {
@@ -64,23 +53,20 @@ int imu_emul_find_write(const ImuEmulDev *dev, uint8_t reg, unsigned n)
 
 /* ---- the bus ----------------------------------------------------------------------------------------- */
 
-void imu_fakebus_init(ImuFakeBus *bus, const ImuClock *clock)
-{
+void imu_fakebus_init(ImuFakeBus *bus, const ImuClock *clock) {
     memset(bus, 0, sizeof *bus);
     bus->clock = clock;
     bus->scl = 1;
     bus->sda_out = 1;
 }
 
-void imu_fakebus_attach(ImuFakeBus *bus, ImuEmulDev *dev)
-{
+void imu_fakebus_attach(ImuFakeBus *bus, ImuEmulDev *dev) {
     if (bus->n < sizeof bus->devs / sizeof bus->devs[0]) {
         bus->devs[bus->n++] = dev;
     }
 }
 
-ImuEmulDev *imu_fakebus_find(ImuFakeBus *bus, uint8_t addr)
-{
+ImuEmulDev *imu_fakebus_find(ImuFakeBus *bus, uint8_t addr) {
     unsigned i;
     for (i = 0u; i < bus->n; i++) {
         if (bus->devs[i]->addr == addr) {
@@ -91,8 +77,7 @@ ImuEmulDev *imu_fakebus_find(ImuFakeBus *bus, uint8_t addr)
 }
 
 /* Bring a chip's clock to the bus time (the raw clock wraps at 2^32 us; the chip keeps 64 bits). */
-static void sync_time(ImuFakeBus *bus, ImuEmulDev *d)
-{
+static void sync_time(ImuFakeBus *bus, ImuEmulDev *d) {
     uint32_t now = bus->clock != NULL ? bus->clock->now_us(bus->clock->ctx) : 0u;
     if (!d->clock_started) {
         d->clock_started = 1;
@@ -107,8 +92,7 @@ static void sync_time(ImuFakeBus *bus, ImuEmulDev *d)
 }
 
 /* Whether the addressed chip takes part in this transaction, or the fault it shows instead. */
-static ImuI2cStatus start(ImuFakeBus *bus, uint8_t addr, int is_read, ImuEmulDev **out)
-{
+static ImuI2cStatus start(ImuFakeBus *bus, uint8_t addr, int is_read, ImuEmulDev **out) {
     ImuEmulDev *d;
     bus->transactions++;
     if (bus->sda_held > 0u) {
@@ -135,8 +119,7 @@ static ImuI2cStatus start(ImuFakeBus *bus, uint8_t addr, int is_read, ImuEmulDev
     return IMU_I2C_OK;
 }
 
-static ImuI2cStatus fb_write(void *ctx, uint8_t addr, uint8_t reg, const uint8_t *data, size_t n)
-{
+static ImuI2cStatus fb_write(void *ctx, uint8_t addr, uint8_t reg, const uint8_t *data, size_t n) {
     ImuFakeBus *bus = (ImuFakeBus *)ctx;
     ImuEmulDev *d = NULL;
     ImuI2cStatus s = start(bus, addr, 0, &d);
@@ -158,8 +141,7 @@ static ImuI2cStatus fb_write(void *ctx, uint8_t addr, uint8_t reg, const uint8_t
     return IMU_I2C_OK;
 }
 
-static ImuI2cStatus fb_read(void *ctx, uint8_t addr, uint8_t reg, uint8_t *data, size_t n)
-{
+static ImuI2cStatus fb_read(void *ctx, uint8_t addr, uint8_t reg, uint8_t *data, size_t n) {
     ImuFakeBus *bus = (ImuFakeBus *)ctx;
     ImuEmulDev *d = NULL;
     ImuI2cStatus s;
@@ -180,14 +162,12 @@ static ImuI2cStatus fb_read(void *ctx, uint8_t addr, uint8_t reg, uint8_t *data,
     return IMU_I2C_OK;
 }
 
-static int fb_sda_read(void *ctx)
-{
+static int fb_sda_read(void *ctx) {
     ImuFakeBus *bus = (ImuFakeBus *)ctx;
     return bus->sda_held == 0u && bus->sda_out;
 }
 
-static void fb_scl_set(void *ctx, int level)
-{
+static void fb_scl_set(void *ctx, int level) {
     ImuFakeBus *bus = (ImuFakeBus *)ctx;
     if (level && !bus->scl) {
         bus->scl_pulses++;
@@ -198,8 +178,7 @@ static void fb_scl_set(void *ctx, int level)
     bus->scl = level != 0;
 }
 
-static void fb_sda_set(void *ctx, int level)
-{
+static void fb_sda_set(void *ctx, int level) {
     ImuFakeBus *bus = (ImuFakeBus *)ctx;
     if (level && !bus->sda_out && bus->scl && bus->sda_held == 0u) {
         bus->stops++; /* SDA rising while SCL is high */
@@ -207,13 +186,9 @@ static void fb_sda_set(void *ctx, int level)
     bus->sda_out = level != 0;
 }
 
-static void fb_controller_reset(void *ctx)
-{
-    ((ImuFakeBus *)ctx)->controller_resets++;
-}
+static void fb_controller_reset(void *ctx) { ((ImuFakeBus *)ctx)->controller_resets++; }
 
-ImuI2cBus imu_fakebus_hal(ImuFakeBus *bus)
-{
+ImuI2cBus imu_fakebus_hal(ImuFakeBus *bus) {
     ImuI2cBus hal;
     hal.write_regs = fb_write;
     hal.read_regs = fb_read;

@@ -14,20 +14,15 @@ static const double gain_5883l[8] = IMU_HMC5883L_GAIN_LSB_PER_GA;
 static const unsigned rate_q_5843[7] = {2u, 4u, 8u, 20u, 40u, 80u, 200u};
 static const unsigned rate_q_5883l[7] = {3u, 6u, 12u, 30u, 60u, 120u, 300u};
 
-double imu_emul_hmc_lsb_per_ga(int part, uint8_t gain)
-{
-    return (part == 1 ? gain_5843 : gain_5883l)[gain & 7u];
-}
+double imu_emul_hmc_lsb_per_ga(int part, uint8_t gain) { return (part == 1 ? gain_5843 : gain_5883l)[gain & 7u]; }
 
-static void put_be(uint8_t *r, long v)
-{
+static void put_be(uint8_t *r, long v) {
     uint16_t u = (uint16_t)((unsigned long)v & 0xFFFFu);
     r[0] = (uint8_t)(u >> 8);
     r[1] = (uint8_t)(u & 0xFFu);
 }
 
-static void convert(ImuEmulHmc58x3 *c, uint64_t t_us)
-{
+static void convert(ImuEmulHmc58x3 *c, uint64_t t_us) {
     ImuEmulDev *d = &c->base;
     double lsb_per_ga = imu_emul_hmc_lsb_per_ga(c->part, c->gain_applied), field_ga[3];
     unsigned ms = d->regs[CRA] & 0x03u;
@@ -63,13 +58,12 @@ static void convert(ImuEmulHmc58x3 *c, uint64_t t_us)
         put_be(&d->regs[DATA + 2], v[1]);
         put_be(&d->regs[DATA + 4], v[2]);
     }
-    d->regs[STATUS] |= 0x01u; /* RDY */
+    d->regs[STATUS] |= 0x01u;                       /* RDY */
     c->gain_applied = (uint8_t)(d->regs[CRB] >> 5); /* a new CRB counts from the next conversion */
     d->conversions++;
 }
 
-static void update(ImuEmulDev *d, uint64_t t_us)
-{
+static void update(ImuEmulDev *d, uint64_t t_us) {
     ImuEmulHmc58x3 *c = (ImuEmulHmc58x3 *)d;
     unsigned md = d->regs[MODE] & 0x03u;
     if (c->single_pending && t_us >= c->single_done_us) {
@@ -88,8 +82,7 @@ static void update(ImuEmulDev *d, uint64_t t_us)
     d->regs[STATUS] = (uint8_t)((d->regs[STATUS] & 0x01u) | (c->read_mask != 0u ? 0x02u : 0u));
 }
 
-static uint8_t read_reg(ImuEmulDev *d, uint8_t reg)
-{
+static uint8_t read_reg(ImuEmulDev *d, uint8_t reg) {
     ImuEmulHmc58x3 *c = (ImuEmulHmc58x3 *)d;
     uint8_t v = d->regs[reg];
     if (reg >= DATA && reg < DATA + 6) {
@@ -102,8 +95,7 @@ static uint8_t read_reg(ImuEmulDev *d, uint8_t reg)
     return v;
 }
 
-static void write_reg(ImuEmulDev *d, uint8_t reg, uint8_t value)
-{
+static void write_reg(ImuEmulDev *d, uint8_t reg, uint8_t value) {
     ImuEmulHmc58x3 *c = (ImuEmulHmc58x3 *)d;
     if (reg > MODE) {
         return; /* data, status and ID are read-only */
@@ -127,13 +119,9 @@ static void write_reg(ImuEmulDev *d, uint8_t reg, uint8_t value)
     }
 }
 
-static uint8_t next_reg(uint8_t reg)
-{
-    return reg >= ID_C ? 0u : (uint8_t)(reg + 1u);
-}
+static uint8_t next_reg(uint8_t reg) { return reg >= ID_C ? 0u : (uint8_t)(reg + 1u); }
 
-void imu_emul_hmc58x3_init(ImuEmulHmc58x3 *chip, int part, const ImuTruthSource *truth)
-{
+void imu_emul_hmc58x3_init(ImuEmulHmc58x3 *chip, int part, const ImuTruthSource *truth) {
     ImuEmulDev *d = &chip->base;
     imu_emul_base_init(d, 0x1Eu, truth);
     d->update = update;

@@ -2,18 +2,24 @@
 #include "emul.h"
 #include "imuarm/chips.h"
 
-enum { WHO_AM_I = 0x00, SMPLRT_DIV = 0x15, DLPF_FS = 0x16, INT_CFG = 0x17, INT_STATUS = 0x1A, TEMP_OUT_H = 0x1B,
-       GYRO_ZOUT_L = 0x22, PWR_MGM = 0x3E };
+enum {
+    WHO_AM_I = 0x00,
+    SMPLRT_DIV = 0x15,
+    DLPF_FS = 0x16,
+    INT_CFG = 0x17,
+    INT_STATUS = 0x1A,
+    TEMP_OUT_H = 0x1B,
+    GYRO_ZOUT_L = 0x22,
+    PWR_MGM = 0x3E
+};
 
-static void put_be(uint8_t *r, long v)
-{
+static void put_be(uint8_t *r, long v) {
     uint16_t u = (uint16_t)((unsigned long)v & 0xFFFFu);
     r[0] = (uint8_t)(u >> 8);
     r[1] = (uint8_t)(u & 0xFFu);
 }
 
-static void convert(ImuEmulItg3200 *c, uint64_t t_us)
-{
+static void convert(ImuEmulItg3200 *c, uint64_t t_us) {
     ImuEmulDev *d = &c->base;
     ImuTruth truth;
     int i;
@@ -36,8 +42,7 @@ static void convert(ImuEmulItg3200 *c, uint64_t t_us)
     d->conversions++;
 }
 
-static void update(ImuEmulDev *d, uint64_t t_us)
-{
+static void update(ImuEmulDev *d, uint64_t t_us) {
     ImuEmulItg3200 *c = (ImuEmulItg3200 *)d;
     uint64_t f_internal = (d->regs[DLPF_FS] & 0x07u) == 0u ? 8000u : 1000u, idx;
     if (d->regs[PWR_MGM] & 0x40u) {
@@ -52,8 +57,7 @@ static void update(ImuEmulDev *d, uint64_t t_us)
     }
 }
 
-static void reset_regs(ImuEmulDev *d)
-{
+static void reset_regs(ImuEmulDev *d) {
     unsigned i;
     for (i = 0u; i < 256u; i++) {
         d->regs[i] = 0u;
@@ -61,8 +65,7 @@ static void reset_regs(ImuEmulDev *d)
     d->regs[WHO_AM_I] = 0x68u; /* ID bits 6:1 = 110100, AD0 = 0 */
 }
 
-static uint8_t read_reg(ImuEmulDev *d, uint8_t reg)
-{
+static uint8_t read_reg(ImuEmulDev *d, uint8_t reg) {
     if (reg == INT_STATUS) {
         uint8_t v = d->regs[reg];
         d->regs[reg] = 0u; /* read clears */
@@ -71,8 +74,7 @@ static uint8_t read_reg(ImuEmulDev *d, uint8_t reg)
     return d->regs[reg];
 }
 
-static void write_reg(ImuEmulDev *d, uint8_t reg, uint8_t value)
-{
+static void write_reg(ImuEmulDev *d, uint8_t reg, uint8_t value) {
     ImuEmulItg3200 *c = (ImuEmulItg3200 *)d;
     if (reg == PWR_MGM && (value & 0x80u)) {
         reset_regs(d); /* H_RESET: every register to its power-on value, the bit clears itself */
@@ -90,13 +92,9 @@ static void write_reg(ImuEmulDev *d, uint8_t reg, uint8_t value)
     d->regs[reg] = value;
 }
 
-static uint8_t next_reg(uint8_t reg)
-{
-    return (uint8_t)(reg + 1u);
-}
+static uint8_t next_reg(uint8_t reg) { return (uint8_t)(reg + 1u); }
 
-void imu_emul_itg3200_init(ImuEmulItg3200 *chip, const ImuTruthSource *truth)
-{
+void imu_emul_itg3200_init(ImuEmulItg3200 *chip, const ImuTruthSource *truth) {
     ImuEmulDev *d = &chip->base;
     imu_emul_base_init(d, 0x68u, truth);
     d->update = update;

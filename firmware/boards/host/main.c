@@ -39,8 +39,7 @@ typedef struct {
     const char *path;
 } CalibFile;
 
-static uint32_t host_now_us(void *ctx)
-{
+static uint32_t host_now_us(void *ctx) {
     HostClock *c = (HostClock *)ctx;
     struct timespec t;
     long long us;
@@ -49,30 +48,25 @@ static uint32_t host_now_us(void *ctx)
     return (uint32_t)((unsigned long long)us + c->offset_us);
 }
 
-static void host_delay_us(void *ctx, uint32_t us)
-{
+static void host_delay_us(void *ctx, uint32_t us) {
     struct timespec t;
     (void)ctx;
     t.tv_sec = (time_t)(us / 1000000u);
     t.tv_nsec = (long)(us % 1000000u) * 1000L;
-    while (nanosleep(&t, &t) != 0 && errno == EINTR) {
-    }
+    while (nanosleep(&t, &t) != 0 && errno == EINTR) {}
 }
 
-static size_t pty_read(void *ctx, uint8_t *data, size_t cap)
-{
+static size_t pty_read(void *ctx, uint8_t *data, size_t cap) {
     ssize_t n = read(((PtyUart *)ctx)->master, data, cap);
     return n > 0 ? (size_t)n : 0u; /* EAGAIN, or EIO while no one has the port open */
 }
 
-static size_t pty_write(void *ctx, const uint8_t *data, size_t n)
-{
+static size_t pty_write(void *ctx, const uint8_t *data, size_t n) {
     ssize_t w = write(((PtyUart *)ctx)->master, data, n);
     return w > 0 ? (size_t)w : 0u; /* EAGAIN: the host is not reading; the app's ring keeps (or drops) frames */
 }
 
-static void save_calib(void *ctx, const uint8_t *store, size_t len)
-{
+static void save_calib(void *ctx, const uint8_t *store, size_t len) {
     const CalibFile *f = (const CalibFile *)ctx;
     FILE *fp = fopen(f->path, "wb");
     if (fp == NULL) {
@@ -85,8 +79,7 @@ static void save_calib(void *ctx, const uint8_t *store, size_t len)
     fclose(fp);
 }
 
-static int open_pty(int *master, int *slave, const char *link, const char **path)
-{
+static int open_pty(int *master, int *slave, const char *link, const char **path) {
     struct termios t;
     const char *name;
     *master = posix_openpt(O_RDWR | O_NOCTTY);
@@ -118,8 +111,7 @@ static int open_pty(int *master, int *slave, const char *link, const char **path
     return 0;
 }
 
-static ImuEmulDev *chip_named(ImuFakeBus *bus, const char *name)
-{
+static ImuEmulDev *chip_named(ImuFakeBus *bus, const char *name) {
     if (strcmp(name, "acc") == 0) return imu_fakebus_find(bus, 0x53u);
     if (strcmp(name, "gyr") == 0) return imu_fakebus_find(bus, 0x68u);
     if (strcmp(name, "mag") == 0) return imu_fakebus_find(bus, 0x1Eu);
@@ -127,8 +119,7 @@ static ImuEmulDev *chip_named(ImuFakeBus *bus, const char *name)
 }
 
 /* One control line from stdin; returns 0 on "quit". */
-static int control(char *line, ImuFakeBus *bus, ImuMotion *motion)
-{
+static int control(char *line, ImuFakeBus *bus, ImuMotion *motion) {
     char cmd[16] = "", a[16] = "", b[16] = "";
     unsigned n = 0u;
     int fields = sscanf(line, "%15s %15s %15s %u", cmd, a, b, &n);
@@ -139,8 +130,7 @@ static int control(char *line, ImuFakeBus *bus, ImuMotion *motion)
         ImuEmulDev *d = chip_named(bus, a);
         static const char *names[] = {"ok", "nack", "timeout", "absent", "stuck"};
         int f;
-        for (f = 0; f < 5 && strcmp(names[f], b) != 0; f++) {
-        }
+        for (f = 0; f < 5 && strcmp(names[f], b) != 0; f++) {}
         if (d == NULL || f == 5) {
             fprintf(stderr, "imuarm_fw_host: bad fault line: %s", line);
         } else {
@@ -158,8 +148,7 @@ static int control(char *line, ImuFakeBus *bus, ImuMotion *motion)
     return 1;
 }
 
-static void write_stdout(void *ctx, const char *text)
-{
+static void write_stdout(void *ctx, const char *text) {
     (void)ctx;
     fputs(text, stdout);
 }
@@ -170,8 +159,7 @@ typedef struct {
     unsigned long device_id, offset_us;
 } Options;
 
-static int parse_args(int argc, char **argv, Options *o)
-{
+static int parse_args(int argc, char **argv, Options *o) {
     int i;
     o->mag = "HMC5883L";
     o->motion = "static";
@@ -183,17 +171,36 @@ static int parse_args(int argc, char **argv, Options *o)
     o->offset_us = 0ul;
     for (i = 1; i < argc; i++) {
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
-        if (strcmp(argv[i], "--no-attitude") == 0) { o->attitude = 0; continue; }
-        if (strcmp(argv[i], "--vectors") == 0) { o->vectors = 1; continue; }
-        if (v == NULL) { fprintf(stderr, "imuarm_fw_host: %s needs a value\n", argv[i]); return -1; }
-        if (strcmp(argv[i], "--mag") == 0) o->mag = v;
-        else if (strcmp(argv[i], "--motion") == 0) o->motion = v;
-        else if (strcmp(argv[i], "--link") == 0) o->link = v;
-        else if (strcmp(argv[i], "--calib-file") == 0) o->calib = v;
-        else if (strcmp(argv[i], "--noise") == 0) o->noise = atoi(v);
-        else if (strcmp(argv[i], "--device-id") == 0) o->device_id = strtoul(v, NULL, 0);
-        else if (strcmp(argv[i], "--clock-offset-us") == 0) o->offset_us = strtoul(v, NULL, 0);
-        else { fprintf(stderr, "imuarm_fw_host: unknown option %s (see the comment at the top of main.c)\n", argv[i]); return -1; }
+        if (strcmp(argv[i], "--no-attitude") == 0) {
+            o->attitude = 0;
+            continue;
+        }
+        if (strcmp(argv[i], "--vectors") == 0) {
+            o->vectors = 1;
+            continue;
+        }
+        if (v == NULL) {
+            fprintf(stderr, "imuarm_fw_host: %s needs a value\n", argv[i]);
+            return -1;
+        }
+        if (strcmp(argv[i], "--mag") == 0)
+            o->mag = v;
+        else if (strcmp(argv[i], "--motion") == 0)
+            o->motion = v;
+        else if (strcmp(argv[i], "--link") == 0)
+            o->link = v;
+        else if (strcmp(argv[i], "--calib-file") == 0)
+            o->calib = v;
+        else if (strcmp(argv[i], "--noise") == 0)
+            o->noise = atoi(v);
+        else if (strcmp(argv[i], "--device-id") == 0)
+            o->device_id = strtoul(v, NULL, 0);
+        else if (strcmp(argv[i], "--clock-offset-us") == 0)
+            o->offset_us = strtoul(v, NULL, 0);
+        else {
+            fprintf(stderr, "imuarm_fw_host: unknown option %s (see the comment at the top of main.c)\n", argv[i]);
+            return -1;
+        }
         i++;
     }
     if ((strcmp(o->mag, "HMC5883L") != 0 && strcmp(o->mag, "HMC5843") != 0) || imu_motion_parse(o->motion) < 0) {
@@ -224,8 +231,7 @@ typedef struct {
     size_t line_len;
 } HostBoard;
 
-static void setup_chips(HostBoard *b, const Options *o)
-{
+static void setup_chips(HostBoard *b, const Options *o) {
     clock_gettime(CLOCK_MONOTONIC, &b->hc.t0);
     b->hc.offset_us = (uint32_t)o->offset_us;
     b->clock.now_us = host_now_us;
@@ -245,8 +251,7 @@ static void setup_chips(HostBoard *b, const Options *o)
     b->bus = imu_fakebus_hal(&b->fake);
 }
 
-static void start_app(HostBoard *b, const Options *o)
-{
+static void start_app(HostBoard *b, const Options *o) {
     ImuAppConfig cfg;
     memset(&cfg, 0, sizeof cfg);
     cfg.device_id = (uint32_t)o->device_id;
@@ -274,8 +279,7 @@ static void start_app(HostBoard *b, const Options *o)
 }
 
 /* Read what stdin has and run its complete lines; returns 0 on "quit", -1 when stdin closed, 1 otherwise. */
-static int read_controls(HostBoard *b)
-{
+static int read_controls(HostBoard *b) {
     ssize_t n = read(STDIN_FILENO, b->line + b->line_len, sizeof b->line - 1u - b->line_len);
     char *nl;
     if (n <= 0) {
@@ -301,8 +305,7 @@ static int read_controls(HostBoard *b)
 }
 
 /* The main loop: service the app, then sleep in select() until its deadline, a byte, room to send, or stdin. */
-static int run(HostBoard *b)
-{
+static int run(HostBoard *b) {
     int stdin_open = 1;
     for (;;) {
         fd_set rd, wr;
@@ -337,8 +340,7 @@ static int run(HostBoard *b)
     }
 }
 
-int main(int argc, char **argv)
-{
+int main(int argc, char **argv) {
     static HostBoard board;
     Options o;
     int status;

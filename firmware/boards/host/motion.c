@@ -18,8 +18,7 @@ static const Segment tumble_script[] = {
     {2.0, {0.0, 0.0, 0.0}}, {4.0, {0.0, 0.0, 30.0}}, {2.0, {0.0, 0.0, 0.0}}, {4.0, {20.0, -15.0, 10.0}}};
 #define TUMBLE_PERIOD_S 12.0
 
-void imu_motion_init(ImuMotion *m, ImuMotionKind kind)
-{
+void imu_motion_init(ImuMotion *m, ImuMotionKind kind) {
     double half = 0.5 * 10.0 * DEG;
     memset(m, 0, sizeof *m);
     m->kind = kind;
@@ -32,16 +31,14 @@ void imu_motion_init(ImuMotion *m, ImuMotionKind kind)
     m->gravity_m_s2 = IMU_STANDARD_GRAVITY_M_S2;
 }
 
-int imu_motion_parse(const char *name)
-{
+int imu_motion_parse(const char *name) {
     if (strcmp(name, "static") == 0) return IMU_MOTION_STATIC;
     if (strcmp(name, "rotate") == 0) return IMU_MOTION_ROTATE;
     if (strcmp(name, "tumble") == 0) return IMU_MOTION_TUMBLE;
     return -1;
 }
 
-static void quat_mul(const double a[4], const double b[4], double out[4])
-{
+static void quat_mul(const double a[4], const double b[4], double out[4]) {
     out[0] = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3];
     out[1] = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2];
     out[2] = a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1];
@@ -49,8 +46,7 @@ static void quat_mul(const double a[4], const double b[4], double out[4])
 }
 
 /* q (+) exp(w t / 2): a constant body rate w for t seconds. */
-static void turn(double q[4], const double w_deg_s[3], double t_s)
-{
+static void turn(double q[4], const double w_deg_s[3], double t_s) {
     double w[3] = {w_deg_s[0] * DEG, w_deg_s[1] * DEG, w_deg_s[2] * DEG}, n, dq[4], out[4];
     n = sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
     if (n <= 0.0 || t_s <= 0.0) {
@@ -65,8 +61,7 @@ static void turn(double q[4], const double w_deg_s[3], double t_s)
 }
 
 /* Walk a script from t = 0 to t_s (looping every `period_s` if > 0). */
-static void run_script(const Segment *seg, unsigned n, double period_s, double t_s, double q[4], double w[3])
-{
+static void run_script(const Segment *seg, unsigned n, double period_s, double t_s, double q[4], double w[3]) {
     unsigned i = 0u;
     if (period_s > 0.0) {
         /* whole cycles: the tumble's cycles each end where they began only approximately, so replay them */
@@ -92,8 +87,7 @@ static void run_script(const Segment *seg, unsigned n, double period_s, double t
     w[2] = seg[i].w_deg_s[2] * DEG;
 }
 
-void imu_motion_pose(const ImuMotion *m, double t_s, double q[4], double w_rad_s[3])
-{
+void imu_motion_pose(const ImuMotion *m, double t_s, double q[4], double w_rad_s[3]) {
     memcpy(q, m->q0, 4 * sizeof q[0]);
     w_rad_s[0] = w_rad_s[1] = w_rad_s[2] = 0.0;
     if (m->kind == IMU_MOTION_ROTATE) {
@@ -104,8 +98,7 @@ void imu_motion_pose(const ImuMotion *m, double t_s, double q[4], double w_rad_s
 }
 
 /* v_body = q* v_earth q (q rotates body -> earth). */
-static void to_body(const double q[4], const double v[3], double out[3])
-{
+static void to_body(const double q[4], const double v[3], double out[3]) {
     double qc[4] = {q[0], -q[1], -q[2], -q[3]}, p[4] = {0.0, v[0], v[1], v[2]}, t[4], r[4];
     quat_mul(qc, p, t);
     quat_mul(t, q, r);
@@ -114,8 +107,7 @@ static void to_body(const double q[4], const double v[3], double out[3])
     out[2] = r[3];
 }
 
-void imu_motion_sense(void *ctx, double t_s, ImuTruth *out)
-{
+void imu_motion_sense(void *ctx, double t_s, ImuTruth *out) {
     const ImuMotion *m = (const ImuMotion *)ctx;
     double q[4], w[3], up[3] = {0.0, 0.0, 0.0};
     int i;

@@ -9,17 +9,17 @@ extern "C" {
 #endif
 
 typedef enum {
-    IMU_MOTION_STATIC = 0,  /* still, tilted 10 deg about x */
-    IMU_MOTION_ROTATE,      /* 0.3 s still, then a steady 45 deg/s about the body z axis */
-    IMU_MOTION_TUMBLE       /* repeating 12 s cycle: still, yaw, still, a turn about all three axes */
+    IMU_MOTION_STATIC = 0, /* still, tilted 10 deg about x */
+    IMU_MOTION_ROTATE,     /* 0.3 s still, then a steady 45 deg/s about the body z axis */
+    IMU_MOTION_TUMBLE      /* repeating 12 s cycle: still, yaw, still, a turn about all three axes */
 } ImuMotionKind;
 
 typedef struct {
     ImuMotionKind kind;
-    double q0[4];            /* body -> ENU at t = 0 (w, x, y, z) */
-    double gyr_bias_rad_s[3];/* added to the gyro truth (a zero-rate offset the filter must learn) */
+    double q0[4];             /* body -> ENU at t = 0 (w, x, y, z) */
+    double gyr_bias_rad_s[3]; /* added to the gyro truth (a zero-rate offset the filter must learn) */
     double temp_c;
-    double field_enu_ut[3];  /* the earth field (east, north, up) */
+    double field_enu_ut[3]; /* the earth field (east, north, up) */
     double gravity_m_s2;
 } ImuMotion;
 

@@ -46,14 +46,10 @@ void UART0_RX_Handler(void);
 void UART0_TX_Handler(void);
 void TIMER0_Handler(void);
 
-void SysTick_Handler(void)
-{
-    systick_wraps++;
-}
+void SysTick_Handler(void) { systick_wraps++; }
 
 /* Move what the UART holds into the ring. */
-static void rx_drain(void)
-{
+static void rx_drain(void) {
     while (UART_STATE & UART_STATE_RXFULL) {
         uint8_t b = (uint8_t)UART_DATA;
         if (rx_head - rx_tail < RX_RING) {
@@ -63,28 +59,24 @@ static void rx_drain(void)
     }
 }
 
-void UART0_RX_Handler(void)
-{
+void UART0_RX_Handler(void) {
     /* clear first, then drain: a byte that lands after the last check raises the interrupt again (cleared
      * after the drain, it would sit in the data register with no interrupt, and reception would stop) */
     UART_INT = 0x02u;
     rx_drain();
 }
 
-void UART0_TX_Handler(void)
-{
+void UART0_TX_Handler(void) {
     UART_INT = 0x01u; /* the wake-up was the point */
     UART_CTRL &= ~UART_CTRL_TX_INT;
 }
 
-void TIMER0_Handler(void)
-{
+void TIMER0_Handler(void) {
     TIMER_INT = 0x01u;
     TIMER_CTRL = 0u;
 }
 
-uint32_t board_ticks(void *ctx)
-{
+uint32_t board_ticks(void *ctx) {
     uint32_t wraps, val;
     (void)ctx;
     do {
@@ -94,8 +86,7 @@ uint32_t board_ticks(void *ctx)
     return (wraps << 24) | (SYSTICK_RELOAD - val);
 }
 
-static uint32_t now_us(void *ctx)
-{
+static uint32_t now_us(void *ctx) {
     /* 2^32 ticks / 25 = 171.8 s; the 32-bit us counter must wrap at 2^32 us, so extend to 64 bits */
     static uint32_t last_ticks, high;
     uint32_t t = board_ticks(ctx);
@@ -108,15 +99,12 @@ static uint32_t now_us(void *ctx)
     return (uint32_t)(ticks64 / TICKS_PER_US);
 }
 
-static void delay_us(void *ctx, uint32_t us)
-{
+static void delay_us(void *ctx, uint32_t us) {
     uint32_t t0 = now_us(ctx);
-    while (now_us(ctx) - t0 < us) {
-    }
+    while (now_us(ctx) - t0 < us) {}
 }
 
-static size_t uart_read(void *ctx, uint8_t *data, size_t cap)
-{
+static size_t uart_read(void *ctx, uint8_t *data, size_t cap) {
     size_t n = 0u;
     (void)ctx;
     __asm__ volatile("cpsid i" ::: "memory");
@@ -129,8 +117,7 @@ static size_t uart_read(void *ctx, uint8_t *data, size_t cap)
     return n;
 }
 
-static size_t uart_write(void *ctx, const uint8_t *data, size_t n)
-{
+static size_t uart_write(void *ctx, const uint8_t *data, size_t n) {
     size_t i = 0u;
     (void)ctx;
     while (i < n && !(UART_STATE & UART_STATE_TXFULL)) {
@@ -142,18 +129,11 @@ static size_t uart_write(void *ctx, const uint8_t *data, size_t n)
 static const ImuUart uart_hal = {uart_read, uart_write, 0};
 static const ImuClock clock_hal = {now_us, delay_us, 0};
 
-const ImuUart *board_uart(void)
-{
-    return &uart_hal;
-}
+const ImuUart *board_uart(void) { return &uart_hal; }
 
-const ImuClock *board_clock(void)
-{
-    return &clock_hal;
-}
+const ImuClock *board_clock(void) { return &clock_hal; }
 
-void board_init(void)
-{
+void board_init(void) {
     UART_BAUDDIV = 16u;
     UART_CTRL = UART_CTRL_TX_EN | UART_CTRL_RX_EN | UART_CTRL_RX_INT;
     SYST_RVR = SYSTICK_RELOAD;
@@ -166,27 +146,18 @@ void board_init(void)
     __asm__ volatile("cpsie i" ::: "memory");
 }
 
-void board_puts(const char *s)
-{
+void board_puts(const char *s) {
     while (*s != '\0') {
-        while (UART_STATE & UART_STATE_TXFULL) {
-        }
+        while (UART_STATE & UART_STATE_TXFULL) {}
         UART_DATA = (uint8_t)*s++;
     }
 }
 
-int board_rx_pending(void)
-{
-    return rx_tail != rx_head || (UART_STATE & UART_STATE_RXFULL) != 0u;
-}
+int board_rx_pending(void) { return rx_tail != rx_head || (UART_STATE & UART_STATE_RXFULL) != 0u; }
 
-int board_tx_ready(void)
-{
-    return !(UART_STATE & UART_STATE_TXFULL);
-}
+int board_tx_ready(void) { return !(UART_STATE & UART_STATE_TXFULL); }
 
-void board_sleep(uint32_t wait_us, int tx_waiting)
-{
+void board_sleep(uint32_t wait_us, int tx_waiting) {
     /* interrupts off around the check: a byte arriving between check and WFI still ends the WFI */
     __asm__ volatile("cpsid i" ::: "memory");
     if (!board_rx_pending() && !(tx_waiting && board_tx_ready())) {
@@ -205,13 +176,11 @@ void board_sleep(uint32_t wait_us, int tx_waiting)
     __asm__ volatile("cpsie i" ::: "memory");
 }
 
-void board_exit(int status)
-{
+void board_exit(int status) {
     /* ARM semihosting SYS_EXIT_EXTENDED (0x20): {ADP_Stopped_ApplicationExit, status} */
     volatile uint32_t block[2];
     block[0] = 0x20026u;
     block[1] = (uint32_t)status;
     __asm__ volatile("mov r0, #0x20\n\tmov r1, %0\n\tbkpt 0xab" : : "r"(block) : "r0", "r1", "memory");
-    for (;;) {
-    }
+    for (;;) {}
 }

@@ -14,8 +14,7 @@ static ImuI2cBus bus;
 static ImuMotion motion;
 static ImuTruthSource truth;
 
-int main(void)
-{
+int main(void) {
     ImuAppConfig cfg = {0x1A2B3300u, IMU_HMC5883L, 1, 0, 0};
     const ImuClock *clock;
     board_init();

@@ -14,19 +14,56 @@ void TIMER0_Handler(void) __attribute__((weak, alias("Default_Handler")));
 typedef void (*Vector)(void);
 
 /* 16 system exceptions, then the board's 32 interrupts (mps2-an385: UART0 RX 0, TX 1, TIMER0 8). */
-__attribute__((section(".isr_vector"), used)) static const Vector vectors[16 + 32] = {
-    (Vector)(uintptr_t)&_estack, Reset_Handler, Default_Handler, Default_Handler, Default_Handler,
-    Default_Handler, Default_Handler, 0, 0, 0, 0, Default_Handler, Default_Handler, 0, Default_Handler,
-    SysTick_Handler,
-    UART0_RX_Handler, UART0_TX_Handler, Default_Handler, Default_Handler, Default_Handler, Default_Handler,
-    Default_Handler, Default_Handler, TIMER0_Handler, Default_Handler, Default_Handler, Default_Handler,
-    Default_Handler, Default_Handler, Default_Handler, Default_Handler, Default_Handler, Default_Handler,
-    Default_Handler, Default_Handler, Default_Handler, Default_Handler, Default_Handler, Default_Handler,
-    Default_Handler, Default_Handler, Default_Handler, Default_Handler, Default_Handler, Default_Handler,
-    Default_Handler, Default_Handler};
+__attribute__((section(".isr_vector"), used)) static const Vector vectors[16 + 32] = {(Vector)(uintptr_t)&_estack,
+                                                                                      Reset_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      0,
+                                                                                      0,
+                                                                                      0,
+                                                                                      0,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      0,
+                                                                                      Default_Handler,
+                                                                                      SysTick_Handler,
+                                                                                      UART0_RX_Handler,
+                                                                                      UART0_TX_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      TIMER0_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler,
+                                                                                      Default_Handler};
 
-void Reset_Handler(void)
-{
+void Reset_Handler(void) {
     uint32_t *src = &_sidata, *dst = &_sdata;
 #if defined(__ARM_FP)
     /* Cortex-M4F build (mps2-an386): full access to CP10/CP11 before the first FP instruction */
@@ -40,12 +77,9 @@ void Reset_Handler(void)
         *dst = 0u;
     }
     (void)main();
-    for (;;) {
-    }
+    for (;;) {}
 }
 
-void Default_Handler(void)
-{
-    for (;;) {
-    }
+void Default_Handler(void) {
+    for (;;) {}
 }

@@ -3,22 +3,19 @@
 #include "board.h"
 #include "vectors.h"
 
-static void write_uart(void *ctx, const char *text)
-{
+static void write_uart(void *ctx, const char *text) {
     (void)ctx;
     board_puts(text);
 }
 
 /* Ticks for a loop of exactly 2 x 100000 instructions (subs, bne): checks the 40 instructions per tick. */
-static uint32_t calibration_ticks(void)
-{
+static uint32_t calibration_ticks(void) {
     uint32_t n = 100000u, t0 = board_ticks(0);
     __asm__ volatile("1: subs %0, %0, #1\n\tbne 1b" : "+r"(n) : : "cc");
     return board_ticks(0) - t0;
 }
 
-static void put_calibration(uint32_t ticks)
-{
+static void put_calibration(uint32_t ticks) {
     char line[40] = "CALIB 200000 ";
     char digits[11];
     int n = 0, i = 13;
@@ -34,8 +31,7 @@ static void put_calibration(uint32_t ticks)
     board_puts(line);
 }
 
-int main(void)
-{
+int main(void) {
     ImuVectorsIo io = {write_uart, 0, board_ticks, 0};
     board_init();
     put_calibration(calibration_ticks());

@@ -210,14 +210,16 @@ def _check_settings(settings, method: str) -> AhrsSettings:
     return settings
 
 
-def estimate_batch(gyr: np.ndarray, acc: np.ndarray, mag: np.ndarray | None, rate_hz: float,
-                   settings: AhrsSettings | None) -> np.ndarray:
+def estimate_batch(
+    gyr: np.ndarray, acc: np.ndarray, mag: np.ndarray | None, rate_hz: float, settings: AhrsSettings | None
+) -> np.ndarray:
     """The batch method "ahrs" of imuarm.attitude.estimate (causal): (N, 4) quaternions body→ENU."""
     return Ahrs(rate_hz, _check_settings(settings, "ahrs")).batch(gyr, acc, mag).quaternion
 
 
-def estimate_batch_offline(gyr: np.ndarray, acc: np.ndarray, mag: np.ndarray | None, rate_hz: float,
-                           settings: AhrsSettings | None) -> np.ndarray:
+def estimate_batch_offline(
+    gyr: np.ndarray, acc: np.ndarray, mag: np.ndarray | None, rate_hz: float, settings: AhrsSettings | None
+) -> np.ndarray:
     """The batch method "ahrs_offline" (forward-backward, non-causal; imu_ahrs_batch_offline): (N, 4) body→ENU."""
     s = _check_settings(settings, "ahrs_offline")
     g = _rows3(gyr, "gyr")

@@ -43,10 +43,10 @@ def _method(name: str, table: dict[str, str] = METHODS):
     return getattr(importlib.import_module(module), function)
 
 
-def _ekf6_intervals(gyr: np.ndarray, acc: np.ndarray, mag: np.ndarray | None, dt_s: np.ndarray,
-                    settings) -> np.ndarray:
+def _ekf6_intervals(gyr: np.ndarray, acc: np.ndarray, mag: np.ndarray | None, dt_s: np.ndarray, settings) -> np.ndarray:
     """The method "ekf6" with per-sample intervals (Ekf6.run): (N, 4) quaternions body→ENU."""
     from imuarm.attitude.ekf6 import Ekf6, Ekf6Settings
+
     if settings is not None and not isinstance(settings, Ekf6Settings):
         raise TypeError(f"method 'ekf6' takes Ekf6Settings, got {type(settings).__name__}")
     quat, _ = Ekf6(settings).run(gyr, acc, mag, dt_s)
@@ -67,8 +67,16 @@ def _intervals(t_s, n: int, rate_hz: float) -> np.ndarray:
     return dt
 
 
-def estimate(gyr: ArrayLike, acc: ArrayLike, mag: ArrayLike | None, rate_hz: float, method: str,
-             settings=None, *, t_s: ArrayLike | None = None) -> np.ndarray:
+def estimate(
+    gyr: ArrayLike,
+    acc: ArrayLike,
+    mag: ArrayLike | None,
+    rate_hz: float,
+    method: str,
+    settings=None,
+    *,
+    t_s: ArrayLike | None = None,
+) -> np.ndarray:
     """Orientation of every sample, (N, 4) (w, x, y, z) body→ENU.
 
     gyr [rad/s], acc [m/s², +g up at rest], mag (any unit, or None: 6D, yaw from the gyro only) as (N, 3) arrays

@@ -54,9 +54,15 @@ def load_trial(path: str | os.PathLike) -> Trial:
     if missing:
         raise ValueError(f"{path}: not a BROAD trial, missing {', '.join(missing)}")
     arrays = {k: np.ascontiguousarray(d[k], dtype=float) for k in ("imu_gyr", "imu_acc", "imu_mag", "opt_quat")}
-    return Trial(gyr=arrays["imu_gyr"], acc=arrays["imu_acc"], mag=arrays["imu_mag"], quat=arrays["opt_quat"],
-                 movement=np.asarray(d["movement"]).ravel().astype(bool), rate_hz=float(d["sampling_rate"].item()),
-                 name=path.stem)
+    return Trial(
+        gyr=arrays["imu_gyr"],
+        acc=arrays["imu_acc"],
+        mag=arrays["imu_mag"],
+        quat=arrays["opt_quat"],
+        movement=np.asarray(d["movement"]).ravel().astype(bool),
+        rate_hz=float(d["sampling_rate"].item()),
+        name=path.stem,
+    )
 
 
 def _normalised(q: np.ndarray) -> np.ndarray:
@@ -73,8 +79,10 @@ def errors_deg(q_est: ArrayLike, q_true: ArrayLike, movement: ArrayLike) -> tupl
     q_true = np.asarray(q_true, dtype=float)
     move = np.asarray(movement).ravel().astype(bool)
     if q_est.shape != q_true.shape or q_est.ndim != 2 or q_est.shape[1] != 4 or move.shape != (q_est.shape[0],):
-        raise ValueError(f"errors_deg: expected q_est and q_true (N, 4) and movement (N,), got "
-                         f"{q_est.shape}, {q_true.shape}, {move.shape}")
+        raise ValueError(
+            f"errors_deg: expected q_est and q_true (N, 4) and movement (N,), got "
+            f"{q_est.shape}, {q_true.shape}, {move.shape}"
+        )
     use = move & np.all(np.isfinite(q_true), axis=1)
     if not np.any(use):
         raise ValueError("errors_deg: no movement sample with a tracked truth")
@@ -109,8 +117,9 @@ def trial_paths(data_dir: str | os.PathLike | None = None) -> list[Path]:
     return paths
 
 
-def benchmark(method: str, settings=None, data_dir: str | os.PathLike | None = None,
-              use_mag: bool = True) -> list[TrialErrors]:
+def benchmark(
+    method: str, settings=None, data_dir: str | os.PathLike | None = None, use_mag: bool = True
+) -> list[TrialErrors]:
     """Run `method` of imuarm.attitude.estimate with one parameter set on every trial; errors per trial.
 
     Average `total_deg` for a 9D filter, `inclination_deg` for a 6D one (use_mag=False).

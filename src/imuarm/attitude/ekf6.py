@@ -179,8 +179,9 @@ class Ekf6:
         return self._f.initialised
 
 
-def estimate_batch(gyr: np.ndarray, acc: np.ndarray, mag: np.ndarray | None, rate_hz: float,
-                   settings: Ekf6Settings | None) -> np.ndarray:
+def estimate_batch(
+    gyr: np.ndarray, acc: np.ndarray, mag: np.ndarray | None, rate_hz: float, settings: Ekf6Settings | None
+) -> np.ndarray:
     """The batch method "ekf6" of imuarm.attitude.estimate: (N, 4) quaternions body→ENU (NaN before the first
     accepted sample)."""
     if settings is not None and not isinstance(settings, Ekf6Settings):

@@ -4,8 +4,22 @@ The package exports the types only: `import imuarm.calibration` loads no YAML; t
 loads) is imuarm.calibration.file.
 """
 
-from imuarm.calibration.model import (FORMAT_VERSION, Calibration, CalibrationFileError, MagCal, NoiseModel,
-                                      SensorCal, nominal_counts_to_si)
+from imuarm.calibration.model import (
+    FORMAT_VERSION,
+    Calibration,
+    CalibrationFileError,
+    MagCal,
+    NoiseModel,
+    SensorCal,
+    nominal_counts_to_si,
+)
 
-__all__ = ["FORMAT_VERSION", "Calibration", "CalibrationFileError", "MagCal", "NoiseModel", "SensorCal",
-           "nominal_counts_to_si"]
+__all__ = [
+    "FORMAT_VERSION",
+    "Calibration",
+    "CalibrationFileError",
+    "MagCal",
+    "NoiseModel",
+    "SensorCal",
+    "nominal_counts_to_si",
+]

@@ -39,9 +39,13 @@ class Solution:
     full: FullResult | None = None
 
 
-def solve_session(session: Session, plan: Plan | str | None = None, full_settings: FullSettings = FullSettings(),
-                  seed_settings: SeedSettings = SeedSettings(),
-                  segment_settings: SegmentSettings | None = None) -> Solution:
+def solve_session(
+    session: Session,
+    plan: Plan | str | None = None,
+    full_settings: FullSettings = FullSettings(),
+    seed_settings: SeedSettings = SeedSettings(),
+    segment_settings: SegmentSettings | None = None,
+) -> Solution:
     """Segment and solve a session with its plan's method (`plan` overrides the session's plan)."""
     if plan is not None:
         session.plan = get_plan(plan)
@@ -54,9 +58,16 @@ def solve_session(session: Session, plan: Plan | str | None = None, full_setting
     raise CalibrationError(f"plan {session.plan.name!r} names the unknown method {session.plan.method!r}")
 
 
-def run_calibration(robot, link, plan: Plan | str = "full", out_path="calib.yaml",
-                    progress: ProgressCallback | None = print_progress, recording_path=None,
-                    full_settings: FullSettings = FullSettings(), report_dir=None) -> Calibration:
+def run_calibration(
+    robot,
+    link,
+    plan: Plan | str = "full",
+    out_path="calib.yaml",
+    progress: ProgressCallback | None = print_progress,
+    recording_path=None,
+    full_settings: FullSettings = FullSettings(),
+    report_dir=None,
+) -> Calibration:
     """Run `plan` with the arm (RobotClient) and the device (DeviceLink), record it (default: out_path with the
     suffix .mcap), solve it and write the calibration to out_path (and the plots to report_dir). The recording
     stays even if the solve fails."""
@@ -76,8 +87,9 @@ def run_calibration(robot, link, plan: Plan | str = "full", out_path="calib.yaml
 
 def solve_recording(path, plan: Plan | str | None = None, full_settings: FullSettings = FullSettings()) -> Calibration:
     """The calibration of a recording made by run_calibration (the plan stored in it unless `plan` is given)."""
-    return solve_session(read_session(path, None if plan is None else get_plan(plan)),
-                         full_settings=full_settings).calibration
+    return solve_session(
+        read_session(path, None if plan is None else get_plan(plan)), full_settings=full_settings
+    ).calibration
 
 
 def report_plots(sol: Solution, folder) -> list[Path]:
@@ -93,20 +105,37 @@ def report_plots(sol: Solution, folder) -> list[Path]:
     idx = [i for i, w in enumerate(st.windows) if w.kind == "static"]
     before = [np.linalg.norm(st.acc[i]) - g for i in idx]
     after = [np.linalg.norm(cal.acc.apply(st.acc[i], st.temp_c[i])) - g for i in idx]
-    out = [report.plot_pose_residuals([st.windows[i].name for i in idx], after, folder / "acc_gravity_norm.png", before,
-                                      "m/s²", "‖a‖ − g per static pose (window means)")]
+    out = [
+        report.plot_pose_residuals(
+            [st.windows[i].name for i in idx],
+            after,
+            folder / "acc_gravity_norm.png",
+            before,
+            "m/s²",
+            "‖a‖ − g per static pose (window means)",
+        )
+    ]
     sw = [i for i, w in enumerate(st.windows) if w.kind == "sweep"]
     if sw:
         scale = 1.0 + 1e-6 * sol.full.gyr.sweep_scale_ppm
-        out.append(report.plot_gyro_scale_vs_rate(
-            [st.windows[i].rate_rad_s for i in sw], scale, folder / "gyr_scale_vs_rate.png",
-            axes=[st.windows[i].axis[1] for i in sw], scales_std=1e-6 * sol.full.gyr.sweep_scale_std_ppm,
-            title="Gyro scale per sweep after calibration (signed rate)"))
+        out.append(
+            report.plot_gyro_scale_vs_rate(
+                [st.windows[i].rate_rad_s for i in sw],
+                scale,
+                folder / "gyr_scale_vs_rate.png",
+                axes=[st.windows[i].axis[1] for i in sw],
+                scales_std=1e-6 * sol.full.gyr.sweep_scale_std_ppm,
+                title="Gyro scale per sweep after calibration (signed rate)",
+            )
+        )
     ok = st.mag_n > 0
     if cal.mag is not None and ok.any():
         raw = st.mag[ok]
-        out.append(report.plot_mag_fit(raw, cal.mag.apply(raw), folder / "mag_fit.png", cal.mag.field_ut,
-                                       "Magnetometer: static poses' means"))
+        out.append(
+            report.plot_mag_fit(
+                raw, cal.mag.apply(raw), folder / "mag_fit.png", cal.mag.field_ut, "Magnetometer: static poses' means"
+            )
+        )
     return out
 
 
@@ -118,29 +147,37 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of every plan: the shared ones, then a group for the arm and one for the hand-held plan."""
     from imuarm.calibration import tumble
 
-    p.add_argument("--plan", default=None, choices=PLANS,
-                   help="seed: the report's Table 2 on the arm; full: the full method on the arm (default; with "
-                        "--from-recording: the recorded plan); tumble: hand-held, from a table (--input)")
-    p.add_argument("--out", default=None,
-                   help=f"calibration file to write (YAML; default {DEFAULT_OUT}, with --plan tumble: none)")
+    p.add_argument(
+        "--plan",
+        default=None,
+        choices=PLANS,
+        help="seed: the report's Table 2 on the arm; full: the full method on the arm (default; with "
+        "--from-recording: the recorded plan); tumble: hand-held, from a table (--input)",
+    )
+    p.add_argument(
+        "--out", default=None, help=f"calibration file to write (YAML; default {DEFAULT_OUT}, with --plan tumble: none)"
+    )
     p.add_argument("--gravity", type=float, default=FullSettings.gravity_m_s2, help="local gravity, m/s^2")
     p.add_argument("--report-dir", default=None, help="folder for the report plots (PNG; the full method, tumble)")
-    arm = p.add_argument_group("with the arm (--plan seed|full)",
-                               "run the plan on the arm and solve it, or solve a recording of it again")
+    arm = p.add_argument_group(
+        "with the arm (--plan seed|full)", "run the plan on the arm and solve it, or solve a recording of it again"
+    )
     arm_actions = [
         arm.add_argument("--port", help="the handheld's serial port (or the pseudo-terminal of `imuarm sim`)"),
         arm.add_argument("--robot", help="the controller's command port, HOST:PORT (default port 2001)"),
         arm.add_argument("--baud", type=int, default=115200, help="baud rate of --port (default 115200)"),
         arm.add_argument("--recording", default=None, help="where to record the session (default: --out with .mcap)"),
         arm.add_argument("--from-recording", default=None, help="solve this recording instead of running the arm"),
-        arm.add_argument("--field-ut", type=float, default=None,
-                         help="local magnetic field magnitude, uT, if known"),
+        arm.add_argument("--field-ut", type=float, default=None, help="local magnetic field magnitude, uT, if known"),
     ]
-    hand = p.add_argument_group("hand-held (--plan tumble)",
-                                "static positions and turns recorded by hand, from a text/CSV table "
-                                "(docs/calibration.md, 'Without an arm (tumble)')")
-    hand_actions = [hand.add_argument("--input", metavar="TABLE",
-                                      help="text/CSV table with accelerometer and gyro columns")]
+    hand = p.add_argument_group(
+        "hand-held (--plan tumble)",
+        "static positions and turns recorded by hand, from a text/CSV table "
+        "(docs/calibration.md, 'Without an arm (tumble)')",
+    )
+    hand_actions = [
+        hand.add_argument("--input", metavar="TABLE", help="text/CSV table with accelerometer and gyro columns")
+    ]
     hand_actions += tumble.add_table_arguments(hand)
     p.set_defaults(plan_options={"arm": arm_actions, "tumble": hand_actions})
 
@@ -154,10 +191,13 @@ def _refuse_other_plans_options(args) -> None:
         for a in actions:
             if getattr(args, a.dest) != a.default:
                 if group == "tumble":
-                    raise CalibrationError(f"{a.option_strings[0]} is an option of --plan tumble (hand-held); "
-                                           f"give --plan tumble, or drop it for --plan {args.plan or 'full'}")
-                raise CalibrationError(f"{a.option_strings[0]} is an option of the arm's plans (seed, full), "
-                                       "not of --plan tumble")
+                    raise CalibrationError(
+                        f"{a.option_strings[0]} is an option of --plan tumble (hand-held); "
+                        f"give --plan tumble, or drop it for --plan {args.plan or 'full'}"
+                    )
+                raise CalibrationError(
+                    f"{a.option_strings[0]} is an option of the arm's plans (seed, full), not of --plan tumble"
+                )
 
 
 def run(args) -> Calibration:
@@ -195,8 +235,9 @@ def _run_arm(args, out: str) -> Calibration:
         with RobotClient.connect(args.robot) as robot:
             link = DeviceLink(SerialTransport(args.port, args.baud))
             try:
-                cal = run_calibration(robot, link, args.plan or "full", out, print_progress, args.recording,
-                                      settings, args.report_dir)
+                cal = run_calibration(
+                    robot, link, args.plan or "full", out, print_progress, args.recording, settings, args.report_dir
+                )
             finally:
                 link.transport.close()
     print(report.summary_text(cal))

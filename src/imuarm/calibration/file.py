@@ -13,8 +13,16 @@ from pathlib import Path
 import numpy as np
 
 from imuarm import yamlio
-from imuarm.calibration.model import (FORMAT_VERSION, Calibration, CalibrationFileError, MagCal, NoiseModel,
-                                      SensorCal, _describe, _known_keys)
+from imuarm.calibration.model import (
+    FORMAT_VERSION,
+    Calibration,
+    CalibrationFileError,
+    MagCal,
+    NoiseModel,
+    SensorCal,
+    _describe,
+    _known_keys,
+)
 
 FORMAT_NAME = "imuarm-calibration"
 
@@ -22,36 +30,115 @@ FRAME_CONVENTION = (
     "sensor frame = the accelerometer's calibrated frame (right-handed, x y z as printed on the board); "
     "measured = matrix @ true + bias (+ tempco*(T - t_ref_c)) (+ g_sensitivity @ specific_force for the gyro); "
     "mag: measured = matrix @ rotation_to_acc.T @ field_acc_frame + hard_iron_ut; "
-    "mounting_rotation: v_mount = mounting_rotation @ v_sensor; quaternions (w,x,y,z) body->ENU")
+    "mounting_rotation: v_mount = mounting_rotation @ v_sensor; quaternions (w,x,y,z) body->ENU"
+)
 
 UNITS = {
-    "acc": "m/s^2", "gyr": "rad/s", "mag": "uT", "temperature": "degC", "time": "s", "angle": "rad",
-    "acc.tempco": "m/s^2/degC", "gyr.tempco": "rad/s/degC", "gyr.g_sensitivity": "(rad/s)/(m/s^2)",
-    "matrix": "1", "mag.dip_deg": "deg",
-    "noise.acc_cov": "(m/s^2)^2", "noise.gyr_cov": "(rad/s)^2", "noise.mag_cov": "uT^2",
-    "noise.acc_noise_density": "m/s^2/sqrt(Hz)", "noise.gyr_noise_density": "rad/s/sqrt(Hz)",
-    "noise.acc_random_walk": "m/s^3/sqrt(Hz)", "noise.gyr_random_walk": "rad/s^2/sqrt(Hz)",
-    "noise.acc_bias_instability": "m/s^2", "noise.gyr_bias_instability": "rad/s",
-    "noise.ekf6_r": "rad^2 (roll, pitch, yaw), (rad/s)^2 (p, q, r)", "noise.rate_hz": "Hz",
-    "counts_to_si.acc": "m/s^2/LSB", "counts_to_si.gyr": "rad/s/LSB", "counts_to_si.mag": "uT/LSB",
+    "acc": "m/s^2",
+    "gyr": "rad/s",
+    "mag": "uT",
+    "temperature": "degC",
+    "time": "s",
+    "angle": "rad",
+    "acc.tempco": "m/s^2/degC",
+    "gyr.tempco": "rad/s/degC",
+    "gyr.g_sensitivity": "(rad/s)/(m/s^2)",
+    "matrix": "1",
+    "mag.dip_deg": "deg",
+    "noise.acc_cov": "(m/s^2)^2",
+    "noise.gyr_cov": "(rad/s)^2",
+    "noise.mag_cov": "uT^2",
+    "noise.acc_noise_density": "m/s^2/sqrt(Hz)",
+    "noise.gyr_noise_density": "rad/s/sqrt(Hz)",
+    "noise.acc_random_walk": "m/s^3/sqrt(Hz)",
+    "noise.gyr_random_walk": "rad/s^2/sqrt(Hz)",
+    "noise.acc_bias_instability": "m/s^2",
+    "noise.gyr_bias_instability": "rad/s",
+    "noise.ekf6_r": "rad^2 (roll, pitch, yaw), (rad/s)^2 (p, q, r)",
+    "noise.rate_hz": "Hz",
+    "counts_to_si.acc": "m/s^2/LSB",
+    "counts_to_si.gyr": "rad/s/LSB",
+    "counts_to_si.mag": "uT/LSB",
 }
 
 
 # ---------------------------------------------------------------------------------------------------------------------
 # YAML file: to_dict / from_dict / save / load.
 
-_SENSOR_KEYS = ("bias", "bias_std", "matrix", "matrix_std", "tempco", "tempco_std", "t_ref_c", "g_sensitivity",
-                "g_sensitivity_std")
-_MAG_KEYS = ("hard_iron_ut", "hard_iron_ut_std", "matrix", "matrix_std", "rotation_to_acc",
-             "rotation_to_acc_std_rad", "field_ut", "field_ut_std", "dip_deg", "dip_deg_std")
-_NOISE_KEYS = ("rate_hz", "duration_s", "acc_cov", "gyr_cov", "mag_cov", "acc_noise_density", "gyr_noise_density",
-               "acc_random_walk", "gyr_random_walk", "acc_bias_instability", "gyr_bias_instability", "ekf6_r")
-_TOP_KEYS = ("version", "format", "device_id", "created_utc", "method", "frame_convention", "units", "counts_to_si",
-             "acc", "gyr", "mag", "noise", "base_tilt_rad", "base_tilt_std_rad", "mounting_rotation",
-             "mounting_rotation_std_rad", "clock_offset_s", "clock_offset_std_s", "residuals", "validation",
-             "warnings")
-_TOP_REQUIRED = ("version", "format", "device_id", "created_utc", "method", "frame_convention", "units",
-                 "counts_to_si", "acc", "gyr", "mag", "noise")
+_SENSOR_KEYS = (
+    "bias",
+    "bias_std",
+    "matrix",
+    "matrix_std",
+    "tempco",
+    "tempco_std",
+    "t_ref_c",
+    "g_sensitivity",
+    "g_sensitivity_std",
+)
+_MAG_KEYS = (
+    "hard_iron_ut",
+    "hard_iron_ut_std",
+    "matrix",
+    "matrix_std",
+    "rotation_to_acc",
+    "rotation_to_acc_std_rad",
+    "field_ut",
+    "field_ut_std",
+    "dip_deg",
+    "dip_deg_std",
+)
+_NOISE_KEYS = (
+    "rate_hz",
+    "duration_s",
+    "acc_cov",
+    "gyr_cov",
+    "mag_cov",
+    "acc_noise_density",
+    "gyr_noise_density",
+    "acc_random_walk",
+    "gyr_random_walk",
+    "acc_bias_instability",
+    "gyr_bias_instability",
+    "ekf6_r",
+)
+_TOP_KEYS = (
+    "version",
+    "format",
+    "device_id",
+    "created_utc",
+    "method",
+    "frame_convention",
+    "units",
+    "counts_to_si",
+    "acc",
+    "gyr",
+    "mag",
+    "noise",
+    "base_tilt_rad",
+    "base_tilt_std_rad",
+    "mounting_rotation",
+    "mounting_rotation_std_rad",
+    "clock_offset_s",
+    "clock_offset_std_s",
+    "residuals",
+    "validation",
+    "warnings",
+)
+_TOP_REQUIRED = (
+    "version",
+    "format",
+    "device_id",
+    "created_utc",
+    "method",
+    "frame_convention",
+    "units",
+    "counts_to_si",
+    "acc",
+    "gyr",
+    "mag",
+    "noise",
+)
 
 
 def _plain(v):
@@ -76,13 +163,28 @@ def _section_dict(obj, keys) -> dict | None:
 
 def to_dict(cal: Calibration) -> dict:
     """The calibration as plain data (lists, floats, strings, None) in the file's layout."""
-    out = {"version": cal.version, "format": FORMAT_NAME, "device_id": cal.device_id, "created_utc": cal.created_utc,
-           "method": cal.method, "frame_convention": FRAME_CONVENTION, "units": dict(UNITS),
-           "counts_to_si": dict(cal.counts_to_si),
-           "acc": _section_dict(cal.acc, _SENSOR_KEYS), "gyr": _section_dict(cal.gyr, _SENSOR_KEYS),
-           "mag": _section_dict(cal.mag, _MAG_KEYS), "noise": _section_dict(cal.noise, _NOISE_KEYS)}
-    for k in ("base_tilt_rad", "base_tilt_std_rad", "mounting_rotation", "mounting_rotation_std_rad",
-              "clock_offset_s", "clock_offset_std_s"):
+    out = {
+        "version": cal.version,
+        "format": FORMAT_NAME,
+        "device_id": cal.device_id,
+        "created_utc": cal.created_utc,
+        "method": cal.method,
+        "frame_convention": FRAME_CONVENTION,
+        "units": dict(UNITS),
+        "counts_to_si": dict(cal.counts_to_si),
+        "acc": _section_dict(cal.acc, _SENSOR_KEYS),
+        "gyr": _section_dict(cal.gyr, _SENSOR_KEYS),
+        "mag": _section_dict(cal.mag, _MAG_KEYS),
+        "noise": _section_dict(cal.noise, _NOISE_KEYS),
+    }
+    for k in (
+        "base_tilt_rad",
+        "base_tilt_std_rad",
+        "mounting_rotation",
+        "mounting_rotation_std_rad",
+        "clock_offset_s",
+        "clock_offset_std_s",
+    ):
         out[k] = _plain(getattr(cal, k))
     out["residuals"], out["validation"] = _plain(cal.residuals), _plain(cal.validation)
     out["warnings"] = list(cal.warnings)
@@ -116,8 +218,9 @@ def _mag_from_dict(data, name) -> MagCal:
 
 def _null_as_nan(k, v):
     """YAML/JSON write NaN (an unknown random walk or instability) as null."""
-    if k in ("acc_random_walk", "gyr_random_walk", "acc_bias_instability", "gyr_bias_instability") and \
-            isinstance(v, list):
+    if k in ("acc_random_walk", "gyr_random_walk", "acc_bias_instability", "gyr_bias_instability") and isinstance(
+        v, list
+    ):
         return [np.nan if x is None else x for x in v]
     return v
 
@@ -133,8 +236,9 @@ def _check_units(units):
         if k not in units:
             raise CalibrationFileError(f"units.{k}: missing key")
         if units[k] != unit:
-            raise CalibrationFileError(f"units.{k}: this imuarm reads {unit!r}, the file says {units[k]!r}; "
-                                       "convert the file")
+            raise CalibrationFileError(
+                f"units.{k}: this imuarm reads {unit!r}, the file says {units[k]!r}; convert the file"
+            )
     unknown = sorted(set(units) - set(UNITS))
     if unknown:
         raise CalibrationFileError(f"units.{unknown[0]}: unknown key")
@@ -145,8 +249,9 @@ def from_dict(data) -> Calibration:
     if not isinstance(data, dict):
         raise CalibrationFileError(f"calibration: expected a mapping, got {_describe(data)}")
     if "version" in data and data["version"] != FORMAT_VERSION:
-        raise CalibrationFileError(f"version: {data['version']!r} not supported (this imuarm reads version "
-                                   f"{FORMAT_VERSION})")
+        raise CalibrationFileError(
+            f"version: {data['version']!r} not supported (this imuarm reads version {FORMAT_VERSION})"
+        )
     _known_keys(data, _TOP_KEYS, "calibration", _TOP_REQUIRED)
     if data["format"] != FORMAT_NAME:
         raise CalibrationFileError(f"format: expected {FORMAT_NAME!r}, got {data['format']!r}")
@@ -157,35 +262,66 @@ def from_dict(data) -> Calibration:
     if isinstance(created, (datetime.datetime, datetime.date)):  # YAML may parse an unquoted time itself
         created = created.strftime("%Y-%m-%dT%H:%M:%SZ")
     return Calibration(
-        version=data["version"], device_id=data["device_id"], created_utc=created, method=data["method"],
-        counts_to_si=data["counts_to_si"], acc=_sensor_from_dict(data["acc"], "acc"),
-        gyr=_sensor_from_dict(data["gyr"], "gyr"), mag=mag, noise=noise,
-        base_tilt_rad=data.get("base_tilt_rad"), base_tilt_std_rad=data.get("base_tilt_std_rad"),
+        version=data["version"],
+        device_id=data["device_id"],
+        created_utc=created,
+        method=data["method"],
+        counts_to_si=data["counts_to_si"],
+        acc=_sensor_from_dict(data["acc"], "acc"),
+        gyr=_sensor_from_dict(data["gyr"], "gyr"),
+        mag=mag,
+        noise=noise,
+        base_tilt_rad=data.get("base_tilt_rad"),
+        base_tilt_std_rad=data.get("base_tilt_std_rad"),
         mounting_rotation=data.get("mounting_rotation"),
         mounting_rotation_std_rad=data.get("mounting_rotation_std_rad"),
-        clock_offset_s=data.get("clock_offset_s"), clock_offset_std_s=data.get("clock_offset_std_s"),
-        residuals=data.get("residuals") or {}, validation=data.get("validation") or {},
-        warnings=data.get("warnings") or [])
+        clock_offset_s=data.get("clock_offset_s"),
+        clock_offset_std_s=data.get("clock_offset_std_s"),
+        residuals=data.get("residuals") or {},
+        validation=data.get("validation") or {},
+        warnings=data.get("warnings") or [],
+    )
 
 
 # --- text emitter: exact floats, flow lists, unit comments ---------------------------------------------------------
 
 _COMMENTS = {
-    "version": "format version", "format": "file type", "device_id": "IDENTIFY device_id (null: unknown)",
-    "created_utc": "when the calibration ran (UTC)", "method": "seed | full | tumble | ferraris",
+    "version": "format version",
+    "format": "file type",
+    "device_id": "IDENTIFY device_id (null: unknown)",
+    "created_utc": "when the calibration ran (UTC)",
+    "method": "seed | full | tumble | ferraris",
     "counts_to_si": "nominal data-sheet scales applied to raw counts before the correction",
-    "acc": "accelerometer, m/s^2", "gyr": "gyroscope, rad/s", "mag": "magnetometer, uT (null: not calibrated)",
-    "noise": "measurement noise (null: not measured)", "bias": "b", "bias_std": "1 sigma of b",
-    "matrix": "K: measured = K true + b", "matrix_std": "1 sigma of each element of K", "tempco": "c, per degC",
-    "t_ref_c": "degC where b holds", "g_sensitivity": "G, (rad/s)/(m/s^2)", "hard_iron_ut": "h, uT",
-    "rotation_to_acc": "R: v_acc = R v_mag", "field_ut": "|m| of the local field, uT",
-    "dip_deg": "inclination, + down, deg", "acc_cov": "(m/s^2)^2 per sample", "gyr_cov": "(rad/s)^2 per sample",
-    "mag_cov": "uT^2 per sample", "acc_noise_density": "m/s^2/sqrt(Hz)", "gyr_noise_density": "rad/s/sqrt(Hz)",
-    "acc_random_walk": "m/s^3/sqrt(Hz) (null: unknown)", "gyr_random_walk": "rad/s^2/sqrt(Hz) (null: unknown)",
-    "acc_bias_instability": "m/s^2", "gyr_bias_instability": "rad/s",
-    "ekf6_r": "var roll, pitch, yaw [rad^2], p, q, r [(rad/s)^2]", "rate_hz": "Hz",
-    "base_tilt_rad": "(roll, pitch) of the arm base, rad", "mounting_rotation": "v_mount = R v_sensor",
-    "clock_offset_s": "t_controller = t_device + offset", "residuals": "fit residuals (rms; unit in the name)",
+    "acc": "accelerometer, m/s^2",
+    "gyr": "gyroscope, rad/s",
+    "mag": "magnetometer, uT (null: not calibrated)",
+    "noise": "measurement noise (null: not measured)",
+    "bias": "b",
+    "bias_std": "1 sigma of b",
+    "matrix": "K: measured = K true + b",
+    "matrix_std": "1 sigma of each element of K",
+    "tempco": "c, per degC",
+    "t_ref_c": "degC where b holds",
+    "g_sensitivity": "G, (rad/s)/(m/s^2)",
+    "hard_iron_ut": "h, uT",
+    "rotation_to_acc": "R: v_acc = R v_mag",
+    "field_ut": "|m| of the local field, uT",
+    "dip_deg": "inclination, + down, deg",
+    "acc_cov": "(m/s^2)^2 per sample",
+    "gyr_cov": "(rad/s)^2 per sample",
+    "mag_cov": "uT^2 per sample",
+    "acc_noise_density": "m/s^2/sqrt(Hz)",
+    "gyr_noise_density": "rad/s/sqrt(Hz)",
+    "acc_random_walk": "m/s^3/sqrt(Hz) (null: unknown)",
+    "gyr_random_walk": "rad/s^2/sqrt(Hz) (null: unknown)",
+    "acc_bias_instability": "m/s^2",
+    "gyr_bias_instability": "rad/s",
+    "ekf6_r": "var roll, pitch, yaw [rad^2], p, q, r [(rad/s)^2]",
+    "rate_hz": "Hz",
+    "base_tilt_rad": "(roll, pitch) of the arm base, rad",
+    "mounting_rotation": "v_mount = R v_sensor",
+    "clock_offset_s": "t_controller = t_device + offset",
+    "residuals": "fit residuals (rms; unit in the name)",
     "validation": "held-out residuals (rms; unit in the name)",
 }
 
@@ -210,7 +346,7 @@ def _emit(d: dict, indent: int, lines: list, comments: bool = True):
 
 def dumps(cal: Calibration) -> str:
     """The calibration file's text."""
-    lines = ["# imuarm calibration file; every field and unit: docs/calibration.md \"The calibration file\""]
+    lines = ['# imuarm calibration file; every field and unit: docs/calibration.md "The calibration file"']
     _emit(to_dict(cal), 0, lines)
     return "\n".join(lines) + "\n"
 

@@ -39,6 +39,7 @@ class CalibrationFileError(ValueError):
 # ---------------------------------------------------------------------------------------------------------------------
 # Validation helpers (used by the dataclasses and by the loader, so both give the same messages).
 
+
 def _describe(x) -> str:
     if isinstance(x, (list, tuple)):
         return f"a list of {len(x)}"
@@ -82,8 +83,10 @@ def _nonneg(arr, name):
 def _invertible(arr, name):
     cond = np.linalg.cond(arr)
     if not np.isfinite(cond) or cond > MAX_CONDITION:
-        raise CalibrationFileError(f"{name}: singular matrix (condition number {cond:.3g}); the calibration is "
-                                   "degenerate: re-run it with more distinct poses")
+        raise CalibrationFileError(
+            f"{name}: singular matrix (condition number {cond:.3g}); the calibration is "
+            "degenerate: re-run it with more distinct poses"
+        )
     return arr
 
 
@@ -157,8 +160,11 @@ class SensorCal:
         s(self, "t_ref_c", _float(self.t_ref_c, f"{name}.t_ref_c"))
         s(self, "g_sensitivity", _array(self.g_sensitivity, (3, 3), f"{name}.g_sensitivity"))
         s(self, "tempco_std", _nonneg(_array(self.tempco_std, (3,), f"{name}.tempco_std"), f"{name}.tempco_std"))
-        s(self, "g_sensitivity_std", _nonneg(_array(self.g_sensitivity_std, (3, 3), f"{name}.g_sensitivity_std"),
-                                             f"{name}.g_sensitivity_std"))
+        s(
+            self,
+            "g_sensitivity_std",
+            _nonneg(_array(self.g_sensitivity_std, (3, 3), f"{name}.g_sensitivity_std"), f"{name}.g_sensitivity_std"),
+        )
         inv = np.linalg.inv(self.matrix)
         inv.setflags(write=False)
         s(self, "_inverse", inv)
@@ -256,8 +262,7 @@ class MagCal:
 
     @classmethod
     def identity(cls, field_ut: float = 50.0, dip_deg: float = 0.0) -> MagCal:
-        return cls(hard_iron_ut=_ZERO3, matrix=np.eye(3), rotation_to_acc=np.eye(3), field_ut=field_ut,
-                   dip_deg=dip_deg)
+        return cls(hard_iron_ut=_ZERO3, matrix=np.eye(3), rotation_to_acc=np.eye(3), field_ut=field_ut, dip_deg=dip_deg)
 
     @property
     def correction(self) -> np.ndarray:
@@ -350,9 +355,13 @@ class NoiseModel:
 
 def nominal_counts_to_si(mag_part: str | None = "HMC5883L", mag_gain_code: int | None = 1) -> dict:
     """The data sheets' count→SI scales (imuarm.chips) in the calibration file's layout."""
-    out = {"acc_m_s2_per_lsb": float(chips.acc_counts_to_m_s2(1.0)),
-           "gyr_rad_s_per_lsb": float(chips.gyr_counts_to_rad_s(1.0)),
-           "mag_ut_per_lsb": None, "mag_part": mag_part, "mag_gain_code": mag_gain_code}
+    out = {
+        "acc_m_s2_per_lsb": float(chips.acc_counts_to_m_s2(1.0)),
+        "gyr_rad_s_per_lsb": float(chips.gyr_counts_to_rad_s(1.0)),
+        "mag_ut_per_lsb": None,
+        "mag_part": mag_part,
+        "mag_gain_code": mag_gain_code,
+    }
     if mag_part is not None:
         out["mag_ut_per_lsb"] = float(chips.mag_counts_to_ut(1.0, mag_part, mag_gain_code))
     return out
@@ -363,13 +372,16 @@ def _check_counts_to_si(d, name="counts_to_si") -> dict:
         raise CalibrationFileError(f"{name}: expected a mapping, got {_describe(d)}")
     keys = ("acc_m_s2_per_lsb", "gyr_rad_s_per_lsb", "mag_ut_per_lsb", "mag_part", "mag_gain_code")
     _known_keys(d, keys, name, required=keys)
-    out = {"acc_m_s2_per_lsb": _float(d["acc_m_s2_per_lsb"], f"{name}.acc_m_s2_per_lsb", positive=True),
-           "gyr_rad_s_per_lsb": _float(d["gyr_rad_s_per_lsb"], f"{name}.gyr_rad_s_per_lsb", positive=True),
-           "mag_ut_per_lsb": _float(d["mag_ut_per_lsb"], f"{name}.mag_ut_per_lsb", positive=True, optional=True)}
+    out = {
+        "acc_m_s2_per_lsb": _float(d["acc_m_s2_per_lsb"], f"{name}.acc_m_s2_per_lsb", positive=True),
+        "gyr_rad_s_per_lsb": _float(d["gyr_rad_s_per_lsb"], f"{name}.gyr_rad_s_per_lsb", positive=True),
+        "mag_ut_per_lsb": _float(d["mag_ut_per_lsb"], f"{name}.mag_ut_per_lsb", positive=True, optional=True),
+    }
     part, gain = d["mag_part"], d["mag_gain_code"]
     if part is not None and part not in chips.HMC_PARTS:
-        raise CalibrationFileError(f"{name}.mag_part: must be one of {', '.join(chips.HMC_PARTS)} or null, "
-                                   f"got {part!r}")
+        raise CalibrationFileError(
+            f"{name}.mag_part: must be one of {', '.join(chips.HMC_PARTS)} or null, got {part!r}"
+        )
     if gain is not None and (isinstance(gain, bool) or not isinstance(gain, numbers.Integral) or not 0 <= gain <= 7):
         raise CalibrationFileError(f"{name}.mag_gain_code: must be an integer 0..7 or null, got {gain!r}")
     out["mag_part"], out["mag_gain_code"] = part, None if gain is None else int(gain)
@@ -419,9 +431,9 @@ class Calibration:
     gyr: SensorCal
     mag: MagCal | None = None
     noise: NoiseModel | None = None
-    base_tilt_rad: tuple | None = None          # (roll, pitch) of the arm's base against level
+    base_tilt_rad: tuple | None = None  # (roll, pitch) of the arm's base against level
     mounting_rotation: np.ndarray | None = None  # v_mount = mounting_rotation @ v_sensor
-    clock_offset_s: float | None = None          # t_controller = t_device + clock_offset_s
+    clock_offset_s: float | None = None  # t_controller = t_device + clock_offset_s
     residuals: dict = field(default_factory=dict)
     validation: dict = field(default_factory=dict)
     warnings: list = field(default_factory=list)
@@ -432,11 +444,14 @@ class Calibration:
     def __post_init__(self):
         s = object.__setattr__
         if self.version != FORMAT_VERSION:
-            raise CalibrationFileError(f"version: {self.version!r} not supported (this imuarm reads version "
-                                       f"{FORMAT_VERSION})")
-        if self.device_id is not None and (isinstance(self.device_id, bool) or
-                                           not isinstance(self.device_id, numbers.Integral) or
-                                           not 0 <= self.device_id < 2 ** 32):
+            raise CalibrationFileError(
+                f"version: {self.version!r} not supported (this imuarm reads version {FORMAT_VERSION})"
+            )
+        if self.device_id is not None and (
+            isinstance(self.device_id, bool)
+            or not isinstance(self.device_id, numbers.Integral)
+            or not 0 <= self.device_id < 2**32
+        ):
             raise CalibrationFileError(f"device_id: expected an integer 0..2^32-1 or null, got {self.device_id!r}")
         if not isinstance(self.created_utc, str) or not self.created_utc:
             raise CalibrationFileError(f"created_utc: expected an ISO 8601 UTC time text, got {self.created_utc!r}")
@@ -469,9 +484,14 @@ class Calibration:
                 raise CalibrationFileError("mounting_rotation: expected a rotation matrix (orthonormal, det +1)")
             s(self, "mounting_rotation", r)
         if self.mounting_rotation_std_rad is not None:
-            s(self, "mounting_rotation_std_rad", _nonneg(_array(self.mounting_rotation_std_rad, (3,),
-                                                                "mounting_rotation_std_rad"),
-                                                         "mounting_rotation_std_rad"))
+            s(
+                self,
+                "mounting_rotation_std_rad",
+                _nonneg(
+                    _array(self.mounting_rotation_std_rad, (3,), "mounting_rotation_std_rad"),
+                    "mounting_rotation_std_rad",
+                ),
+            )
         s(self, "clock_offset_s", _float(self.clock_offset_s, "clock_offset_s", optional=True))
         std = _float(self.clock_offset_std_s, "clock_offset_std_s", optional=True)
         if std is not None and std < 0:
@@ -482,9 +502,17 @@ class Calibration:
     def nominal(cls, device_id=None, mag_part="HMC5883L", mag_gain_code=1, method="seed") -> Calibration:
         """The data sheets' scales and no correction (what an uncalibrated host uses)."""
         mag = None if mag_part is None else MagCal.identity()
-        return cls(version=FORMAT_VERSION, device_id=device_id, created_utc=utc_now_text(), method=method,
-                   counts_to_si=nominal_counts_to_si(mag_part, mag_gain_code), acc=SensorCal.identity(),
-                   gyr=SensorCal.identity(), mag=mag, warnings=["nominal data-sheet scales: not calibrated"])
+        return cls(
+            version=FORMAT_VERSION,
+            device_id=device_id,
+            created_utc=utc_now_text(),
+            method=method,
+            counts_to_si=nominal_counts_to_si(mag_part, mag_gain_code),
+            acc=SensorCal.identity(),
+            gyr=SensorCal.identity(),
+            mag=mag,
+            warnings=["nominal data-sheet scales: not calibrated"],
+        )
 
     def apply_counts(self, acc_counts, gyr_counts, mag_counts=None, temp_counts=None):
         """Raw counts (N×3 or 3) → (acc m/s², gyr rad/s, mag µT or None), in the sensor (accelerometer) frame.
@@ -493,9 +521,15 @@ class Calibration:
         The gyro's g-sensitivity uses the calibrated specific force of the same sample.
         """
         c = self.counts_to_si
-        if (type(acc_counts) is np.ndarray and acc_counts.shape == (3,) and acc_counts.dtype == np.float64
-                and type(gyr_counts) is np.ndarray and gyr_counts.shape == (3,) and gyr_counts.dtype == np.float64
-                and (temp_counts is None or isinstance(temp_counts, (int, float)))):
+        if (
+            type(acc_counts) is np.ndarray
+            and acc_counts.shape == (3,)
+            and acc_counts.dtype == np.float64
+            and type(gyr_counts) is np.ndarray
+            and gyr_counts.shape == (3,)
+            and gyr_counts.dtype == np.float64
+            and (temp_counts is None or isinstance(temp_counts, (int, float)))
+        ):
             return self._apply_counts_one(acc_counts, gyr_counts, mag_counts, temp_counts)
         temp_c = None if temp_counts is None else chips.temp_counts_to_c(np.asarray(temp_counts, dtype=float))
         acc = self.acc.apply(np.asarray(acc_counts, dtype=float) * c["acc_m_s2_per_lsb"], temp_c)
@@ -563,10 +597,20 @@ def _sample_converter(cal: Calibration):
 
     c, acc, gyr = cal.counts_to_si, cal.acc, cal.gyr
     mag = cal.mag if c["mag_ut_per_lsb"] is not None else None  # no scale: magnetometer counts are refused
-    return _core.Cal(acc_scale=c["acc_m_s2_per_lsb"], acc_bias=acc.bias, acc_correction=acc.correction,
-                     acc_tempco=acc.tempco, acc_t_ref_c=acc.t_ref_c,
-                     gyr_scale=c["gyr_rad_s_per_lsb"], gyr_bias=gyr.bias, gyr_correction=gyr.correction,
-                     gyr_tempco=gyr.tempco, gyr_t_ref_c=gyr.t_ref_c, gyr_g_sensitivity=gyr.g_sensitivity,
-                     mag_scale=None if mag is None else c["mag_ut_per_lsb"],
-                     mag_hard_iron_ut=None if mag is None else mag.hard_iron_ut,
-                     mag_correction=None if mag is None else mag.correction, mount=cal.mounting_rotation)
+    return _core.Cal(
+        acc_scale=c["acc_m_s2_per_lsb"],
+        acc_bias=acc.bias,
+        acc_correction=acc.correction,
+        acc_tempco=acc.tempco,
+        acc_t_ref_c=acc.t_ref_c,
+        gyr_scale=c["gyr_rad_s_per_lsb"],
+        gyr_bias=gyr.bias,
+        gyr_correction=gyr.correction,
+        gyr_tempco=gyr.tempco,
+        gyr_t_ref_c=gyr.t_ref_c,
+        gyr_g_sensitivity=gyr.g_sensitivity,
+        mag_scale=None if mag is None else c["mag_ut_per_lsb"],
+        mag_hard_iron_ut=None if mag is None else mag.hard_iron_ut,
+        mag_correction=None if mag is None else mag.correction,
+        mount=cal.mounting_rotation,
+    )

@@ -84,7 +84,7 @@ def allan_deviation(y, rate_hz: float, m=None) -> tuple[np.ndarray, np.ndarray, 
     clusters = n + 1 - 2 * m
     for i, mi in enumerate(m):
         # σ²(τ) = Σ (θ_{k+2m} − 2θ_{k+m} + θ_k)² / (2 τ² (N + 1 − 2m))
-        d = theta[2 * mi:] - 2.0 * theta[mi:-mi] + theta[:-2 * mi]
+        d = theta[2 * mi :] - 2.0 * theta[mi:-mi] + theta[: -2 * mi]
         adev[i] = np.sqrt(np.sum(d * d, axis=0) / (2.0 * taus[i] ** 2 * clusters[i]))
     return taus, (adev[:, 0] if one_d else adev), clusters
 
@@ -126,9 +126,17 @@ def allan_curve(y, rate_hz: float, sensor: str, unit: str) -> AllanCurve:
     y = np.asarray(y, dtype=float)
     taus, adev, clusters = allan_deviation(y, rate_hz)
     fits = [fit_allan(taus, adev[:, i], len(y), rate_hz) for i in range(y.shape[1])]
-    return AllanCurve(sensor=sensor, unit=unit, taus_s=taus, adev=adev, clusters=clusters,
-                      noise_density=np.array([f[0] for f in fits]), random_walk=np.array([f[1] for f in fits]),
-                      bias_instability=np.array([f[2] for f in fits]), fit=np.array([f[3] for f in fits]))
+    return AllanCurve(
+        sensor=sensor,
+        unit=unit,
+        taus_s=taus,
+        adev=adev,
+        clusters=clusters,
+        noise_density=np.array([f[0] for f in fits]),
+        random_walk=np.array([f[1] for f in fits]),
+        bias_instability=np.array([f[2] for f in fits]),
+        fit=np.array([f[3] for f in fits]),
+    )
 
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -173,14 +181,23 @@ def roll_pitch_from_acc(acc) -> tuple[np.ndarray, np.ndarray]:
     return roll, pitch
 
 
-def ekf6_r(acc, gyr, rate_hz: float, segments=None, yaw_var_rad2: float = YAW_VARIANCE_DEFAULT_RAD2,
-           window_s: float = COVARIANCE_WINDOW_S) -> np.ndarray:
+def ekf6_r(
+    acc,
+    gyr,
+    rate_hz: float,
+    segments=None,
+    yaw_var_rad2: float = YAW_VARIANCE_DEFAULT_RAD2,
+    window_s: float = COVARIANCE_WINDOW_S,
+) -> np.ndarray:
     """The report's R (Eq. 8): sample variances of roll and pitch from the calibrated accelerometer and of the three
     calibrated gyro rates in static data; the yaw variance is a setting. Roll is taken only from windows with
     |pitch| < 60° (it is ill-defined near ±90°); ValueError if there are none."""
     roll, pitch = roll_pitch_from_acc(acc)
-    wins = [(a, b) for a, b in _windows(segments, len(roll), rate_hz, window_s)
-            if abs(np.median(pitch[a:b])) < MAX_PITCH_FOR_ROLL_RAD]
+    wins = [
+        (a, b)
+        for a, b in _windows(segments, len(roll), rate_hz, window_s)
+        if abs(np.median(pitch[a:b])) < MAX_PITCH_FOR_ROLL_RAD
+    ]
     if not wins:
         raise ValueError("segments: no static part with |pitch| < 60°: hold the device closer to level for R")
     # Roll wraps at ±π when upside down: unwrap around each window's median before the variance.
@@ -196,8 +213,15 @@ def _centred_angle(a):
     return d - d.mean()
 
 
-def noise_from_arrays(acc, gyr, rate_hz: float, mag=None, segments=None,
-                      yaw_var_rad2: float = YAW_VARIANCE_DEFAULT_RAD2, mag_rate_hz: float | None = None):
+def noise_from_arrays(
+    acc,
+    gyr,
+    rate_hz: float,
+    mag=None,
+    segments=None,
+    yaw_var_rad2: float = YAW_VARIANCE_DEFAULT_RAD2,
+    mag_rate_hz: float | None = None,
+):
     """NoiseModel and Allan curves from calibrated static data (acc m/s², gyr rad/s, mag µT, N×3 each).
 
     segments: static (start, end) sample ranges for the covariances and R (None: all of it); the Allan deviation
@@ -214,17 +238,26 @@ def noise_from_arrays(acc, gyr, rate_hz: float, mag=None, segments=None,
         mrate = rate_hz if mag_rate_hz is None else mag_rate_hz
         mag_cov = static_covariance(mag, mrate, None)
         mag_curve = allan_curve(mag, mrate, "mag", "uT")
-    nm = NoiseModel(acc_cov=static_covariance(acc, rate_hz, segs), gyr_cov=static_covariance(gyr, rate_hz, segs),
-                    mag_cov=mag_cov, acc_noise_density=acc_curve.noise_density,
-                    gyr_noise_density=gyr_curve.noise_density, acc_random_walk=acc_curve.random_walk,
-                    gyr_random_walk=gyr_curve.random_walk, gyr_bias_instability=gyr_curve.bias_instability,
-                    acc_bias_instability=acc_curve.bias_instability,
-                    ekf6_r=ekf6_r(acc, gyr, rate_hz, segs, yaw_var_rad2), rate_hz=rate_hz,
-                    duration_s=sum(e - s for s, e in segs) / rate_hz)
+    nm = NoiseModel(
+        acc_cov=static_covariance(acc, rate_hz, segs),
+        gyr_cov=static_covariance(gyr, rate_hz, segs),
+        mag_cov=mag_cov,
+        acc_noise_density=acc_curve.noise_density,
+        gyr_noise_density=gyr_curve.noise_density,
+        acc_random_walk=acc_curve.random_walk,
+        gyr_random_walk=gyr_curve.random_walk,
+        gyr_bias_instability=gyr_curve.bias_instability,
+        acc_bias_instability=acc_curve.bias_instability,
+        ekf6_r=ekf6_r(acc, gyr, rate_hz, segs, yaw_var_rad2),
+        rate_hz=rate_hz,
+        duration_s=sum(e - s for s, e in segs) / rate_hz,
+    )
     warnings = []
     if np.any(np.isnan(nm.gyr_random_walk)) or np.any(np.isnan(nm.acc_random_walk)):
-        warnings.append(f"random walk not resolved: the longest static part is {(b - a) / rate_hz:.0f} s; the +1/2 "
-                        "slope needs about ten times the white/random-walk crossover (record an hour or more)")
+        warnings.append(
+            f"random walk not resolved: the longest static part is {(b - a) / rate_hz:.0f} s; the +1/2 "
+            "slope needs about ten times the white/random-walk crossover (record an hour or more)"
+        )
     return nm, AllanCurves(acc=acc_curve, gyr=gyr_curve, mag=mag_curve, warnings=warnings)
 
 
@@ -241,8 +274,9 @@ def _nominal_for_recording(path) -> Calibration:
     return Calibration.nominal(device_id=device_id, mag_part=part, mag_gain_code=gain)
 
 
-def noise_from_recording(path, calibration: Calibration | None = None,
-                         yaw_var_rad2: float = YAW_VARIANCE_DEFAULT_RAD2) -> tuple[NoiseModel, AllanCurves]:
+def noise_from_recording(
+    path, calibration: Calibration | None = None, yaw_var_rad2: float = YAW_VARIANCE_DEFAULT_RAD2
+) -> tuple[NoiseModel, AllanCurves]:
     """`imuarm noise --input recording.mcap`: the noise of a static recording (the device lying still).
 
     Counts are converted with `calibration` (None: the nominal data-sheet scales, with a warning: the densities
@@ -258,14 +292,19 @@ def noise_from_recording(path, calibration: Calibration | None = None,
     t = np.array([s.t_dev_s for s in samples])
     seq = np.array([s.seq for s in samples])
     rate_hz = 1.0 / float(np.median(np.diff(t)))
-    acc, gyr, mag = cal.apply_counts(np.array([s.acc for s in samples]), np.array([s.gyr for s in samples]),
-                                     np.array([s.mag for s in samples]) if cal.mag is not None else None,
-                                     np.array([s.temp for s in samples]))
+    acc, gyr, mag = cal.apply_counts(
+        np.array([s.acc for s in samples]),
+        np.array([s.gyr for s in samples]),
+        np.array([s.mag for s in samples]) if cal.mag is not None else None,
+        np.array([s.temp for s in samples]),
+    )
     warnings = [] if calibration is not None else ["no calibration given: nominal data-sheet scales used"]
     lost = int(np.sum((np.diff(seq) % 65536) - 1))
     if lost > 0:
-        warnings.append(f"{lost} samples lost in the recording ({100.0 * lost / len(samples):.2f} %); the Allan "
-                        "deviation assumes even sampling")
+        warnings.append(
+            f"{lost} samples lost in the recording ({100.0 * lost / len(samples):.2f} %); the Allan "
+            "deviation assumes even sampling"
+        )
     segs = detect_static(acc, gyr, rate_hz, min_duration_s=10.0).segments
     if not segs:
         raise ValueError(f"{path}: no static part of 10 s or more: the device must lie still for a noise recording")
@@ -274,8 +313,9 @@ def noise_from_recording(path, calibration: Calibration | None = None,
     fresh = np.array([s.mag_fresh for s in samples]) if mag is not None else None
     mag_fresh = mag[fresh] if mag is not None and fresh.any() else None
     mag_rate = rate_hz * fresh.mean() if mag_fresh is not None else None
-    nm, curves = noise_from_arrays(acc, gyr, rate_hz, mag=mag_fresh, segments=segs, yaw_var_rad2=yaw_var_rad2,
-                                   mag_rate_hz=mag_rate)
+    nm, curves = noise_from_arrays(
+        acc, gyr, rate_hz, mag=mag_fresh, segments=segs, yaw_var_rad2=yaw_var_rad2, mag_rate_hz=mag_rate
+    )
     return nm, AllanCurves(curves.acc, curves.gyr, curves.mag, warnings + curves.warnings)
 
 
@@ -288,10 +328,15 @@ NOISE_FORMAT_NAME = "imuarm-noise"
 def noise_dumps(nm: NoiseModel, device_id: int | None = None) -> str:
     """A noise file: the calibration file's `noise` section with version, units and device id."""
     units = {k: v for k, v in calfile.UNITS.items() if k.startswith("noise.")}
-    data = {"version": cm.FORMAT_VERSION, "format": NOISE_FORMAT_NAME, "device_id": device_id,
-            "created_utc": cm.utc_now_text(), "units": units,
-            "noise": {k: calfile._plain(getattr(nm, k)) for k in calfile._NOISE_KEYS}}
-    lines = ["# imuarm noise file; fields and units: docs/calibration.md \"Noise and Allan deviation\""]
+    data = {
+        "version": cm.FORMAT_VERSION,
+        "format": NOISE_FORMAT_NAME,
+        "device_id": device_id,
+        "created_utc": cm.utc_now_text(),
+        "units": units,
+        "noise": {k: calfile._plain(getattr(nm, k)) for k in calfile._NOISE_KEYS},
+    }
+    lines = ['# imuarm noise file; fields and units: docs/calibration.md "Noise and Allan deviation"']
     calfile._emit(data, 0, lines)
     return "\n".join(lines) + "\n"
 

@@ -24,12 +24,18 @@ import numpy as np
 from imuarm import kinematics as kin
 
 DEG = math.pi / 180.0
-AXES = {"+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "+y": (0.0, 1.0, 0.0), "-y": (0.0, -1.0, 0.0),
-        "+z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0)}
-SPEEDJ_PCT = 10.0          # Power Low allows at most 10 % of the joint maxima
-ACCEL_RAMP_S = 0.2         # C3Model: full joint speed in 0.2 s at 100 % acceleration (same fraction: same ramp)
-WRIST_CENTRE_M = (0.0, 0.33, 0.55)   # where the static poses put the wrist centre: in front, mid height
-MIN_LIMIT_MARGIN_RAD = 15.0 * DEG    # every joint this far from its limits in a static pose
+AXES = {
+    "+x": (1.0, 0.0, 0.0),
+    "-x": (-1.0, 0.0, 0.0),
+    "+y": (0.0, 1.0, 0.0),
+    "-y": (0.0, -1.0, 0.0),
+    "+z": (0.0, 0.0, 1.0),
+    "-z": (0.0, 0.0, -1.0),
+}
+SPEEDJ_PCT = 10.0  # Power Low allows at most 10 % of the joint maxima
+ACCEL_RAMP_S = 0.2  # C3Model: full joint speed in 0.2 s at 100 % acceleration (same fraction: same ramp)
+WRIST_CENTRE_M = (0.0, 0.33, 0.55)  # where the static poses put the wrist centre: in front, mid height
+MIN_LIMIT_MARGIN_RAD = 15.0 * DEG  # every joint this far from its limits in a static pose
 MIN_WRIST_SIN = math.sin(20.0 * DEG)  # |sin J5| at least this: away from the wrist singularity
 GOLDEN_ANGLE_RAD = math.pi * (3.0 - math.sqrt(5.0))
 
@@ -82,10 +88,10 @@ class Plan:
     """A named sequence of Static and Sweep segments, with the settings the routine uses to run it."""
 
     name: str
-    method: str                      # the solver: "seed" or "full"
+    method: str  # the solver: "seed" or "full"
     segments: tuple
-    rate_hz: int = 100               # device sample rate
-    speedj_pct: float = SPEEDJ_PCT   # SPEEDJ speed, accel, decel (% of the joint maxima)
+    rate_hz: int = 100  # device sample rate
+    speedj_pct: float = SPEEDJ_PCT  # SPEEDJ speed, accel, decel (% of the joint maxima)
     description: str = ""
 
     def statics(self) -> list[tuple[int, Static]]:
@@ -109,8 +115,14 @@ class Plan:
 
     def to_dict(self) -> dict:
         """Plain data (for the recording and `from_dict`); floats exact."""
-        return {"name": self.name, "method": self.method, "rate_hz": self.rate_hz, "speedj_pct": self.speedj_pct,
-                "description": self.description, "segments": [asdict(s) for s in self.segments]}
+        return {
+            "name": self.name,
+            "method": self.method,
+            "rate_hz": self.rate_hz,
+            "speedj_pct": self.speedj_pct,
+            "description": self.description,
+            "segments": [asdict(s) for s in self.segments],
+        }
 
     @classmethod
     def from_dict(cls, d: dict) -> "Plan":
@@ -119,15 +131,32 @@ class Plan:
             s = dict(s)
             kind = s.pop("kind")
             if kind == "static":
-                segs.append(Static(s["name"], tuple(s["q_rad"]), float(s["dwell_s"]), s.get("up"),
-                                   bool(s.get("holdout", False))))
+                segs.append(
+                    Static(
+                        s["name"], tuple(s["q_rad"]), float(s["dwell_s"]), s.get("up"), bool(s.get("holdout", False))
+                    )
+                )
             elif kind == "sweep":
-                segs.append(Sweep(s["name"], int(s["joint"]), float(s["rate_rad_s"]), float(s["angle_rad"]),
-                                  tuple(s["q_start_rad"]), s["axis"]))
+                segs.append(
+                    Sweep(
+                        s["name"],
+                        int(s["joint"]),
+                        float(s["rate_rad_s"]),
+                        float(s["angle_rad"]),
+                        tuple(s["q_start_rad"]),
+                        s["axis"],
+                    )
+                )
             else:
                 raise PlanError(f"plan segment of unknown kind {kind!r}")
-        return cls(d["name"], d["method"], tuple(segs), int(d.get("rate_hz", 100)),
-                   float(d.get("speedj_pct", SPEEDJ_PCT)), d.get("description", ""))
+        return cls(
+            d["name"],
+            d["method"],
+            tuple(segs),
+            int(d.get("rate_hz", 100)),
+            float(d.get("speedj_pct", SPEEDJ_PCT)),
+            d.get("description", ""),
+        )
 
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -179,23 +208,30 @@ def orientation_with_up(up_sensor, heading_rad: float) -> np.ndarray:
     return rz @ r0
 
 
-def pose_for_orientation(r_base_sensor, q_ref, wrist_centre_m=WRIST_CENTRE_M, model: kin.C3Model | None = None,
-                         sensor_to_flange=None) -> np.ndarray:
+def pose_for_orientation(
+    r_base_sensor, q_ref, wrist_centre_m=WRIST_CENTRE_M, model: kin.C3Model | None = None, sensor_to_flange=None
+) -> np.ndarray:
     """Joint target that gives the device (sensor axes = sensor_to_flange · flange axes, nominally identity) the
     orientation r_base_sensor with the wrist centre at wrist_centre_m; among the IK solutions within the limits,
     those at least 15° from every limit with |sin J5| ≥ sin 20° are kept, and the one nearest q_ref is returned."""
     m = model or kin.C3Model()
-    r_fl = np.asarray(r_base_sensor, dtype=float) @ (np.eye(3) if sensor_to_flange is None
-                                                      else np.asarray(sensor_to_flange, dtype=float).T)
+    r_fl = np.asarray(r_base_sensor, dtype=float) @ (
+        np.eye(3) if sensor_to_flange is None else np.asarray(sensor_to_flange, dtype=float).T
+    )
     t = np.eye(4)
     t[:3, :3] = r_fl
     t[:3, 3] = np.asarray(wrist_centre_m, dtype=float) + m.d6_m * r_fl[:, 2]  # flange = wrist centre + d6·z
     sols = kin.ik_all(t, m, all_turns=True)
-    good = [s.q_rad for s in sols if np.min(kin.limit_margin(s.q_rad, m)) >= MIN_LIMIT_MARGIN_RAD
-            and abs(math.sin(s.q_rad[4])) >= MIN_WRIST_SIN]
+    good = [
+        s.q_rad
+        for s in sols
+        if np.min(kin.limit_margin(s.q_rad, m)) >= MIN_LIMIT_MARGIN_RAD and abs(math.sin(s.q_rad[4])) >= MIN_WRIST_SIN
+    ]
     if not good:
-        raise PlanError(f"no joint solution for the orientation {np.round(r_base_sensor, 3).tolist()} at wrist "
-                        f"centre {wrist_centre_m} m with 15° of joint margin and |J5| ≥ 20°; choose another heading")
+        raise PlanError(
+            f"no joint solution for the orientation {np.round(r_base_sensor, 3).tolist()} at wrist "
+            f"centre {wrist_centre_m} m with 15° of joint margin and |J5| ≥ 20°; choose another heading"
+        )
     q_ref = np.asarray(q_ref, dtype=float)
     return min(good, key=lambda q: float(np.max(np.abs(q - q_ref) / np.array(m.joint_speed_max_rad_s))))
 
@@ -213,8 +249,10 @@ def axis_label(v) -> str:
     v = np.asarray(v, dtype=float)
     i = int(np.argmax(np.abs(v)))
     if abs(v[i]) < math.cos(1.0 * DEG):
-        raise PlanError(f"joint axis {np.round(v, 4).tolist()} is not along a sensor axis: the sweep would not "
-                        "turn about one sensor axis")
+        raise PlanError(
+            f"joint axis {np.round(v, 4).tolist()} is not along a sensor axis: the sweep would not "
+            "turn about one sensor axis"
+        )
     return ("+" if v[i] > 0 else "-") + "xyz"[i]
 
 
@@ -222,8 +260,10 @@ def make_sweep(name: str, q_start, joint: int, rate_rad_s: float, angle_rad: flo
     """A sweep checked against the joint limits (5° margin) and the Power Low rate cap."""
     m = kin.C3Model()
     if abs(rate_rad_s) > max_sweep_rate_rad_s(joint) * (1 + 1e-9):
-        raise PlanError(f"{name}: J{joint} at {abs(rate_rad_s) / DEG:.1f} °/s is above the Power Low cap of "
-                        f"{max_sweep_rate_rad_s(joint) / DEG:.1f} °/s")
+        raise PlanError(
+            f"{name}: J{joint} at {abs(rate_rad_s) / DEG:.1f} °/s is above the Power Low cap of "
+            f"{max_sweep_rate_rad_s(joint) / DEG:.1f} °/s"
+        )
     end = np.array(q_start, dtype=float)
     end[joint - 1] += angle_rad
     if np.min(kin.limit_margin(end, m)) < 5.0 * DEG - 1e-9:
@@ -240,8 +280,9 @@ def sweep_block(prefix: str, q_start, joint: int, rates_angles_deg, dwell_s: flo
     for k, (rate, angle) in enumerate(rates_angles_deg):
         for sign in (1.0, -1.0):
             q_from = q0 if sign > 0 else segs[-2].q_end_rad
-            sw = make_sweep(f"{prefix} {'+' if sign > 0 else '-'}{rate:g}°/s #{k}", q_from, joint, rate * DEG,
-                            sign * angle * DEG)
+            sw = make_sweep(
+                f"{prefix} {'+' if sign > 0 else '-'}{rate:g}°/s #{k}", q_from, joint, rate * DEG, sign * angle * DEG
+            )
             segs += [sw, Static(f"{prefix} after {sw.name}", sw.q_end_rad, dwell_s)]
     return segs
 
@@ -298,18 +339,22 @@ def full_plan(dwell_s: float = 4.0, sweep_dwell_s: float = 1.5, fast_repeats: in
         q = pose_near_heading(up, k * GOLDEN_ANGLE_RAD, q)
         statics.append(Static(name, tuple(float(x) for x in q), dwell_s, up=label, holdout=hold))
     fast_z, fast_xy = [(70.0, 600.0)] * (fast_repeats + 1), [(55.0, 380.0)] * fast_repeats
-    blocks = (sweep_block("z down", with_joint(Q_Z_DOWN, 6, -300.0 * DEG), 6, [(15.0, 90.0)] + fast_z, sweep_dwell_s)
-              + sweep_block("z up", with_joint(Q_Z_UP, 6, -300.0 * DEG), 6, [(35.0, 360.0)] + fast_z, sweep_dwell_s)
-              + sweep_block("x up", with_joint(Q_X_UP, 4, -190.0 * DEG), 4, [(15.0, 90.0)] + fast_xy, sweep_dwell_s)
-              + sweep_block("x down", with_joint(Q_X_DOWN, 4, -190.0 * DEG), 4, [(30.0, 360.0)] + fast_xy,
-                            sweep_dwell_s)
-              + sweep_block("y up", with_joint(Q_Y_UP, 4, -190.0 * DEG), 4, [(15.0, 90.0)] + fast_xy, sweep_dwell_s)
-              + sweep_block("y down", with_joint(Q_Y_DOWN, 4, -190.0 * DEG), 4, [(30.0, 360.0)] + fast_xy,
-                            sweep_dwell_s))
+    blocks = (
+        sweep_block("z down", with_joint(Q_Z_DOWN, 6, -300.0 * DEG), 6, [(15.0, 90.0)] + fast_z, sweep_dwell_s)
+        + sweep_block("z up", with_joint(Q_Z_UP, 6, -300.0 * DEG), 6, [(35.0, 360.0)] + fast_z, sweep_dwell_s)
+        + sweep_block("x up", with_joint(Q_X_UP, 4, -190.0 * DEG), 4, [(15.0, 90.0)] + fast_xy, sweep_dwell_s)
+        + sweep_block("x down", with_joint(Q_X_DOWN, 4, -190.0 * DEG), 4, [(30.0, 360.0)] + fast_xy, sweep_dwell_s)
+        + sweep_block("y up", with_joint(Q_Y_UP, 4, -190.0 * DEG), 4, [(15.0, 90.0)] + fast_xy, sweep_dwell_s)
+        + sweep_block("y down", with_joint(Q_Y_DOWN, 4, -190.0 * DEG), 4, [(30.0, 360.0)] + fast_xy, sweep_dwell_s)
+    )
     segs = statics[:14] + blocks + statics[14:]
-    return Plan("full", "full", tuple(segs),
-                description="26 static orientations (4 held out) and sweeps about x, y, z (each pointing up and "
-                            "down) at 3 rates, both senses")
+    return Plan(
+        "full",
+        "full",
+        tuple(segs),
+        description="26 static orientations (4 held out) and sweeps about x, y, z (each pointing up and "
+        "down) at 3 rates, both senses",
+    )
 
 
 def pose_near_heading(up, heading_rad: float, q_ref) -> np.ndarray:

@@ -26,8 +26,7 @@ def _save(fig, path) -> Path:
     return path
 
 
-def plot_pose_residuals(names, after, path, before=None, unit: str = "m/s²",
-                        title: str = "Residual per pose") -> Path:
+def plot_pose_residuals(names, after, path, before=None, unit: str = "m/s²", title: str = "Residual per pose") -> Path:
     """Bar chart of one residual per pose (e.g. ‖a‖ − g), after and optionally before calibration."""
     names = [str(n) for n in names]
     x = np.arange(len(names))
@@ -45,23 +44,26 @@ def plot_pose_residuals(names, after, path, before=None, unit: str = "m/s²",
     return _save(fig, path)
 
 
-def plot_gyro_scale_vs_rate(rates_rad_s, scales, path, axes=None, scales_std=None,
-                            title: str = "Gyro scale factor against rate") -> Path:
+def plot_gyro_scale_vs_rate(
+    rates_rad_s, scales, path, axes=None, scales_std=None, title: str = "Gyro scale factor against rate"
+) -> Path:
     """Measured scale factor (measured/commanded rate) against the commanded rate, one point per sweep.
 
     rates_rad_s, scales: (n,) arrays; axes: (n,) axis index 0..2 or letters per point (default all 'x')."""
     rates = np.degrees(np.asarray(rates_rad_s, dtype=float))
     scales = np.asarray(scales, dtype=float)
-    ax_idx = np.zeros(len(rates), dtype=int) if axes is None else np.array(
-        [_AXES.index(a) if isinstance(a, str) else int(a) for a in axes])
+    ax_idx = (
+        np.zeros(len(rates), dtype=int)
+        if axes is None
+        else np.array([_AXES.index(a) if isinstance(a, str) else int(a) for a in axes])
+    )
     fig, ax = plt.subplots(figsize=(6.4, 3.8))
     for i in range(3):
         sel = ax_idx == i
         if not np.any(sel):
             continue
         yerr = None if scales_std is None else np.asarray(scales_std, dtype=float)[sel]
-        ax.errorbar(rates[sel], scales[sel], yerr=yerr, fmt="o", color=_COLOURS[i], label=f"{_AXES[i]} axis",
-                    capsize=3)
+        ax.errorbar(rates[sel], scales[sel], yerr=yerr, fmt="o", color=_COLOURS[i], label=f"{_AXES[i]} axis", capsize=3)
     ax.axhline(1.0, color="k", lw=0.8)
     ax.set_xlabel("commanded rate [°/s]")
     ax.set_ylabel("scale (measured / commanded)")
@@ -72,13 +74,24 @@ def plot_gyro_scale_vs_rate(rates_rad_s, scales, path, axes=None, scales_std=Non
 
 def plot_allan(curves, path, title: str = "Overlapping Allan deviation") -> Path:
     """Allan deviation of each triad (AllanCurves or a list of AllanCurve) with the fitted model, N and K marked."""
-    items = [c for c in (getattr(curves, "acc", None), getattr(curves, "gyr", None), getattr(curves, "mag", None))
-             if c is not None] if hasattr(curves, "gyr") else list(curves)
+    items = (
+        [
+            c
+            for c in (getattr(curves, "acc", None), getattr(curves, "gyr", None), getattr(curves, "mag", None))
+            if c is not None
+        ]
+        if hasattr(curves, "gyr")
+        else list(curves)
+    )
     fig, axs = plt.subplots(1, len(items), figsize=(5.2 * len(items), 4.2), squeeze=False)
     for ax, c in zip(axs[0], items):
         for i in range(3):
-            ax.loglog(c.taus_s, c.adev[:, i], color=_COLOURS[i], label=f"{_AXES[i]}: N={c.noise_density[i]:.3g}, "
-                      f"K={c.random_walk[i]:.3g}")
+            ax.loglog(
+                c.taus_s,
+                c.adev[:, i],
+                color=_COLOURS[i],
+                label=f"{_AXES[i]}: N={c.noise_density[i]:.3g}, K={c.random_walk[i]:.3g}",
+            )
             ax.loglog(c.taus_s, c.model_adev(c.taus_s)[:, i], color=_COLOURS[i], ls=":", lw=1)
         ax.axvline(1.0, color="0.6", lw=0.7)
         ax.axvline(3.0, color="0.6", lw=0.7, ls="--")
@@ -91,8 +104,7 @@ def plot_allan(curves, path, title: str = "Overlapping Allan deviation") -> Path
     return _save(fig, path)
 
 
-def plot_mag_fit(raw_ut, calibrated_ut, path, field_ut: float | None = None,
-                 title: str = "Magnetometer fit") -> Path:
+def plot_mag_fit(raw_ut, calibrated_ut, path, field_ut: float | None = None, title: str = "Magnetometer fit") -> Path:
     """Raw and calibrated magnetometer samples in the three planes, and |m| before/after."""
     raw, cal = np.asarray(raw_ut, dtype=float), np.asarray(calibrated_ut, dtype=float)
     fig, axs = plt.subplots(1, 4, figsize=(16, 4))
@@ -121,11 +133,24 @@ def tumble_plots(result, folder) -> list[Path]:
     folder = Path(folder)
     holds = [f"{a}-{b}" for a, b in result.detection.segments]
     trans = [f"{t.start}-{t.end}" for t in result.transitions if t.turn_axis is None]
-    return [plot_pose_residuals(holds, result.norm_after, folder / "acc_gravity_norm.png", result.norm_before,
-                                "m/s²", "‖a‖ − g per static hold (samples)"),
-            plot_pose_residuals(trans, result.direction_after_deg, folder / "gyr_gravity_direction.png",
-                                result.direction_before_deg, "deg",
-                                "gravity direction: integrated gyro vs accelerometer, per turn")]
+    return [
+        plot_pose_residuals(
+            holds,
+            result.norm_after,
+            folder / "acc_gravity_norm.png",
+            result.norm_before,
+            "m/s²",
+            "‖a‖ − g per static hold (samples)",
+        ),
+        plot_pose_residuals(
+            trans,
+            result.direction_after_deg,
+            folder / "gyr_gravity_direction.png",
+            result.direction_before_deg,
+            "deg",
+            "gravity direction: integrated gyro vs accelerometer, per turn",
+        ),
+    ]
 
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -138,16 +163,22 @@ def _pm(values, stds, fmt="{:+.5f}") -> str:
 
 def _sensor_lines(name: str, sc: SensorCal, unit: str, scale=1.0, scale_unit=None) -> list[str]:
     u = scale_unit or unit
-    lines = [f"{name}: bias [{u}]  {_pm(np.asarray(sc.bias) * scale, np.asarray(sc.bias_std) * scale)}",
-             f"{' ' * len(name)}  K (measured = K·true + b):"]
+    lines = [
+        f"{name}: bias [{u}]  {_pm(np.asarray(sc.bias) * scale, np.asarray(sc.bias_std) * scale)}",
+        f"{' ' * len(name)}  K (measured = K·true + b):",
+    ]
     for i in range(3):
         lines.append(f"{' ' * len(name)}    {_pm(sc.matrix[i], sc.matrix_std[i])}")
     if np.any(sc.g_sensitivity):
-        lines.append(f"{' ' * len(name)}  G [(rad/s)/(m/s²)] rows: " + " | ".join(
-            _pm(sc.g_sensitivity[i], sc.g_sensitivity_std[i], "{:+.2e}") for i in range(3)))
+        lines.append(
+            f"{' ' * len(name)}  G [(rad/s)/(m/s²)] rows: "
+            + " | ".join(_pm(sc.g_sensitivity[i], sc.g_sensitivity_std[i], "{:+.2e}") for i in range(3))
+        )
     if np.any(sc.tempco):
-        lines.append(f"{' ' * len(name)}  tempco [{unit}/°C]  {_pm(sc.tempco, sc.tempco_std, '{:+.2e}')}  "
-                     f"(T_ref {sc.t_ref_c:g} °C)")
+        lines.append(
+            f"{' ' * len(name)}  tempco [{unit}/°C]  {_pm(sc.tempco, sc.tempco_std, '{:+.2e}')}  "
+            f"(T_ref {sc.t_ref_c:g} °C)"
+        )
     return lines
 
 
@@ -170,12 +201,15 @@ def summary_text(cal: Calibration) -> str:
     if cal.mag is not None:
         m = cal.mag
         lines.append(f"mag: hard iron [µT]  {_pm(m.hard_iron_ut, m.hard_iron_ut_std, '{:+.3f}')}")
-        lines.append(f"     field {m.field_ut:.2f} ± {m.field_ut_std:.2g} µT, "
-                     f"dip {m.dip_deg:.2f} ± {m.dip_deg_std:.2g}°")
+        lines.append(
+            f"     field {m.field_ut:.2f} ± {m.field_ut_std:.2g} µT, dip {m.dip_deg:.2f} ± {m.dip_deg_std:.2g}°"
+        )
     if cal.noise is not None:
         nz = cal.noise
-        lines.append(f"noise @ {nz.rate_hz:g} Hz: acc N {np.array2string(nz.acc_noise_density, precision=3)} "
-                     f"m/s²/√Hz, gyr N {np.array2string(nz.gyr_noise_density, precision=3)} rad/s/√Hz")
+        lines.append(
+            f"noise @ {nz.rate_hz:g} Hz: acc N {np.array2string(nz.acc_noise_density, precision=3)} "
+            f"m/s²/√Hz, gyr N {np.array2string(nz.gyr_noise_density, precision=3)} rad/s/√Hz"
+        )
         lines.append(f"  ekf6 R (roll, pitch, yaw, p, q, r): {np.array2string(nz.ekf6_r, precision=3)}")
     if cal.base_tilt_rad is not None:
         lines.append(f"base tilt (roll, pitch): {np.degrees(cal.base_tilt_rad).round(4).tolist()} °")

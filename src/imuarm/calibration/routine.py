@@ -21,11 +21,11 @@ from imuarm.device import DeviceLink
 from imuarm.protocol.messages import fields as message_fields
 from imuarm.robot import RobotClient, RobotError
 
-POLL_S = 0.1                 # how often the arm's state is asked while it moves
-LOGGET_CHUNK = 12            # entries per LOGGET (the protocol's maximum)
-DRAIN_EVERY = 8              # LOGGET requests between two reads of the device link
-SAME_JOINTS_RAD = 1e-6       # a static pose this close to where the arm is needs no move
-WAIT_MARGIN_S = 10.0         # an arm motion may take this much longer than planned before the routine gives up
+POLL_S = 0.1  # how often the arm's state is asked while it moves
+LOGGET_CHUNK = 12  # entries per LOGGET (the protocol's maximum)
+DRAIN_EVERY = 8  # LOGGET requests between two reads of the device link
+SAME_JOINTS_RAD = 1e-6  # a static pose this close to where the arm is needs no move
+WAIT_MARGIN_S = 10.0  # an arm motion may take this much longer than planned before the routine gives up
 
 
 @dataclass(frozen=True)
@@ -40,8 +40,10 @@ class Progress:
     remaining_s: float
 
     def text(self) -> str:
-        return (f"[{self.index + 1:3d}/{self.total}] {self.kind:6s} {self.name:32s} "
-                f"{self.elapsed_s:6.1f} s done, about {self.remaining_s:5.0f} s left")
+        return (
+            f"[{self.index + 1:3d}/{self.total}] {self.kind:6s} {self.name:32s} "
+            f"{self.elapsed_s:6.1f} s done, about {self.remaining_s:5.0f} s left"
+        )
 
 
 ProgressCallback = Callable[[Progress], None]
@@ -66,7 +68,7 @@ class _Run:
 
     def flush_samples(self) -> None:
         """Record the samples collected since the last flush (as one array chunk)."""
-        self.out.samples(self.now(), self.samples_written, self.samples[self.samples_written:])
+        self.out.samples(self.now(), self.samples_written, self.samples[self.samples_written :])
         self.samples_written = len(self.samples)
 
     def now(self) -> float:
@@ -94,29 +96,35 @@ class _Run:
             if st.state == "IDLE":
                 return
             if st.state in ("ERROR", "OFF"):
-                raise CalibrationError(f"the arm stopped during {what}: state {st.state}, error {st.error}, stop "
-                                       f"reason {st.stop_reason}; clear the cause, RESET, and run the calibration "
-                                       "again")
+                raise CalibrationError(
+                    f"the arm stopped during {what}: state {st.state}, error {st.error}, stop "
+                    f"reason {st.stop_reason}; clear the cause, RESET, and run the calibration "
+                    "again"
+                )
             if self.now() > t_end:
                 self.robot.stop()
-                raise CalibrationError(f"{what} took over {expected_s + WAIT_MARGIN_S:.0f} s (expected "
-                                       f"{expected_s:.1f} s): the arm was stopped; check the controller")
+                raise CalibrationError(
+                    f"{what} took over {expected_s + WAIT_MARGIN_S:.0f} s (expected "
+                    f"{expected_s:.1f} s): the arm was stopped; check the controller"
+                )
 
     def fetch_log(self) -> None:
         """Fetch the motion-log entries logged since the last fetch."""
         first, t_rows, q_rows = self.log_next, [], []
-        for k in range(10 ** 6):
+        for k in range(10**6):
             try:
                 v = self.robot.request("LOGGET", self.log_next, LOGGET_CHUNK)
             except RobotError as exc:
                 if exc.code == 13:
-                    raise CalibrationError("the controller's motion log overflowed (entries lost before they were "
-                                           "fetched): a segment lasted more than 100 s; shorten the plan's "
-                                           "segments") from None
+                    raise CalibrationError(
+                        "the controller's motion log overflowed (entries lost before they were "
+                        "fetched): a segment lasted more than 100 s; shorten the plan's "
+                        "segments"
+                    ) from None
                 raise
             total, count = int(v[0]), int(v[1])
             for i in range(count):
-                row = [float(x) for x in v[2 + 7 * i: 9 + 7 * i]]
+                row = [float(x) for x in v[2 + 7 * i : 9 + 7 * i]]
                 t_rows.append(row[0])
                 q_rows.append(np.radians(row[1:]))
             self.log_next += count
@@ -152,8 +160,11 @@ def _setup(run: _Run) -> None:
     run.q_cmd = robot.status().q_rad
     t = run.now()
     run.out.plan(t, plan)
-    run.out.device(t, {k: (int(v) if isinstance(v, (int, np.integer)) else v)
-                       for k, v in message_fields(info).items()}, list(robot.info))
+    run.out.device(
+        t,
+        {k: (int(v) if isinstance(v, (int, np.integer)) else v) for k, v in message_fields(info).items()},
+        list(robot.info),
+    )
     run.device = message_fields(info)
     robot.log_start()
     link.start_stream()
@@ -180,8 +191,9 @@ def _sweep(run: _Run, i: int, seg: Sweep) -> tuple:
     return window
 
 
-def run_plan(robot: RobotClient, link: DeviceLink, plan: Plan, recorder=None,
-             progress: ProgressCallback | None = None) -> Session:
+def run_plan(
+    robot: RobotClient, link: DeviceLink, plan: Plan, recorder=None, progress: ProgressCallback | None = None
+) -> Session:
     """Execute `plan` and return the Session; `recorder` (an imuarm.record.Recorder attached to `link`) also gets
     the plan, motion log, clock pairs and segment records. The arm is left at rest at the plan's last pose."""
     run = _Run(robot, link, plan, recorder, progress)
@@ -195,8 +207,9 @@ def run_plan(robot: RobotClient, link: DeviceLink, plan: Plan, recorder=None,
         window = _static(run, i, seg) if isinstance(seg, Static) else _sweep(run, i, seg)
         run.fetch_log()
         run.time_pair()
-        rec = SegmentRecord(i, seg.name, seg.kind, t_start, run.now(),
-                            None if window is None else (float(window[0]), float(window[1])))
+        rec = SegmentRecord(
+            i, seg.name, seg.kind, t_start, run.now(), None if window is None else (float(window[0]), float(window[1]))
+        )
         run.records.append(rec)
         run.out.segment(run.now(), rec)
         run.flush_samples()
@@ -208,11 +221,16 @@ def run_plan(robot: RobotClient, link: DeviceLink, plan: Plan, recorder=None,
     run.fetch_log()
     run.drain()
     run.flush_samples()
-    return Session(plan=plan, samples=Samples.from_list(run.samples), log_t_s=np.array(run.log_t, dtype=float),
-                   log_q_rad=np.array(run.log_q, dtype=float).reshape(-1, 6), segments=run.records,
-                   time_pairs=np.array(run.pairs, dtype=float).reshape(-1, 3),
-                   device={k: (int(v) if isinstance(v, (int, np.integer)) else v) for k, v in run.device.items()},
-                   robot=list(robot.info))
+    return Session(
+        plan=plan,
+        samples=Samples.from_list(run.samples),
+        log_t_s=np.array(run.log_t, dtype=float),
+        log_q_rad=np.array(run.log_q, dtype=float).reshape(-1, 6),
+        segments=run.records,
+        time_pairs=np.array(run.pairs, dtype=float).reshape(-1, 3),
+        device={k: (int(v) if isinstance(v, (int, np.integer)) else v) for k, v in run.device.items()},
+        robot=list(robot.info),
+    )
 
 
 def _planned_s(plan: Plan, seg, q_before) -> float:

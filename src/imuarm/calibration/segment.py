@@ -26,13 +26,24 @@ from imuarm.calibration.session import CalibrationError, Session
 from imuarm.protocol.messages import SampleFlag
 from imuarm import chips
 
-__all__ = ["CalibrationError", "ClockFit", "Window", "Segmentation", "SegmentSettings", "segment_session",
-           "align_clocks", "coarse_clock_offset", "nominal_si", "dlpf_delay_s", "flange_rates",
-           "rotation_chain"]
+__all__ = [
+    "CalibrationError",
+    "ClockFit",
+    "Window",
+    "Segmentation",
+    "SegmentSettings",
+    "segment_session",
+    "align_clocks",
+    "coarse_clock_offset",
+    "nominal_si",
+    "dlpf_delay_s",
+    "flange_rates",
+    "rotation_chain",
+]
 
 _GAUSS_S, _GAUSS_W = np.polynomial.legendre.leggauss(48)
 _GAUSS_S, _GAUSS_W = 0.5 * (_GAUSS_S + 1.0), 0.5 * _GAUSS_W  # on [0, 1]
-MIN_DRIFT_SPAN_S = 20.0   # a session shorter than this gets an offset only (its drift is not observable)
+MIN_DRIFT_SPAN_S = 20.0  # a session shorter than this gets an offset only (its drift is not observable)
 
 
 def dlpf_delay_s(dlpf_code: int, rate_hz: float) -> float:
@@ -48,19 +59,19 @@ def dlpf_delay_s(dlpf_code: int, rate_hz: float) -> float:
 class SegmentSettings:
     """Thresholds of segmentation (units in the names)."""
 
-    static_rate_rad_s: float = 2e-4        # the log is "static" where every joint turns slower than this
-    pose_tolerance_rad: float = 1e-3       # a static pose's joints within this of the plan's target
-    settle_s: float = 0.3                  # left out after the arm arrives (vibration, gyro low-pass)
-    guard_s: float = 0.1                   # left out before the next motion starts
-    sweep_trim_s: float = 0.1              # left out at both ends of a sweep's constant-rate part
-    sweep_rate_tolerance: float = 2e-3     # relative: a sweep's joint rate within this of the commanded rate
+    static_rate_rad_s: float = 2e-4  # the log is "static" where every joint turns slower than this
+    pose_tolerance_rad: float = 1e-3  # a static pose's joints within this of the plan's target
+    settle_s: float = 0.3  # left out after the arm arrives (vibration, gyro low-pass)
+    guard_s: float = 0.1  # left out before the next motion starts
+    sweep_trim_s: float = 0.1  # left out at both ends of a sweep's constant-rate part
+    sweep_rate_tolerance: float = 2e-3  # relative: a sweep's joint rate within this of the commanded rate
     sweep_rate_abs_tolerance_rad_s: float = 2e-4
-    min_dwell_fraction: float = 0.8        # a static pose held at least this fraction of the planned dwell
-    min_sweep_fraction: float = 0.8        # a sweep's constant part at least this fraction of the planned one
-    noise_factor: float = 3.0              # static/sweep scatter up to this × the chips' data-sheet noise
-    rate_mismatch: float = 0.15            # |gyro rate| within this (relative) of the arm's rate in a sweep
-    min_sample_fraction: float = 0.95      # samples present in a window (lost frames)
-    sweep_edge_tolerance_s: float = 0.05   # the log's constant-rate part against the SWEEP reply
+    min_dwell_fraction: float = 0.8  # a static pose held at least this fraction of the planned dwell
+    min_sweep_fraction: float = 0.8  # a sweep's constant part at least this fraction of the planned one
+    noise_factor: float = 3.0  # static/sweep scatter up to this × the chips' data-sheet noise
+    rate_mismatch: float = 0.15  # |gyro rate| within this (relative) of the arm's rate in a sweep
+    min_sample_fraction: float = 0.95  # samples present in a window (lost frames)
+    sweep_edge_tolerance_s: float = 0.05  # the log's constant-rate part against the SWEEP reply
 
 
 @dataclass(frozen=True)
@@ -91,19 +102,19 @@ class Window:
 
     index: int
     name: str
-    kind: str                 # "static", "sweep" or "move" (rest to rest between two static windows)
+    kind: str  # "static", "sweep" or "move" (rest to rest between two static windows)
     t0_s: float
     t1_s: float
-    rows: np.ndarray          # sample indices
-    q_rad: np.ndarray         # joints: static pose (mean over the window) or the sweep's at the window's middle
+    rows: np.ndarray  # sample indices
+    q_rad: np.ndarray  # joints: static pose (mean over the window) or the sweep's at the window's middle
     r_base_flange: np.ndarray  # flange orientation in the robot base frame (static; sweep: at the middle)
     omega_flange_rad_s: np.ndarray = field(default_factory=lambda: np.zeros(3))  # arm's rate, flange frame
     joint: int = 0
-    rate_rad_s: float = 0.0   # signed joint rate (sweeps)
+    rate_rad_s: float = 0.0  # signed joint rate (sweeps)
     holdout: bool = False
     up: str | None = None
-    axis: str | None = None   # a sweep's nominal sensor axis
-    r_mean: np.ndarray | None = None     # mean of the flange orientation over the window (sweeps: it turns)
+    axis: str | None = None  # a sweep's nominal sensor axis
+    r_mean: np.ndarray | None = None  # mean of the flange orientation over the window (sweeps: it turns)
     axis_point_fl: np.ndarray = field(default_factory=lambda: np.zeros(3))  # a point on the sweep's axis, flange
 
 
@@ -112,9 +123,9 @@ class Segmentation:
     statics: list
     sweeps: list
     clock: ClockFit
-    t_ctrl_s: np.ndarray      # controller time of every sample
+    t_ctrl_s: np.ndarray  # controller time of every sample
     warnings: list = field(default_factory=list)
-    moves: list = field(default_factory=list)   # rest-to-rest PTP moves between consecutive static windows
+    moves: list = field(default_factory=list)  # rest-to-rest PTP moves between consecutive static windows
 
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -125,8 +136,12 @@ def nominal_si(session: Session) -> tuple[np.ndarray, np.ndarray, np.ndarray, np
     """acc (m/s²), gyro (rad/s), mag (µT) with the data sheets' scales, and the die temperature (°C)."""
     s = session.samples
     part, gain = chips.mag_part_and_gain(session.device)
-    return (chips.acc_counts_to_m_s2(s.acc), chips.gyr_counts_to_rad_s(s.gyr),
-            chips.mag_counts_to_ut(s.mag, part, gain), chips.temp_counts_to_c(s.temp))
+    return (
+        chips.acc_counts_to_m_s2(s.acc),
+        chips.gyr_counts_to_rad_s(s.gyr),
+        chips.mag_counts_to_ut(s.mag, part, gain),
+        chips.temp_counts_to_c(s.temp),
+    )
 
 
 def log_rates(session: Session) -> np.ndarray:
@@ -147,7 +162,7 @@ def _rough_gyro_bias(gyr: np.ndarray, rate_hz: float) -> np.ndarray:
     k = len(gyr) // n
     if k < 1:
         return np.median(gyr, axis=0)
-    blocks = gyr[:k * n].reshape(k, n, 3)
+    blocks = gyr[: k * n].reshape(k, n, 3)
     return blocks[int(np.argmin(blocks.var(axis=1).sum(axis=1)))].mean(axis=0)
 
 
@@ -161,8 +176,9 @@ def coarse_clock_offset(session: Session) -> float | None:
     if len(pairs) == 0 or len(s) < 2:
         return None
     mid = 0.5 * (pairs[:, 0] + pairs[:, 2])
-    b_c, a_c = (np.polyfit(mid, pairs[:, 1], 1) if len(pairs) > 1 and np.ptp(mid) > 0
-                else (1.0, float(pairs[0, 1] - mid[0])))
+    b_c, a_c = (
+        np.polyfit(mid, pairs[:, 1], 1) if len(pairs) > 1 and np.ptp(mid) > 0 else (1.0, float(pairs[0, 1] - mid[0]))
+    )
     b_d = np.polyfit(s.t_dev_s, s.t_host_s, 1)[0] if np.ptp(s.t_dev_s) > 0 else 1.0
     a_d = float(np.min(s.t_host_s - b_d * s.t_dev_s))
     t_mid = float(np.median(s.t_dev_s))
@@ -182,7 +198,7 @@ def _xcorr_offset(t_dev, g, t_log, a, guess: float | None, search_s: float) -> f
     base = np.arange(t_log[0] - (t_dev[-1] - t_dev[0]) - dt, t_log[-1], dt)
     aa = np.interp(base, t_log, a, left=0.0, right=0.0) - np.mean(a)
     n = 1 << int(math.ceil(math.log2(len(base) + len(gg))))
-    c = np.fft.irfft(np.fft.rfft(aa, n) * np.conj(np.fft.rfft(gg, n)), n)[:len(base)]
+    c = np.fft.irfft(np.fft.rfft(aa, n) * np.conj(np.fft.rfft(gg, n)), n)[: len(base)]
     offsets = base - grid[0]
     c[(offsets < lo) | (offsets > hi)] = -np.inf
     return float(offsets[int(np.argmax(c))])
@@ -221,8 +237,9 @@ def flange_rates(q_rad: np.ndarray, qd_rad_s: np.ndarray) -> np.ndarray:
     return np.einsum("nji,nj->ni", r_fl, omega)
 
 
-def _near_rate_changes(t: np.ndarray, t_log: np.ndarray, w_fl: np.ndarray, margin_s: float = 0.4,
-                       thin: int = 10) -> np.ndarray:
+def _near_rate_changes(
+    t: np.ndarray, t_log: np.ndarray, w_fl: np.ndarray, margin_s: float = 0.4, thin: int = 10
+) -> np.ndarray:
     """Samples within margin_s of where the arm's rate changes (the timing information is there), and every
     `thin`-th sample elsewhere (for the rate-to-gyro matrix and the bias)."""
     accel = np.linalg.norm(np.gradient(w_fl, t_log, axis=0), axis=1)
@@ -253,8 +270,11 @@ def align_clocks(session: Session, gyr_rad_s: np.ndarray, search_s: float = 0.25
     w_fl = flange_rates(session.log_q_rad, qd)
     offset0 = _xcorr_offset(t_dev, g, t_log, np.linalg.norm(w_fl, axis=1), coarse_clock_offset(session), search_s)
     t_ref = float(t_dev[0])
-    use = (t_dev + offset0 > t_log[0] + 0.5) & (t_dev + offset0 < t_log[-1] - 0.5) & \
-        _near_rate_changes(t_dev + offset0, t_log, w_fl)
+    use = (
+        (t_dev + offset0 > t_log[0] + 0.5)
+        & (t_dev + offset0 < t_log[-1] - 0.5)
+        & _near_rate_changes(t_dev + offset0, t_log, w_fl)
+    )
     td, y = t_dev[use], gyr_rad_s[use]
     fit_drift = t_dev[-1] - t_ref >= MIN_DRIFT_SPAN_S
 
@@ -267,14 +287,15 @@ def align_clocks(session: Session, gyr_rad_s: np.ndarray, search_s: float = 0.25
         return (a @ x - y).ravel()
 
     p0 = [offset0, 0.0] if fit_drift else [offset0]
-    fit = least_squares(resid, p0, x_scale=[1e-3, 10.0][:len(p0)], diff_step=[1e-9, 1e-6][:len(p0)])
+    fit = least_squares(resid, p0, x_scale=[1e-3, 10.0][: len(p0)], diff_step=[1e-9, 1e-6][: len(p0)])
     cov = _covariance(fit)
     o = float(fit.x[0])
     d, std_d = (float(fit.x[1]), math.sqrt(cov[1, 1])) if fit_drift else (0.0, 0.0)
     lag = dlpf_delay_s(int(session.device.get("gyr_dlpf", 3)), rate_hz)
     # the gyro's output lags the rate by `lag`: data at t_dev shows the rate of t_ctrl − lag
-    return ClockFit(offset_s=o + lag, drift_ppm=d, t_dev_ref_s=t_ref, std_s=math.sqrt(cov[0, 0]),
-                    lag_s=lag, drift_std_ppm=std_d)
+    return ClockFit(
+        offset_s=o + lag, drift_ppm=d, t_dev_ref_s=t_ref, std_s=math.sqrt(cov[0, 0]), lag_s=lag, drift_std_ppm=std_d
+    )
 
 
 def _covariance(fit) -> np.ndarray:
@@ -323,35 +344,41 @@ def _find_static(log: _LogView, i: int, seg: Static, cursor: float, st: SegmentS
         f"segment {i} ({seg.name}): the motion log shows no rest at the pose's joints "
         f"{np.round(np.degrees(target), 2).tolist()}° after t = {cursor:.2f} s (the arm was at "
         f"{np.round(np.degrees(seen), 2).tolist()}°): the segment is missing or the arm moved during it; "
-        "run the calibration again")
+        "run the calibration again"
+    )
 
 
 def _find_sweep(log: _LogView, i: int, seg: Sweep, cursor: float, st: SegmentSettings):
     """The constant-rate part of the sweep after `cursor`, from the log: (t_start, t_end)."""
     j = seg.joint - 1
     rate = seg.signed_rate_rad_s
-    moving = np.flatnonzero((log.t > cursor) & (np.abs(log.qd[:, j]) > 0.5 * abs(rate)) &
-                            (np.sign(log.qd[:, j]) == np.sign(rate)))
+    moving = np.flatnonzero(
+        (log.t > cursor) & (np.abs(log.qd[:, j]) > 0.5 * abs(rate)) & (np.sign(log.qd[:, j]) == np.sign(rate))
+    )
     if len(moving) == 0:
-        raise CalibrationError(f"segment {i} ({seg.name}): the motion log shows no J{seg.joint} motion at "
-                               f"{math.degrees(rate):+.1f} °/s after t = {cursor:.2f} s: the sweep is missing; "
-                               "run the calibration again")
+        raise CalibrationError(
+            f"segment {i} ({seg.name}): the motion log shows no J{seg.joint} motion at "
+            f"{math.degrees(rate):+.1f} °/s after t = {cursor:.2f} s: the sweep is missing; "
+            "run the calibration again"
+        )
     a = moving[0]
     b = a
     while b + 1 < len(log.t) and abs(log.qd[b + 1, j]) > 0.5 * abs(rate):
         b += 1
     tol = st.sweep_rate_tolerance * abs(rate) + st.sweep_rate_abs_tolerance_rad_s
-    flat = np.flatnonzero(np.abs(log.qd[a:b + 1, j] - rate) < tol) + a
+    flat = np.flatnonzero(np.abs(log.qd[a : b + 1, j] - rate) < tol) + a
     if len(flat) == 0:
-        raise CalibrationError(_rate_message(i, seg, log.qd[a:b + 1, j]))
+        raise CalibrationError(_rate_message(i, seg, log.qd[a : b + 1, j]))
     return float(log.t[flat[0]]), float(log.t[flat[-1]]), a, b
 
 
 def _rate_message(i, seg, qd) -> str:
-    return (f"segment {i} ({seg.name}): the arm's J{seg.joint} rate was not constant during the sweep: it ranged "
-            f"{math.degrees(np.min(qd)):+.3f} … {math.degrees(np.max(qd)):+.3f} °/s, commanded "
-            f"{math.degrees(seg.signed_rate_rad_s):+.3f} °/s; the sweep cannot calibrate the gyro's gain: check the "
-            "arm (payload, servo tuning) and run the calibration again")
+    return (
+        f"segment {i} ({seg.name}): the arm's J{seg.joint} rate was not constant during the sweep: it ranged "
+        f"{math.degrees(np.min(qd)):+.3f} … {math.degrees(np.max(qd)):+.3f} °/s, commanded "
+        f"{math.degrees(seg.signed_rate_rad_s):+.3f} °/s; the sweep cannot calibrate the gyro's gain: check the "
+        "arm (payload, servo tuning) and run the calibration again"
+    )
 
 
 def _check_sweep_log(log: _LogView, i: int, seg: Sweep, t0: float, t1: float, st: SegmentSettings) -> None:
@@ -363,8 +390,10 @@ def _check_sweep_log(log: _LogView, i: int, seg: Sweep, t0: float, t1: float, st
         raise CalibrationError(_rate_message(i, seg, log.qd[k, j]))
     others = np.delete(log.qd[k], j, axis=1)
     if others.size and np.max(np.abs(others)) > st.static_rate_rad_s:
-        raise CalibrationError(f"segment {i} ({seg.name}): other joints moved during the sweep (up to "
-                               f"{math.degrees(np.max(np.abs(others))):.3f} °/s); run the calibration again")
+        raise CalibrationError(
+            f"segment {i} ({seg.name}): other joints moved during the sweep (up to "
+            f"{math.degrees(np.max(np.abs(others))):.3f} °/s); run the calibration again"
+        )
 
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -378,35 +407,43 @@ def _match(session: Session, log: _LogView, st: SegmentSettings) -> list[tuple]:
     out = []
     for i, seg in enumerate(session.plan.segments):
         if session.segments and i not in done:
-            raise CalibrationError(f"segment {i} ({seg.name}) is missing from the session: the routine stopped "
-                                   f"after {len(done)} of {len(session.plan.segments)} segments; run it again")
+            raise CalibrationError(
+                f"segment {i} ({seg.name}) is missing from the session: the routine stopped "
+                f"after {len(done)} of {len(session.plan.segments)} segments; run it again"
+            )
         if isinstance(seg, Static):
             t_arrive, t_leave = _find_static(log, i, seg, cursor, st)
             held = t_leave - t_arrive
             if held < st.min_dwell_fraction * seg.dwell_s:
-                raise CalibrationError(f"segment {i} ({seg.name}): the arm rested at the pose for {held:.2f} s, the "
-                                       f"plan asks for {seg.dwell_s:.2f} s: it moved during the static pose; run "
-                                       "the calibration again")
+                raise CalibrationError(
+                    f"segment {i} ({seg.name}): the arm rested at the pose for {held:.2f} s, the "
+                    f"plan asks for {seg.dwell_s:.2f} s: it moved during the static pose; run "
+                    "the calibration again"
+                )
             out.append((i, seg, t_arrive + st.settle_s, t_leave - st.guard_s))
             cursor = t_leave
         else:
             t_s, t_e, a, b = _find_sweep(log, i, seg, cursor, st)
             rec = done.get(i)
             if rec is not None and rec.sweep_ctrl_s is not None:
-                if abs(rec.sweep_ctrl_s[0] - t_s) > st.sweep_edge_tolerance_s + 0.01 or \
-                        abs(rec.sweep_ctrl_s[1] - t_e) > st.sweep_edge_tolerance_s + 0.01:
-                    raise CalibrationError(_rate_message(i, seg, log.qd[a:b + 1, seg.joint - 1]))
+                if (
+                    abs(rec.sweep_ctrl_s[0] - t_s) > st.sweep_edge_tolerance_s + 0.01
+                    or abs(rec.sweep_ctrl_s[1] - t_e) > st.sweep_edge_tolerance_s + 0.01
+                ):
+                    raise CalibrationError(_rate_message(i, seg, log.qd[a : b + 1, seg.joint - 1]))
             planned = abs(seg.angle_rad / seg.rate_rad_s) - abs(seg.rate_rad_s) / _accel(seg, session)
             if t_e - t_s < st.min_sweep_fraction * planned:
-                raise CalibrationError(_rate_message(i, seg, log.qd[a:b + 1, seg.joint - 1]))
+                raise CalibrationError(_rate_message(i, seg, log.qd[a : b + 1, seg.joint - 1]))
             # the joint is at rest (its rate at a minimum) within a ramp's time before a and after b
             j, n = seg.joint - 1, 40
-            k0 = max(0, a - n) + int(np.argmin(np.abs(log.qd[max(0, a - n):a + 1, j])))
-            k1 = b + int(np.argmin(np.abs(log.qd[b:b + n, j])))
+            k0 = max(0, a - n) + int(np.argmin(np.abs(log.qd[max(0, a - n) : a + 1, j])))
+            k1 = b + int(np.argmin(np.abs(log.qd[b : b + n, j])))
             turned = log.q[k1, j] - log.q[k0, j]
             if abs(turned - seg.angle_rad) > 0.01 * abs(seg.angle_rad) + 0.005:
-                raise CalibrationError(f"segment {i} ({seg.name}): J{seg.joint} turned {math.degrees(turned):.1f}°, "
-                                       f"the plan says {math.degrees(seg.angle_rad):.1f}°: the sweep was cut short")
+                raise CalibrationError(
+                    f"segment {i} ({seg.name}): J{seg.joint} turned {math.degrees(turned):.1f}°, "
+                    f"the plan says {math.degrees(seg.angle_rad):.1f}°: the sweep was cut short"
+                )
             t0, t1 = t_s + st.sweep_trim_s, t_e - st.sweep_trim_s
             _check_sweep_log(log, i, seg, t0, t1, st)
             out.append((i, seg, t0, t1))
@@ -435,8 +472,22 @@ def _window(session: Session, log: _LogView, t_ctrl: np.ndarray, i: int, seg, t0
     point = r_fl.T @ (frames[j, :3, 3] - frames[6, :3, 3])
     # at a constant rate the joint angle is uniform in time over the window: mean of R by Gauss-Legendre in it
     r_mean = _GAUSS_W @ kin.fk(q0 + _GAUSS_S[:, None] * (q1 - q0))[:, :3, :3].reshape(-1, 9)
-    return Window(i, seg.name, "sweep", t0, t1, rows, q, r_fl, omega_fl, seg.joint, rate, axis=seg.axis,
-                  r_mean=r_mean.reshape(3, 3), axis_point_fl=point)
+    return Window(
+        i,
+        seg.name,
+        "sweep",
+        t0,
+        t1,
+        rows,
+        q,
+        r_fl,
+        omega_fl,
+        seg.joint,
+        rate,
+        axis=seg.axis,
+        r_mean=r_mean.reshape(3, 3),
+        axis_point_fl=point,
+    )
 
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -474,8 +525,19 @@ def _moves(session: Session, log: _LogView, t_ctrl: np.ndarray, windows: list) -
         if len(rows) < 10:
             continue
         omega = _rate_integral(log, a.q_rad, b.q_rad, a.t1_s, b.t0_s) / (len(rows) * dt)
-        out.append(Window(b.index, f"move to {b.name}", "move", a.t1_s, b.t0_s, rows, 0.5 * (a.q_rad + b.q_rad),
-                          b.r_base_flange, omega))
+        out.append(
+            Window(
+                b.index,
+                f"move to {b.name}",
+                "move",
+                a.t1_s,
+                b.t0_s,
+                rows,
+                0.5 * (a.q_rad + b.q_rad),
+                b.r_base_flange,
+                omega,
+            )
+        )
     return out
 
 
@@ -487,8 +549,7 @@ def _noise_limits(session: Session, st: SegmentSettings) -> tuple[np.ndarray, np
     """Per-sample scatter the chips may show at rest (data-sheet density × √rate, at least 1 LSB) × noise_factor."""
     fs = float(session.plan.rate_hz)
     density = np.array(chips.ADXL345_NOISE_DENSITY_UG_SQRT_HZ) * 1e-6 * chips.STANDARD_GRAVITY_M_S2
-    acc = np.maximum(density * math.sqrt(fs),
-                     chips.acc_counts_to_m_s2(1.0))
+    acc = np.maximum(density * math.sqrt(fs), chips.acc_counts_to_m_s2(1.0))
     gyr = np.full(3, math.radians(chips.ITG3200_NOISE_DENSITY_DEG_S_SQRT_HZ) * math.sqrt(fs))
     return st.noise_factor * acc, st.noise_factor * gyr
 
@@ -496,8 +557,10 @@ def _noise_limits(session: Session, st: SegmentSettings) -> tuple[np.ndarray, np
 def _check_samples(session: Session, w: Window, st: SegmentSettings) -> None:
     expected = (w.t1_s - w.t0_s) * session.plan.rate_hz
     if len(w.rows) < st.min_sample_fraction * expected:
-        raise CalibrationError(f"segment {w.index} ({w.name}): {len(w.rows)} device samples in a window that should "
-                               f"hold {expected:.0f}: frames were lost (radio range? baud rate?); run it again")
+        raise CalibrationError(
+            f"segment {w.index} ({w.name}): {len(w.rows)} device samples in a window that should "
+            f"hold {expected:.0f}: frames were lost (radio range? baud rate?); run it again"
+        )
 
 
 def _check_static(acc, gyr, w: Window, limits, st: SegmentSettings) -> None:
@@ -507,7 +570,8 @@ def _check_static(acc, gyr, w: Window, limits, st: SegmentSettings) -> None:
             f"segment {w.index} ({w.name}): the device moved during the static pose (gyro scatter "
             f"{np.round(np.degrees(sg), 3).tolist()} °/s, accelerometer {np.round(sa * 1e3 / 9.80665, 1).tolist()} mg "
             f"per sample; at rest at most {np.round(np.degrees(limits[1]), 3).tolist()} °/s and "
-            f"{np.round(limits[0] * 1e3 / 9.80665, 1).tolist()} mg): is it fixed firmly on the plate? Run it again")
+            f"{np.round(limits[0] * 1e3 / 9.80665, 1).tolist()} mg): is it fixed firmly on the plate? Run it again"
+        )
 
 
 def _check_sweep(gyr, bias, w: Window, limits, st: SegmentSettings) -> None:
@@ -518,7 +582,8 @@ def _check_sweep(gyr, bias, w: Window, limits, st: SegmentSettings) -> None:
         raise CalibrationError(
             f"segment {w.index} ({w.name}): the device did not turn steadily with the arm (gyro "
             f"{math.degrees(seen):.2f} °/s with scatter {np.round(np.degrees(sg), 3).tolist()} °/s; the arm turned at "
-            f"{math.degrees(abs(w.rate_rad_s)):.2f} °/s): is it fixed firmly on the plate? Run it again")
+            f"{math.degrees(abs(w.rate_rad_s)):.2f} °/s): is it fixed firmly on the plate? Run it again"
+        )
 
 
 def segment_session(session: Session, settings: SegmentSettings | None = None) -> Segmentation:

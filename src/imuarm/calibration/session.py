@@ -64,7 +64,7 @@ class Samples:
     seq: np.ndarray
     t_dev_s: np.ndarray
     t_host_s: np.ndarray
-    acc: np.ndarray   # (N, 3) counts
+    acc: np.ndarray  # (N, 3) counts
     gyr: np.ndarray
     mag: np.ndarray
     temp: np.ndarray  # ITG-3200 TEMP_OUT counts
@@ -75,16 +75,19 @@ class Samples:
         n = len(samples)
         if n == 0:
             z3 = np.zeros((0, 3))
-            return cls(np.zeros(0, int), np.zeros(0), np.zeros(0), z3, z3.copy(), z3.copy(), np.zeros(0),
-                       np.zeros(0, int))
-        return cls(seq=np.array([s.seq for s in samples], dtype=np.int64),
-                   t_dev_s=np.array([s.t_dev_s for s in samples], dtype=float),
-                   t_host_s=np.array([s.t_host_s for s in samples], dtype=float),
-                   acc=np.array([s.acc for s in samples], dtype=float),
-                   gyr=np.array([s.gyr for s in samples], dtype=float),
-                   mag=np.array([s.mag for s in samples], dtype=float),
-                   temp=np.array([s.temp for s in samples], dtype=float),
-                   flags=np.array([s.flags for s in samples], dtype=np.int64))
+            return cls(
+                np.zeros(0, int), np.zeros(0), np.zeros(0), z3, z3.copy(), z3.copy(), np.zeros(0), np.zeros(0, int)
+            )
+        return cls(
+            seq=np.array([s.seq for s in samples], dtype=np.int64),
+            t_dev_s=np.array([s.t_dev_s for s in samples], dtype=float),
+            t_host_s=np.array([s.t_host_s for s in samples], dtype=float),
+            acc=np.array([s.acc for s in samples], dtype=float),
+            gyr=np.array([s.gyr for s in samples], dtype=float),
+            mag=np.array([s.mag for s in samples], dtype=float),
+            temp=np.array([s.temp for s in samples], dtype=float),
+            flags=np.array([s.flags for s in samples], dtype=np.int64),
+        )
 
     def __len__(self) -> int:
         return len(self.t_dev_s)
@@ -99,12 +102,12 @@ class Session:
 
     plan: Plan
     samples: Samples
-    log_t_s: np.ndarray           # controller clock, s
-    log_q_rad: np.ndarray         # (M, 6) joint angles
-    segments: list = field(default_factory=list)        # SegmentRecord per executed plan segment
+    log_t_s: np.ndarray  # controller clock, s
+    log_q_rad: np.ndarray  # (M, 6) joint angles
+    segments: list = field(default_factory=list)  # SegmentRecord per executed plan segment
     time_pairs: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # host before, controller, host after
-    device: dict = field(default_factory=dict)          # IDENTIFY fields (device_id, mag_part, mag_gain, ...)
-    robot: list = field(default_factory=list)           # HELLO values
+    device: dict = field(default_factory=dict)  # IDENTIFY fields (device_id, mag_part, mag_gain, ...)
+    robot: list = field(default_factory=list)  # HELLO values
 
 
 class SessionRecorder:
@@ -124,12 +127,18 @@ class SessionRecorder:
         self._put(TOPIC_DEVICE, t_host_s, {"device": device, "robot": list(robot)})
 
     def log_chunk(self, t_host_s: float, first: int, t_s: np.ndarray, q_rad: np.ndarray) -> None:
-        self._put(TOPIC_ROBOT_LOG, t_host_s, {"first": int(first), "t_s": [float(x) for x in t_s],
-                                              "q_rad": [[float(x) for x in row] for row in q_rad]})
+        self._put(
+            TOPIC_ROBOT_LOG,
+            t_host_s,
+            {"first": int(first), "t_s": [float(x) for x in t_s], "q_rad": [[float(x) for x in row] for row in q_rad]},
+        )
 
     def time_pair(self, t_host_s: float, pair) -> None:
-        self._put(TOPIC_ROBOT_TIME, t_host_s, {"host_before_s": float(pair[0]), "ctrl_s": float(pair[1]),
-                                               "host_after_s": float(pair[2])})
+        self._put(
+            TOPIC_ROBOT_TIME,
+            t_host_s,
+            {"host_before_s": float(pair[0]), "ctrl_s": float(pair[1]), "host_after_s": float(pair[2])},
+        )
 
     def segment(self, t_host_s: float, rec: SegmentRecord) -> None:
         self._put(TOPIC_SEGMENT, t_host_s, dataclasses.asdict(rec))
@@ -138,11 +147,21 @@ class SessionRecorder:
         """A chunk of DeviceSamples as arrays (flattened triads)."""
         if not samples:
             return
-        self._put(TOPIC_SAMPLES, t_host_s, {
-            "first": int(first), "seq": [s.seq for s in samples], "t_dev_s": [s.t_dev_s for s in samples],
-            "t_host_s": [s.t_host_s for s in samples], "acc": [int(v) for s in samples for v in s.acc],
-            "gyr": [int(v) for s in samples for v in s.gyr], "mag": [int(v) for s in samples for v in s.mag],
-            "temp": [int(s.temp) for s in samples], "flags": [int(s.flags) for s in samples]})
+        self._put(
+            TOPIC_SAMPLES,
+            t_host_s,
+            {
+                "first": int(first),
+                "seq": [s.seq for s in samples],
+                "t_dev_s": [s.t_dev_s for s in samples],
+                "t_host_s": [s.t_host_s for s in samples],
+                "acc": [int(v) for s in samples for v in s.acc],
+                "gyr": [int(v) for s in samples for v in s.gyr],
+                "mag": [int(v) for s in samples for v in s.mag],
+                "temp": [int(s.temp) for s in samples],
+                "flags": [int(s.flags) for s in samples],
+            },
+        )
 
 
 def read_session(path, plan: Plan | None = None) -> Session:
@@ -159,19 +178,35 @@ def read_session(path, plan: Plan | None = None) -> Session:
         for _schema, channel, message in reader.iter_messages(topics=topics):
             msgs[channel.topic].append(json.loads(message.data))
     if not msgs[TOPIC_PLAN] and plan is None:
-        raise ValueError(f"{path}: no calibration plan in this recording: it was not made by `imuarm calibrate` "
-                         "(pass the plan explicitly)")
+        raise ValueError(
+            f"{path}: no calibration plan in this recording: it was not made by `imuarm calibrate` "
+            "(pass the plan explicitly)"
+        )
     stored_plan = Plan.from_dict(msgs[TOPIC_PLAN][0]) if msgs[TOPIC_PLAN] else None
-    samples = (_join_sample_chunks(msgs[TOPIC_SAMPLES]) if msgs[TOPIC_SAMPLES]
-               else Samples.from_list([_SampleRow(**d) for d in msgs[TOPIC_SAMPLE]]))
+    samples = (
+        _join_sample_chunks(msgs[TOPIC_SAMPLES])
+        if msgs[TOPIC_SAMPLES]
+        else Samples.from_list([_SampleRow(**d) for d in msgs[TOPIC_SAMPLE]])
+    )
     log_t, log_q = _join_log_chunks(msgs[TOPIC_ROBOT_LOG])
     dev = msgs[TOPIC_DEVICE][0] if msgs[TOPIC_DEVICE] else {"device": {}, "robot": []}
-    segs = [SegmentRecord(**{**d, "sweep_ctrl_s": None if d["sweep_ctrl_s"] is None else tuple(d["sweep_ctrl_s"])})
-            for d in msgs[TOPIC_SEGMENT]]
-    pairs = np.array([[d["host_before_s"], d["ctrl_s"], d["host_after_s"]] for d in msgs[TOPIC_ROBOT_TIME]],
-                     dtype=float).reshape(-1, 3)
-    return Session(plan=plan or stored_plan, samples=samples, log_t_s=log_t, log_q_rad=log_q, segments=segs,
-                   time_pairs=pairs, device=dev["device"], robot=dev["robot"])
+    segs = [
+        SegmentRecord(**{**d, "sweep_ctrl_s": None if d["sweep_ctrl_s"] is None else tuple(d["sweep_ctrl_s"])})
+        for d in msgs[TOPIC_SEGMENT]
+    ]
+    pairs = np.array(
+        [[d["host_before_s"], d["ctrl_s"], d["host_after_s"]] for d in msgs[TOPIC_ROBOT_TIME]], dtype=float
+    ).reshape(-1, 3)
+    return Session(
+        plan=plan or stored_plan,
+        samples=samples,
+        log_t_s=log_t,
+        log_q_rad=log_q,
+        segments=segs,
+        time_pairs=pairs,
+        device=dev["device"],
+        robot=dev["robot"],
+    )
 
 
 @dataclass(frozen=True)
@@ -193,9 +228,16 @@ def _join_sample_chunks(chunks: list) -> Samples:
         a = np.concatenate([np.asarray(c[key], dtype=dtype) for c in chunks])
         return a.reshape(-1, width) if width else a
 
-    return Samples(seq=cat("seq", np.int64), t_dev_s=cat("t_dev_s", float), t_host_s=cat("t_host_s", float),
-                   acc=cat("acc", float, 3), gyr=cat("gyr", float, 3), mag=cat("mag", float, 3),
-                   temp=cat("temp", float), flags=cat("flags", np.int64))
+    return Samples(
+        seq=cat("seq", np.int64),
+        t_dev_s=cat("t_dev_s", float),
+        t_host_s=cat("t_host_s", float),
+        acc=cat("acc", float, 3),
+        gyr=cat("gyr", float, 3),
+        mag=cat("mag", float, 3),
+        temp=cat("temp", float),
+        flags=cat("flags", np.int64),
+    )
 
 
 def _join_log_chunks(chunks: list) -> tuple[np.ndarray, np.ndarray]:

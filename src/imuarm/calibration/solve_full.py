@@ -40,19 +40,19 @@ E_Z = np.array([0.0, 0.0, 1.0])
 class FullSettings:
     """Settings of the full solver (units in the names; docs/calibration.md has the table)."""
 
-    gravity_m_s2: float = chips.STANDARD_GRAVITY_M_S2       # local gravity
-    acc_walk_m_s2_sqrt_s: float | None = None   # bias random walk σ per √s of the accelerometer; None: estimated
+    gravity_m_s2: float = chips.STANDARD_GRAVITY_M_S2  # local gravity
+    acc_walk_m_s2_sqrt_s: float | None = None  # bias random walk σ per √s of the accelerometer; None: estimated
     gyr_walk_rad_s_sqrt_s: float | None = None  # of the gyro (REML, per axis, from the session itself)
-    acc_walk_start_m_s2_sqrt_s: float = 1e-4    # where the estimate starts (typical values) …
+    acc_walk_start_m_s2_sqrt_s: float = 1e-4  # where the estimate starts (typical values) …
     gyr_walk_start_rad_s_sqrt_s: float = 2e-5
-    acc_walk_min_m_s2_sqrt_s: float = 2e-4      # … and the least it may become: twice typical, as a session of
-    gyr_walk_min_rad_s_sqrt_s: float = 4e-5     # minutes cannot tell a smaller walk (the bench's coverage says so)
-    min_temp_range_c: float = 0.5          # temperature coefficients are fitted only over a wider range
-    field_ut: float | None = None          # the local field's magnitude if known (else |det K_mag| = 1)
+    acc_walk_min_m_s2_sqrt_s: float = 2e-4  # … and the least it may become: twice typical, as a session of
+    gyr_walk_min_rad_s_sqrt_s: float = 4e-5  # minutes cannot tell a smaller walk (the bench's coverage says so)
+    min_temp_range_c: float = 0.5  # temperature coefficients are fitted only over a wider range
+    field_ut: float | None = None  # the local field's magnitude if known (else |det K_mag| = 1)
     yaw_var_rad2: float = YAW_VARIANCE_DEFAULT_RAD2
-    block_samples: int = 10                # block length for the correlation correction of σ of a mean
-    use_moves: bool = True                 # the PTP moves between static poses also calibrate the gyro
-    acc_from_sweeps: bool = True           # the sweeps (constant rate: gravity and centripetal known) calibrate the acc
+    block_samples: int = 10  # block length for the correlation correction of σ of a mean
+    use_moves: bool = True  # the PTP moves between static poses also calibrate the gyro
+    acc_from_sweeps: bool = True  # the sweeps (constant rate: gravity and centripetal known) calibrate the acc
 
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -73,21 +73,38 @@ class WindowStats:
     mag: np.ndarray
     mag_var: np.ndarray
     mag_n: np.ndarray
-    r_fl: np.ndarray       # (W, 3, 3) flange orientation in the base frame
-    omega: np.ndarray      # (W, 3) arm rate in the flange frame
-    static: np.ndarray     # bool
-    holdout: np.ndarray    # bool
-    r_mean: np.ndarray     # (W, 3, 3) mean flange orientation over the window (= r_fl at rest)
+    r_fl: np.ndarray  # (W, 3, 3) flange orientation in the base frame
+    omega: np.ndarray  # (W, 3) arm rate in the flange frame
+    static: np.ndarray  # bool
+    holdout: np.ndarray  # bool
+    r_mean: np.ndarray  # (W, 3, 3) mean flange orientation over the window (= r_fl at rest)
     axis_point: np.ndarray  # (W, 3) a point on a sweep's axis in the flange frame
-    sweep: np.ndarray      # bool: constant-rate sweep windows (not moves)
+    sweep: np.ndarray  # bool: constant-rate sweep windows (not moves)
 
-    _ARRAYS = ("t_s", "temp_c", "acc", "acc_var", "gyr", "gyr_var", "mag", "mag_var", "mag_n", "r_fl", "omega",
-               "static", "holdout", "r_mean", "axis_point", "sweep")
+    _ARRAYS = (
+        "t_s",
+        "temp_c",
+        "acc",
+        "acc_var",
+        "gyr",
+        "gyr_var",
+        "mag",
+        "mag_var",
+        "mag_n",
+        "r_fl",
+        "omega",
+        "static",
+        "holdout",
+        "r_mean",
+        "axis_point",
+        "sweep",
+    )
 
     def subset(self, mask) -> "WindowStats":
         mask = np.asarray(mask, dtype=bool)
-        return WindowStats([w for w, m in zip(self.windows, mask) if m],
-                           *(getattr(self, f)[mask] for f in self._ARRAYS))
+        return WindowStats(
+            [w for w, m in zip(self.windows, mask) if m], *(getattr(self, f)[mask] for f in self._ARRAYS)
+        )
 
 
 def _pooled_var(x: np.ndarray, groups: list, block: int) -> np.ndarray:
@@ -100,7 +117,7 @@ def _pooled_var(x: np.ndarray, groups: list, block: int) -> np.ndarray:
         scatter += np.sum(d * d, axis=0)
         dof += len(rows) - 1
         k = len(rows) // block
-        bm = x[rows[:k * block]].reshape(k, block, 3).mean(axis=1)
+        bm = x[rows[: k * block]].reshape(k, block, 3).mean(axis=1)
         bd = bm - bm.mean(axis=0)
         bscatter += np.sum(bd * bd, axis=0)
         bdof += k - 1
@@ -135,12 +152,25 @@ def window_stats(session: Session, seg: Segmentation, settings: FullSettings = F
         out["mv"].append(mag_v / max(len(mr), 1))
         out["mn"].append(len(mr))
     arr = {k: np.array(v, dtype=float) for k, v in out.items()}
-    return WindowStats(windows, arr["t"], arr["T"], arr["a"], arr["av"], arr["g"], arr["gv"], arr["m"], arr["mv"],
-                       arr["mn"], np.array([w.r_base_flange for w in windows]),
-                       np.array([w.omega_flange_rad_s for w in windows]),
-                       np.array([w.kind == "static" for w in windows]), np.array([w.holdout for w in windows]),
-                       np.array([w.r_base_flange if w.r_mean is None else w.r_mean for w in windows]),
-                       np.array([w.axis_point_fl for w in windows]), np.array([w.kind == "sweep" for w in windows]))
+    return WindowStats(
+        windows,
+        arr["t"],
+        arr["T"],
+        arr["a"],
+        arr["av"],
+        arr["g"],
+        arr["gv"],
+        arr["m"],
+        arr["mv"],
+        arr["mn"],
+        np.array([w.r_base_flange for w in windows]),
+        np.array([w.omega_flange_rad_s for w in windows]),
+        np.array([w.kind == "static" for w in windows]),
+        np.array([w.holdout for w in windows]),
+        np.array([w.r_base_flange if w.r_mean is None else w.r_mean for w in windows]),
+        np.array([w.axis_point_fl for w in windows]),
+        np.array([w.kind == "sweep" for w in windows]),
+    )
 
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -173,8 +203,9 @@ def _walk_rows(t: np.ndarray, q: float) -> tuple[np.ndarray, np.ndarray]:
     return d, anchor
 
 
-def reml_walk_sigma(t: np.ndarray, y: np.ndarray, var: np.ndarray, x: np.ndarray, q_start: float,
-                    q_min: float) -> float:
+def reml_walk_sigma(
+    t: np.ndarray, y: np.ndarray, var: np.ndarray, x: np.ndarray, q_start: float, q_min: float
+) -> float:
     """The random walk's σ (per √s) that maximises the restricted likelihood of y = Xβ + w + e, with w a Brownian
     motion (Cov w_i w_j = q² min(τ_i, τ_j)) and e white (var): the GLS fit's
         ℓ(q) = −½ log|Σ| − ½ log|XᵀΣ⁻¹X| − ½ rᵀΣ⁻¹r,   Σ = diag(var) + q² C
@@ -245,15 +276,15 @@ def rotation_angles(r: np.ndarray) -> np.ndarray:
 
 @dataclass
 class AccFit:
-    tilt: np.ndarray       # roll, pitch
-    k_fl: np.ndarray       # (3, 3) acting on flange-frame specific force
+    tilt: np.ndarray  # roll, pitch
+    k_fl: np.ndarray  # (3, 3) acting on flange-frame specific force
     bias: np.ndarray
     tempco: np.ndarray
     lever_arm_m: np.ndarray  # the accelerometer's position in the flange frame (from the sweeps' centripetal force)
-    walk: np.ndarray       # (N, 3) at the fit windows
+    walk: np.ndarray  # (N, 3) at the fit windows
     walk_t: np.ndarray
     walk_sigma: np.ndarray  # per axis, per √s: the prior used (estimated unless set)
-    cov: np.ndarray        # of [tilt 2, K 9, b 3, c 3, lever arm 3]
+    cov: np.ndarray  # of [tilt 2, K 9, b 3, c 3, lever arm 3]
     chi2: float
     rms_m_s2: float
     t_ref_c: float
@@ -262,8 +293,14 @@ class AccFit:
 def _skew(v: np.ndarray) -> np.ndarray:
     """[v]× for each row of v (W, 3) → (W, 3, 3)."""
     z = np.zeros(len(v))
-    return np.stack([np.stack([z, -v[:, 2], v[:, 1]], -1), np.stack([v[:, 2], z, -v[:, 0]], -1),
-                     np.stack([-v[:, 1], v[:, 0], z], -1)], 1)
+    return np.stack(
+        [
+            np.stack([z, -v[:, 2], v[:, 1]], -1),
+            np.stack([v[:, 2], z, -v[:, 0]], -1),
+            np.stack([-v[:, 1], v[:, 0], z], -1),
+        ],
+        1,
+    )
 
 
 class _AccModel:
@@ -277,14 +314,14 @@ class _AccModel:
         self.i_c, self.i_r = 14, 14 + self.nc
         self.i_w = self.i_r + self.nr
         w2 = _skew(ws.omega)
-        self.w2 = w2 @ w2                                             # [ω]×², zero for static windows
+        self.w2 = w2 @ w2  # [ω]×², zero for static windows
         self.cent0 = -np.einsum("wij,wj->wi", self.w2, ws.axis_point)  # −[ω]×² o
 
     def unpack(self, p):
         k = p[2:11].reshape(3, 3)
-        c = p[self.i_c:self.i_c + 3] if self.nc else np.zeros(3)
-        r = p[self.i_r:self.i_r + 3] if self.nr else np.zeros(3)
-        return p[0:2], k, p[11:14], c, r, p[self.i_w:].reshape(self.n, 3)
+        c = p[self.i_c : self.i_c + 3] if self.nc else np.zeros(3)
+        r = p[self.i_r : self.i_r + 3] if self.nr else np.zeros(3)
+        return p[0:2], k, p[11:14], c, r, p[self.i_w :].reshape(self.n, 3)
 
     def force(self, tilt, r) -> np.ndarray:
         up = tilt_matrix(*tilt).T @ E_Z
@@ -310,17 +347,27 @@ def fit_accelerometer(ws: WindowStats, settings: FullSettings, t_ref_c: float, f
     if fixed is None:  # the walk's size from the data, with the geometry of the first fit held
         tilt, _k, _b, _c, r, _w = m.unpack(fit.x)
         x = np.column_stack([m.force(tilt, r), np.ones(m.n)] + ([m.dtemp] if m.nc else []))
-        q = np.array([reml_walk_sigma(ws.t_s, ws.acc[:, a], ws.acc_var[:, a], x, settings.acc_walk_start_m_s2_sqrt_s,
-                                      settings.acc_walk_min_m_s2_sqrt_s) for a in range(3)])
+        q = np.array(
+            [
+                reml_walk_sigma(
+                    ws.t_s,
+                    ws.acc[:, a],
+                    ws.acc_var[:, a],
+                    x,
+                    settings.acc_walk_start_m_s2_sqrt_s,
+                    settings.acc_walk_min_m_s2_sqrt_s,
+                )
+                for a in range(3)
+            ]
+        )
         fit = _solve_acc(m, ws, q, fit.x)
     cov, chi2 = _cov(fit.jac, fit.fun)
     tilt, k, b, c, r, w = m.unpack(fit.x)
     cov_main = np.zeros((20, 20))
     idx = list(range(14)) + ([14, 15, 16] if m.nc else []) + ([17, 18, 19] if m.nr else [])
-    cov_main[np.ix_(idx, idx)] = cov[:m.i_w, :m.i_w]
+    cov_main[np.ix_(idx, idx)] = cov[: m.i_w, : m.i_w]
     res = m.predict(fit.x) - ws.acc
-    return AccFit(tilt, k, b, c, r, w, ws.t_s, q, cov_main, chi2, float(np.sqrt(np.mean(res[ws.static] ** 2))),
-                  t_ref_c)
+    return AccFit(tilt, k, b, c, r, w, ws.t_s, q, cov_main, chi2, float(np.sqrt(np.mean(res[ws.static] ** 2))), t_ref_c)
 
 
 def _solve_acc(m: _AccModel, ws: WindowStats, q: np.ndarray, p0: np.ndarray):
@@ -330,8 +377,10 @@ def _solve_acc(m: _AccModel, ws: WindowStats, q: np.ndarray, p0: np.ndarray):
 
     def resid(p):
         w = m.unpack(p)[5]
-        return np.concatenate([((m.predict(p) - ws.acc) / sig).ravel()] +
-                              [np.concatenate([d @ w[:, a], anchor @ w[:, a]]) for a, (d, anchor) in enumerate(priors)])
+        return np.concatenate(
+            [((m.predict(p) - ws.acc) / sig).ravel()]
+            + [np.concatenate([d @ w[:, a], anchor @ w[:, a]]) for a, (d, anchor) in enumerate(priors)]
+        )
 
     return least_squares(resid, p0, jac=lambda p: _acc_jacobian(m, p, sig, priors), method="lm", x_scale="jac")
 
@@ -353,12 +402,12 @@ def _acc_jacobian(m: _AccModel, p, sig, priors) -> np.ndarray:
         s = sig[:, a]
         for t in range(2):
             j[rows, t] = (dfs[t] @ k[a]) / s
-        j[rows, 2 + 3 * a: 5 + 3 * a] = f / s[:, None]
+        j[rows, 2 + 3 * a : 5 + 3 * a] = f / s[:, None]
         j[rows, 11 + a] = 1.0 / s
         if m.nc:
             j[rows, m.i_c + a] = m.dtemp / s
         if m.nr:
-            j[rows, m.i_r:m.i_r + 3] = np.einsum("j,wjk->wk", k[a], m.w2) / s[:, None]
+            j[rows, m.i_r : m.i_r + 3] = np.einsum("j,wjk->wk", k[a], m.w2) / s[:, None]
         cols = m.i_w + np.arange(n) * 3 + a
         j[rows, cols] = 1.0 / s
         d, anchor = priors[a]
@@ -374,48 +423,74 @@ def _acc_jacobian(m: _AccModel, p, sig, priors) -> np.ndarray:
 @dataclass
 class GyroFit:
     k_fl: np.ndarray
-    g_fl: np.ndarray       # g-sensitivity on flange-frame specific force
+    g_fl: np.ndarray  # g-sensitivity on flange-frame specific force
     bias: np.ndarray
     tempco: np.ndarray
     walk: np.ndarray
     walk_t: np.ndarray
     walk_sigma: np.ndarray  # per axis, per √s: the prior used (estimated unless set)
-    cov: list              # per output axis: covariance of [K row 3, G row 3, b, c]
+    cov: list  # per output axis: covariance of [K row 3, G row 3, b, c]
     chi2: np.ndarray
     rms_static_rad_s: float
     rms_sweep_rad_s: float
-    sweep_scale_ppm: np.ndarray     # per sweep window: residual scale along its axis
+    sweep_scale_ppm: np.ndarray  # per sweep window: residual scale along its axis
     sweep_scale_std_ppm: np.ndarray
 
 
-def fit_gyro(ws: WindowStats, f_fl: np.ndarray, settings: FullSettings, t_ref_c: float, fit_tempco: bool,
-             fit_g: bool) -> GyroFit:
+def fit_gyro(
+    ws: WindowStats, f_fl: np.ndarray, settings: FullSettings, t_ref_c: float, fit_tempco: bool, fit_g: bool
+) -> GyroFit:
     """K, G, b, c and the bias walk, per output axis by linear least squares (ws: static, sweep, move windows)."""
     n = len(ws.t_s)
     dtemp = ws.temp_c - t_ref_c
-    x_fix = np.hstack([ws.omega] + ([f_fl] if fit_g else []) + [np.ones((n, 1))] +
-                      ([dtemp[:, None]] if fit_tempco else []))   # columns of K row, G row, b, c
+    x_fix = np.hstack(
+        [ws.omega] + ([f_fl] if fit_g else []) + [np.ones((n, 1))] + ([dtemp[:, None]] if fit_tempco else [])
+    )  # columns of K row, G row, b, c
     idx = [0, 1, 2] + ([3, 4, 5] if fit_g else []) + [6] + ([7] if fit_tempco else [])  # their places in [K G b c]
     fixed = settings.gyr_walk_rad_s_sqrt_s
-    q = np.array([fixed if fixed is not None else
-                  reml_walk_sigma(ws.t_s, ws.gyr[:, a], ws.gyr_var[:, a], x_fix, settings.gyr_walk_start_rad_s_sqrt_s,
-                                  settings.gyr_walk_min_rad_s_sqrt_s) for a in range(3)])
+    q = np.array(
+        [
+            fixed
+            if fixed is not None
+            else reml_walk_sigma(
+                ws.t_s,
+                ws.gyr[:, a],
+                ws.gyr_var[:, a],
+                x_fix,
+                settings.gyr_walk_start_rad_s_sqrt_s,
+                settings.gyr_walk_min_rad_s_sqrt_s,
+            )
+            for a in range(3)
+        ]
+    )
     params, w, covs, chi2 = np.zeros((3, 8)), np.zeros((n, 3)), [], []
     for a in range(3):
         sol, cov, chi2_a = _gyro_axis(ws, x_fix, a, q[a])
-        params[a, idx] = sol[:len(idx)]
-        w[:, a] = sol[len(idx):]
+        params[a, idx] = sol[: len(idx)]
+        w[:, a] = sol[len(idx) :]
         full = np.zeros((8, 8))
-        full[np.ix_(idx, idx)] = cov[:len(idx), :len(idx)]
+        full[np.ix_(idx, idx)] = cov[: len(idx), : len(idx)]
         covs.append(full)
         chi2.append(chi2_a)
     k, gs, b, c = params[:, 0:3], params[:, 3:6], params[:, 6], params[:, 7]
     res = ws.gyr - (ws.omega @ k.T + f_fl @ gs.T + b + dtemp[:, None] * c + w)
     st, sw = ws.static, ws.sweep
     scale, scale_std = _sweep_scales(ws, res, k)
-    return GyroFit(k, gs, b, c, w, ws.t_s, q, covs, np.array(chi2),
-                   float(np.sqrt(np.mean(res[st] ** 2))) if st.any() else 0.0,
-                   float(np.sqrt(np.mean(res[sw] ** 2))) if sw.any() else 0.0, scale, scale_std)
+    return GyroFit(
+        k,
+        gs,
+        b,
+        c,
+        w,
+        ws.t_s,
+        q,
+        covs,
+        np.array(chi2),
+        float(np.sqrt(np.mean(res[st] ** 2))) if st.any() else 0.0,
+        float(np.sqrt(np.mean(res[sw] ** 2))) if sw.any() else 0.0,
+        scale,
+        scale_std,
+    )
 
 
 def _gyro_axis(ws: WindowStats, x_fix: np.ndarray, a: int, q: float):
@@ -438,7 +513,7 @@ def _sweep_scales(ws: WindowStats, res: np.ndarray, k: np.ndarray) -> tuple[np.n
     out, std = [], []
     for i in np.flatnonzero(ws.sweep):
         om = ws.omega[i]
-        e_in = np.linalg.solve(k, res[i])            # residual as a flange-frame rate
+        e_in = np.linalg.solve(k, res[i])  # residual as a flange-frame rate
         u = om / np.linalg.norm(om)
         out.append(1e6 * float(e_in @ u) / np.linalg.norm(om))
         s = np.linalg.solve(k, np.diag(np.sqrt(ws.gyr_var[i])))
@@ -452,13 +527,13 @@ def _sweep_scales(ws: WindowStats, res: np.ndarray, k: np.ndarray) -> tuple[np.n
 
 @dataclass
 class MagFit:
-    k_fl: np.ndarray       # scaled so that the field's magnitude is `field_ut`
+    k_fl: np.ndarray  # scaled so that the field's magnitude is `field_ut`
     hard_iron: np.ndarray
     field_ut: float
     dip_rad: float
-    decl_rad: float        # of magnetic north from the base's y axis, about the vertical
-    cov: np.ndarray        # of [dip, decl, K 9 (unit field), h 3]
-    x: np.ndarray          # the fitted parameter vector
+    decl_rad: float  # of magnetic north from the base's y axis, about the vertical
+    cov: np.ndarray  # of [dip, decl, K 9 (unit field), h 3]
+    x: np.ndarray  # the fitted parameter vector
     chi2: float
     rms_ut: float
 
@@ -477,7 +552,7 @@ def fit_magnetometer(ws: WindowStats, tilt, settings: FullSettings) -> MagFit | 
     rt = tilt_matrix(*tilt)
     # initial guess: hard iron = mean over the poses (they cover the sphere), field direction in the base frame
     h0 = m.mean(axis=0)
-    m_base = np.einsum("wij,wj->wi", r_fl, m - h0)   # flange → base, assuming K ≈ F·I
+    m_base = np.einsum("wij,wj->wi", r_fl, m - h0)  # flange → base, assuming K ≈ F·I
     m_level = m_base @ rt.T
     mean_dir = m_level.mean(axis=0)
     f0 = float(np.mean(np.linalg.norm(m - h0, axis=1)))
@@ -500,8 +575,17 @@ def fit_magnetometer(ws: WindowStats, tilt, settings: FullSettings) -> MagFit | 
     f_det = abs(np.linalg.det(k_unit)) ** (1.0 / 3.0)
     field = settings.field_ut if settings.field_ut is not None else f_det
     res = (pred_dirs(fit.x[0], fit.x[1]) @ k_unit.T + fit.x[11:14]) - m
-    return MagFit(k_unit / field, fit.x[11:14], float(field), float(fit.x[0]), float(fit.x[1]), cov, fit.x.copy(),
-                  chi2, float(np.sqrt(np.mean(res ** 2))))
+    return MagFit(
+        k_unit / field,
+        fit.x[11:14],
+        float(field),
+        float(fit.x[0]),
+        float(fit.x[1]),
+        cov,
+        fit.x.copy(),
+        chi2,
+        float(np.sqrt(np.mean(res**2))),
+    )
 
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -528,8 +612,7 @@ class FullResult:
     gravity_m_s2: float = chips.STANDARD_GRAVITY_M_S2
 
 
-def _sensor_cal(k_fl, bias, tempco, cov_k, cov_b, cov_c, r, r_cov_fun, t_ref_c, g_fl=None, cov_g=None,
-                own_frame=False):
+def _sensor_cal(k_fl, bias, tempco, cov_k, cov_b, cov_c, r, r_cov_fun, t_ref_c, g_fl=None, cov_g=None, own_frame=False):
     """SensorCal in the sensor frame: K = K_fl·R, G = G_fl·R, with propagated uncertainties. own_frame: R is a
     function of this K_fl (the accelerometer), so both are propagated together."""
     matrix = k_fl @ r
@@ -537,9 +620,15 @@ def _sensor_cal(k_fl, bias, tempco, cov_k, cov_b, cov_c, r, r_cov_fun, t_ref_c, 
         k_cov = _propagate(lambda x: (x.reshape(3, 3) @ sensor_frame(x.reshape(3, 3))).ravel(), k_fl.ravel(), cov_k)
     else:
         k_cov = _propagate(lambda x: (x.reshape(3, 3) @ r).ravel(), k_fl.ravel(), cov_k) + r_cov_fun(k_fl)
-    kw = dict(bias=bias, matrix=matrix, bias_std=np.sqrt(np.diag(cov_b)),
-              matrix_std=np.sqrt(np.maximum(np.diag(k_cov), 0)).reshape(3, 3), tempco=tempco,
-              tempco_std=np.sqrt(np.diag(cov_c)), t_ref_c=t_ref_c)
+    kw = dict(
+        bias=bias,
+        matrix=matrix,
+        bias_std=np.sqrt(np.diag(cov_b)),
+        matrix_std=np.sqrt(np.maximum(np.diag(k_cov), 0)).reshape(3, 3),
+        tempco=tempco,
+        tempco_std=np.sqrt(np.diag(cov_c)),
+        t_ref_c=t_ref_c,
+    )
     if g_fl is not None:
         g_cov = _propagate(lambda x: (x.reshape(3, 3) @ r).ravel(), g_fl.ravel(), cov_g) + r_cov_fun(g_fl)
         kw.update(g_sensitivity=g_fl @ r, g_sensitivity_std=np.sqrt(np.maximum(np.diag(g_cov), 0)).reshape(3, 3))
@@ -560,8 +649,8 @@ def _gyro_blocks(gyr: GyroFit):
     """Block-diagonal covariances (over output axes) of K_fl, G_fl, b, c of the gyro fit."""
     ck, cg, cb, cc = (np.zeros((9, 9)), np.zeros((9, 9)), np.zeros((3, 3)), np.zeros((3, 3)))
     for a, cov in enumerate(gyr.cov):
-        ck[3 * a:3 * a + 3, 3 * a:3 * a + 3] = cov[0:3, 0:3]
-        cg[3 * a:3 * a + 3, 3 * a:3 * a + 3] = cov[3:6, 3:6]
+        ck[3 * a : 3 * a + 3, 3 * a : 3 * a + 3] = cov[0:3, 0:3]
+        cg[3 * a : 3 * a + 3, 3 * a : 3 * a + 3] = cov[3:6, 3:6]
         cb[a, a], cc[a, a] = cov[6, 6], cov[7, 7]
     return ck, cg, cb, cc
 
@@ -585,9 +674,18 @@ def _mag_cal(mag: MagFit, r_fb: np.ndarray, settings: FullSettings) -> MagCal:
 
     cov = _propagate(fun, mag.x, mag.cov)
     sd = np.sqrt(np.maximum(np.diag(cov), 0))
-    return MagCal(hard_iron_ut=mag.hard_iron, matrix=p, rotation_to_acc=rot, field_ut=mag.field_ut,
-                  dip_deg=math.degrees(mag.dip_rad), hard_iron_ut_std=sd[12:15], matrix_std=sd[0:9].reshape(3, 3),
-                  rotation_to_acc_std_rad=sd[9:12], field_ut_std=float(sd[15]), dip_deg_std=float(sd[16]))
+    return MagCal(
+        hard_iron_ut=mag.hard_iron,
+        matrix=p,
+        rotation_to_acc=rot,
+        field_ut=mag.field_ut,
+        dip_deg=math.degrees(mag.dip_rad),
+        hard_iron_ut_std=sd[12:15],
+        matrix_std=sd[0:9].reshape(3, 3),
+        rotation_to_acc_std_rad=sd[9:12],
+        field_ut_std=float(sd[15]),
+        dip_deg_std=float(sd[16]),
+    )
 
 
 def solve_full(session: Session, seg: Segmentation, settings: FullSettings = FullSettings()) -> FullResult:
@@ -636,8 +734,10 @@ def _gyro_linearity_warnings(ws: WindowStats, gyr: GyroFit) -> list:
     z = np.abs(gyr.sweep_scale_ppm) / np.maximum(gyr.sweep_scale_std_ppm, 1e-9)
     if len(z) and np.max(z) > 4.0:
         i = int(np.argmax(z))
-        out.append(f"gyro: a sweep's rate deviates from the linear model by {gyr.sweep_scale_ppm[i]:.0f} ppm "
-                   f"({z[i]:.1f}σ): the scale may depend on rate or sense (nonlinearity/asymmetry)")
+        out.append(
+            f"gyro: a sweep's rate deviates from the linear model by {gyr.sweep_scale_ppm[i]:.0f} ppm "
+            f"({z[i]:.1f}σ): the scale may depend on rate or sense (nonlinearity/asymmetry)"
+        )
     return out
 
 
@@ -653,7 +753,7 @@ def _linearity_metrics(ws: WindowStats, gyr: GyroFit) -> dict:
         s, sd = gyr.sweep_scale_ppm[sel], gyr.sweep_scale_std_ppm[sel]
         rate = np.array([abs(sweeps[i].rate_rad_s) for i in sel])
         sign = np.array([np.sign(sweeps[i].rate_rad_s) for i in sel])
-        wgt = 1.0 / sd ** 2
+        wgt = 1.0 / sd**2
         pos, neg = sign > 0, sign < 0
         if pos.any() and neg.any():
             mp, mn = np.average(s[pos], weights=wgt[pos]), np.average(s[neg], weights=wgt[neg])
@@ -665,8 +765,12 @@ def _linearity_metrics(ws: WindowStats, gyr: GyroFit) -> dict:
             cov = np.linalg.inv(x.T @ x)
             lin[a] = coef[1] * np.ptp(rate)
             lin_sd[a] = math.sqrt(cov[1, 1]) * np.ptp(rate)
-    return {"gyr_asymmetry_ppm": list(asym), "gyr_asymmetry_std_ppm": list(asym_sd),
-            "gyr_rate_dependence_ppm": list(lin), "gyr_rate_dependence_std_ppm": list(lin_sd)}
+    return {
+        "gyr_asymmetry_ppm": list(asym),
+        "gyr_asymmetry_std_ppm": list(asym_sd),
+        "gyr_rate_dependence_ppm": list(lin),
+        "gyr_rate_dependence_std_ppm": list(lin_sd),
+    }
 
 
 def _validation(acc: AccFit, gyr: GyroFit, mag: MagFit | None, ws: WindowStats, settings: FullSettings) -> dict:
@@ -680,9 +784,11 @@ def _validation(acc: AccFit, gyr: GyroFit, mag: MagFit | None, ws: WindowStats, 
     f_pred = gravity_in_flange(ho.r_fl, acc.tilt, g)
     f_cal = (ho.acc - acc.bias - dtemp[:, None] * acc.tempco - w_a) @ np.linalg.inv(acc.k_fl).T
     cosang = np.sum(f_cal * f_pred, axis=1) / (np.linalg.norm(f_cal, axis=1) * np.linalg.norm(f_pred, axis=1))
-    out = {"acc_angle_rms_deg": _rms(np.degrees(np.arccos(np.clip(cosang, -1, 1)))),
-           "acc_norm_rms_mg": _rms((np.linalg.norm(f_cal, axis=1) - g) / g * 1e3),
-           "acc_residual_rms_mg": _rms((f_cal - f_pred) / g * 1e3)}
+    out = {
+        "acc_angle_rms_deg": _rms(np.degrees(np.arccos(np.clip(cosang, -1, 1)))),
+        "acc_norm_rms_mg": _rms((np.linalg.norm(f_cal, axis=1) - g) / g * 1e3),
+        "acc_residual_rms_mg": _rms((f_cal - f_pred) / g * 1e3),
+    }
     w_g = np.column_stack([np.interp(ho.t_s, gyr.walk_t, gyr.walk[:, a]) for a in range(3)])
     g_cal = (ho.gyr - gyr.bias - dtemp[:, None] * gyr.tempco - w_g - f_cal @ gyr.g_fl.T) @ np.linalg.inv(gyr.k_fl).T
     out["gyr_rest_rms_deg_s"] = _rms(np.degrees(g_cal))
@@ -704,36 +810,66 @@ def _rms(x) -> float:
 
 def _calibration(session, seg, settings, acc, gyr, mag, r_fb, ws_all, warnings, fit_g) -> Calibration:
     frame_cov = _frame_cov_fun(acc)
-    acc_cal = _sensor_cal(acc.k_fl, acc.bias, acc.tempco, acc.cov[2:11, 2:11], acc.cov[11:14, 11:14],
-                          acc.cov[14:17, 14:17], r_fb, frame_cov, acc.t_ref_c, own_frame=True)
+    acc_cal = _sensor_cal(
+        acc.k_fl,
+        acc.bias,
+        acc.tempco,
+        acc.cov[2:11, 2:11],
+        acc.cov[11:14, 11:14],
+        acc.cov[14:17, 14:17],
+        r_fb,
+        frame_cov,
+        acc.t_ref_c,
+        own_frame=True,
+    )
     ck, cg, cb, cc = _gyro_blocks(gyr)
-    gyr_cal = _sensor_cal(gyr.k_fl, gyr.bias, gyr.tempco, ck, cb, cc, r_fb, frame_cov, acc.t_ref_c,
-                          g_fl=gyr.g_fl, cov_g=cg)
-    r_cov = _propagate(lambda x: rotation_angles(sensor_frame(x.reshape(3, 3)) @ r_fb.T), acc.k_fl.ravel(),
-                       acc.cov[2:11, 2:11])
+    gyr_cal = _sensor_cal(
+        gyr.k_fl, gyr.bias, gyr.tempco, ck, cb, cc, r_fb, frame_cov, acc.t_ref_c, g_fl=gyr.g_fl, cov_g=cg
+    )
+    r_cov = _propagate(
+        lambda x: rotation_angles(sensor_frame(x.reshape(3, 3)) @ r_fb.T), acc.k_fl.ravel(), acc.cov[2:11, 2:11]
+    )
     noise = _noise(session, seg, acc_cal, gyr_cal, settings)
-    residuals = {"acc_rms_m_s2": acc.rms_m_s2, "acc_chi2": acc.chi2, "acc_lever_arm_m": list(acc.lever_arm_m),
-                 "acc_lever_arm_std_m": list(np.sqrt(np.diag(acc.cov)[17:20])),
-                 "acc_bias_walk_m_s2_sqrt_s": list(acc.walk_sigma), "gyr_bias_walk_rad_s_sqrt_s": list(gyr.walk_sigma),
-                 "gyr_static_rms_rad_s": gyr.rms_static_rad_s,
-                 "gyr_sweep_rms_rad_s": gyr.rms_sweep_rad_s, "gyr_chi2": list(gyr.chi2),
-                 "clock_drift_ppm": seg.clock.drift_ppm, "clock_drift_std_ppm": seg.clock.drift_std_ppm,
-                 **_linearity_metrics(ws_all.subset(~ws_all.holdout), gyr)}
+    residuals = {
+        "acc_rms_m_s2": acc.rms_m_s2,
+        "acc_chi2": acc.chi2,
+        "acc_lever_arm_m": list(acc.lever_arm_m),
+        "acc_lever_arm_std_m": list(np.sqrt(np.diag(acc.cov)[17:20])),
+        "acc_bias_walk_m_s2_sqrt_s": list(acc.walk_sigma),
+        "gyr_bias_walk_rad_s_sqrt_s": list(gyr.walk_sigma),
+        "gyr_static_rms_rad_s": gyr.rms_static_rad_s,
+        "gyr_sweep_rms_rad_s": gyr.rms_sweep_rad_s,
+        "gyr_chi2": list(gyr.chi2),
+        "clock_drift_ppm": seg.clock.drift_ppm,
+        "clock_drift_std_ppm": seg.clock.drift_std_ppm,
+        **_linearity_metrics(ws_all.subset(~ws_all.holdout), gyr),
+    }
     if mag is not None:
-        residuals.update(mag_rms_ut=mag.rms_ut, mag_chi2=mag.chi2,
-                         mag_declination_from_base_y_deg=math.degrees(mag.decl_rad))
+        residuals.update(
+            mag_rms_ut=mag.rms_ut, mag_chi2=mag.chi2, mag_declination_from_base_y_deg=math.degrees(mag.decl_rad)
+        )
     device_id = session.device.get("device_id")
     part, _ = chips.mag_part_and_gain(session.device)
     return Calibration(
-        version=cm.FORMAT_VERSION, device_id=None if device_id is None else int(device_id),
-        created_utc=cm.utc_now_text(), method="full",
+        version=cm.FORMAT_VERSION,
+        device_id=None if device_id is None else int(device_id),
+        created_utc=cm.utc_now_text(),
+        method="full",
         counts_to_si=cm.nominal_counts_to_si(part, int(session.device.get("mag_gain", 1))),
-        acc=acc_cal, gyr=gyr_cal, mag=None if mag is None else _mag_cal(mag, r_fb, settings), noise=noise,
+        acc=acc_cal,
+        gyr=gyr_cal,
+        mag=None if mag is None else _mag_cal(mag, r_fb, settings),
+        noise=noise,
         base_tilt_rad=(float(acc.tilt[0]), float(acc.tilt[1])),
         base_tilt_std_rad=(math.sqrt(acc.cov[0, 0]), math.sqrt(acc.cov[1, 1])),
-        mounting_rotation=r_fb, mounting_rotation_std_rad=np.sqrt(np.maximum(np.diag(r_cov), 0)),
-        clock_offset_s=seg.clock.offset_s, clock_offset_std_s=seg.clock.std_s, residuals=residuals,
-        validation=_validation(acc, gyr, mag, ws_all, settings), warnings=warnings)
+        mounting_rotation=r_fb,
+        mounting_rotation_std_rad=np.sqrt(np.maximum(np.diag(r_cov), 0)),
+        clock_offset_s=seg.clock.offset_s,
+        clock_offset_std_s=seg.clock.std_s,
+        residuals=residuals,
+        validation=_validation(acc, gyr, mag, ws_all, settings),
+        warnings=warnings,
+    )
 
 
 def _noise(session, seg, acc_cal, gyr_cal, settings) -> cm.NoiseModel:
@@ -746,6 +882,7 @@ def _noise(session, seg, acc_cal, gyr_cal, settings) -> cm.NoiseModel:
     g_cal = gyr_cal.apply(np.vstack([gyr[r] for r in rows]), t, a_cal)
     edges = np.cumsum([0] + [len(r) for r in rows])
     segs = [(int(edges[i]), int(edges[i + 1])) for i in range(len(rows))]
-    nm, _curves = noise_from_arrays(a_cal, g_cal, float(session.plan.rate_hz), segments=segs,
-                                    yaw_var_rad2=settings.yaw_var_rad2)
+    nm, _curves = noise_from_arrays(
+        a_cal, g_cal, float(session.plan.rate_hz), segments=segs, yaw_var_rad2=settings.yaw_var_rad2
+    )
     return nm

@@ -66,9 +66,9 @@ def seed_numbers(session: Session, seg: Segmentation, settings: SeedSettings = S
     acc, gyr = session.samples.acc, session.samples.gyr
     pz, px, py = _pose(seg, "+z"), _pose(seg, "+x"), _pose(seg, "+y")
     mz, mx, my = (acc[w.rows].mean(axis=0) for w in (pz, px, py))
-    offset = np.array([mz[0], mz[1], mx[2]])                         # X, Y from Z up; Z from X up
+    offset = np.array([mz[0], mz[1], mx[2]])  # X, Y from Z up; Z from X up
     up_counts = np.array([mx[0], my[1], mz[2]])
-    gain = 1.0 / (up_counts - offset)                                # g/LSB
+    gain = 1.0 / (up_counts - offset)  # g/LSB
     g_off = gyr[pz.rows].mean(axis=0)
     g_gain = np.zeros(3)
     for a in range(3):
@@ -87,35 +87,59 @@ def solve_seed(session: Session, seg: Segmentation, settings: SeedSettings = See
     gyr_k = np.diag(c_gyr / nums.gyr_gain_rad_s_per_lsb)
     acc_si, gyr_si, _mag, temp = nominal_si(session)
     pz = _pose(seg, "+z")
-    acc_cal = SensorCal(bias=c_acc * nums.acc_offset_lsb, matrix=acc_k, bias_std=_offset_std(acc_si, seg),
-                        matrix_std=np.zeros((3, 3)), t_ref_c=float(np.mean(temp)))
-    gyr_cal = SensorCal(bias=c_gyr * nums.gyr_offset_lsb, matrix=gyr_k,
-                        bias_std=gyr_si[pz.rows].std(axis=0) / math.sqrt(len(pz.rows)),
-                        matrix_std=np.zeros((3, 3)), t_ref_c=float(np.mean(temp)))
+    acc_cal = SensorCal(
+        bias=c_acc * nums.acc_offset_lsb,
+        matrix=acc_k,
+        bias_std=_offset_std(acc_si, seg),
+        matrix_std=np.zeros((3, 3)),
+        t_ref_c=float(np.mean(temp)),
+    )
+    gyr_cal = SensorCal(
+        bias=c_gyr * nums.gyr_offset_lsb,
+        matrix=gyr_k,
+        bias_std=gyr_si[pz.rows].std(axis=0) / math.sqrt(len(pz.rows)),
+        matrix_std=np.zeros((3, 3)),
+        t_ref_c=float(np.mean(temp)),
+    )
     # R: the report's sample variances of the processed observations, at rest with Z up
     a_cal = acc_cal.apply(acc_si[pz.rows])
     g_cal = gyr_cal.apply(gyr_si[pz.rows])
     warnings = []
     try:
-        noise, _curves = noise_from_arrays(a_cal, g_cal, float(session.plan.rate_hz),
-                                           yaw_var_rad2=settings.yaw_var_rad2)
+        noise, _curves = noise_from_arrays(
+            a_cal, g_cal, float(session.plan.rate_hz), yaw_var_rad2=settings.yaw_var_rad2
+        )
     except cm.CalibrationFileError:  # all variances zero: no noise to measure
         noise = None
         warnings.append("the static data show no noise at all (a noise-free simulated device?): R not estimated")
     device_id = session.device.get("device_id")
     part, _ = chips.mag_part_and_gain(session.device)
     return Calibration(
-        version=cm.FORMAT_VERSION, device_id=None if device_id is None else int(device_id),
-        created_utc=cm.utc_now_text(), method="seed",
+        version=cm.FORMAT_VERSION,
+        device_id=None if device_id is None else int(device_id),
+        created_utc=cm.utc_now_text(),
+        method="seed",
         counts_to_si=cm.nominal_counts_to_si(part, int(session.device.get("mag_gain", 1))),
-        acc=acc_cal, gyr=gyr_cal, mag=None, noise=noise, clock_offset_s=seg.clock.offset_s,
+        acc=acc_cal,
+        gyr=gyr_cal,
+        mag=None,
+        noise=noise,
+        clock_offset_s=seg.clock.offset_s,
         clock_offset_std_s=seg.clock.std_s,
-        residuals={"acc_offset_lsb": list(nums.acc_offset_lsb), "acc_gain_g_per_lsb": list(nums.acc_gain_g_per_lsb),
-                   "gyr_offset_lsb": list(nums.gyr_offset_lsb),
-                   "gyr_gain_rad_s_per_lsb": list(nums.gyr_gain_rad_s_per_lsb)},
-        warnings=["seed method (the report's Table 2): assumes the poses exactly axis-aligned and level and the axes "
-                  "orthogonal; no misalignment, tilt, temperature or magnetometer calibration; uncertainties are "
-                  "the offsets' noise only (matrix_std 0: not estimated)"] + warnings + seg.warnings)
+        residuals={
+            "acc_offset_lsb": list(nums.acc_offset_lsb),
+            "acc_gain_g_per_lsb": list(nums.acc_gain_g_per_lsb),
+            "gyr_offset_lsb": list(nums.gyr_offset_lsb),
+            "gyr_gain_rad_s_per_lsb": list(nums.gyr_gain_rad_s_per_lsb),
+        },
+        warnings=[
+            "seed method (the report's Table 2): assumes the poses exactly axis-aligned and level and the axes "
+            "orthogonal; no misalignment, tilt, temperature or magnetometer calibration; uncertainties are "
+            "the offsets' noise only (matrix_std 0: not estimated)"
+        ]
+        + warnings
+        + seg.warnings,
+    )
 
 
 def _offset_std(acc_si: np.ndarray, seg: Segmentation) -> np.ndarray:

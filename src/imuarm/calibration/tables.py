@@ -20,10 +20,23 @@ TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 # Nominal scales for "counts" when no scale is given: the Sensor Stick's chips (imuarm.chips).
 DEFAULT_COUNT_SCALE = {"acc": chips.acc_counts_to_m_s2(1.0), "gyr": chips.gyr_counts_to_rad_s(1.0)}
 _ALIASES = {
-    "acc": (("acc_x", "acc_y", "acc_z"), ("ax", "ay", "az"), ("accx", "accy", "accz"),
-            ("accel_x", "accel_y", "accel_z"), ("acc_0", "acc_1", "acc_2"), ("a_x", "a_y", "a_z")),
-    "gyr": (("gyr_x", "gyr_y", "gyr_z"), ("gx", "gy", "gz"), ("gyrx", "gyry", "gyrz"), ("gyro_x", "gyro_y", "gyro_z"),
-            ("gyr_0", "gyr_1", "gyr_2"), ("w_x", "w_y", "w_z"), ("omega_x", "omega_y", "omega_z")),
+    "acc": (
+        ("acc_x", "acc_y", "acc_z"),
+        ("ax", "ay", "az"),
+        ("accx", "accy", "accz"),
+        ("accel_x", "accel_y", "accel_z"),
+        ("acc_0", "acc_1", "acc_2"),
+        ("a_x", "a_y", "a_z"),
+    ),
+    "gyr": (
+        ("gyr_x", "gyr_y", "gyr_z"),
+        ("gx", "gy", "gz"),
+        ("gyrx", "gyry", "gyrz"),
+        ("gyro_x", "gyro_y", "gyro_z"),
+        ("gyr_0", "gyr_1", "gyr_2"),
+        ("w_x", "w_y", "w_z"),
+        ("omega_x", "omega_y", "omega_z"),
+    ),
     "time": ("t", "time", "t_s", "time_s", "timestamp", "t_us", "t_ms"),
 }
 
@@ -71,8 +84,11 @@ def _is_number(text: str) -> bool:
 
 def read_raw(path, delimiter=None) -> _Raw:
     """The numbers of a text table and its header (None if the first line is numeric). '#' lines are comments."""
-    lines = [ln for ln in Path(path).read_text(encoding="utf-8-sig").splitlines()
-             if ln.strip() and not ln.lstrip().startswith("#")]
+    lines = [
+        ln
+        for ln in Path(path).read_text(encoding="utf-8-sig").splitlines()
+        if ln.strip() and not ln.lstrip().startswith("#")
+    ]
     if not lines:
         raise ValueError(f"{path}: no data lines")
     d = _delimiter(lines[0], delimiter)
@@ -91,8 +107,9 @@ def read_raw(path, delimiter=None) -> _Raw:
 def _column_index(raw: _Raw, col, what: str) -> int:
     if isinstance(col, (int, np.integer)) and not isinstance(col, bool):
         if not 0 <= col < raw.data.shape[1]:
-            raise ValueError(f"{what}: column {col} does not exist ({raw.path} has {raw.data.shape[1]} columns, "
-                             "numbered from 0)")
+            raise ValueError(
+                f"{what}: column {col} does not exist ({raw.path} has {raw.data.shape[1]} columns, numbered from 0)"
+            )
         return int(col)
     if isinstance(col, str) and col.strip().isdigit() and (raw.header is None or col.lower() not in raw.header):
         return _column_index(raw, int(col), what)
@@ -113,8 +130,9 @@ def _triad(raw: _Raw, cols, kind: str) -> np.ndarray:
                 cols = names
                 break
         else:
-            raise ValueError(f"{kind}_columns: no {kind} columns found in {raw.path} (columns: "
-                             f"{', '.join(raw.header)}); name them")
+            raise ValueError(
+                f"{kind}_columns: no {kind} columns found in {raw.path} (columns: {', '.join(raw.header)}); name them"
+            )
     if isinstance(cols, str):
         cols = [c for c in cols.replace(";", ",").split(",") if c.strip()]
     if len(cols) != 3:
@@ -140,8 +158,7 @@ def _scale(unit: str, scale, kind: str, units: dict, notes: list) -> float:
             raise ValueError(f"{kind}_scale: only for {kind}_unit='counts' (got unit {unit!r})")
         return units[unit]
     if scale is None:
-        notes.append(f"{kind}: counts converted with the nominal data-sheet scale {DEFAULT_COUNT_SCALE[kind]!r} "
-                     "SI/LSB")
+        notes.append(f"{kind}: counts converted with the nominal data-sheet scale {DEFAULT_COUNT_SCALE[kind]!r} SI/LSB")
         return DEFAULT_COUNT_SCALE[kind]
     if not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale > 0):
         raise ValueError(f"{kind}_scale: must be a positive number (SI units per count), got {scale!r}")
@@ -161,8 +178,10 @@ def _time_axis(t_raw, n, rate_hz, time_unit, notes, path):
     t = (t_raw - t_raw[0]) * TIME_UNITS[time_unit]
     dt = np.diff(t)
     if np.any(dt <= 0):
-        raise ValueError(f"time_column: times in {path} do not increase (row {int(np.argmax(dt <= 0)) + 1}); "
-                         "check time_unit or give rate_hz")
+        raise ValueError(
+            f"time_column: times in {path} do not increase (row {int(np.argmax(dt <= 0)) + 1}); "
+            "check time_unit or give rate_hz"
+        )
     rate = 1.0 / float(np.median(dt))
     jitter = float(np.max(np.abs(dt * rate - 1.0)))
     notes.append(f"rate {rate:.6g} Hz from the time column")
@@ -171,9 +190,22 @@ def _time_axis(t_raw, n, rate_hz, time_unit, notes, path):
     return t, rate
 
 
-def read_table(path, *, acc_columns=None, gyr_columns=None, time_column=None, rate_hz=None, acc_unit="m/s^2",
-               gyr_unit="rad/s", acc_scale=None, gyr_scale=None, time_unit="s", delimiter=None, gyr_path=None,
-               gyr_time_column=None) -> ImuTable:
+def read_table(
+    path,
+    *,
+    acc_columns=None,
+    gyr_columns=None,
+    time_column=None,
+    rate_hz=None,
+    acc_unit="m/s^2",
+    gyr_unit="rad/s",
+    acc_scale=None,
+    gyr_scale=None,
+    time_unit="s",
+    delimiter=None,
+    gyr_path=None,
+    gyr_time_column=None,
+) -> ImuTable:
     """Read IMU samples from a text table (see the module docstring); units are converted to SI.
 
     Columns are names (header line) or 0-based numbers. acc_unit: m/s^2 | g | counts; gyr_unit: rad/s | deg/s |
@@ -191,26 +223,43 @@ def read_table(path, *, acc_columns=None, gyr_columns=None, time_column=None, ra
         gyr = _triad(raw, gyr_columns, "gyr")
     else:
         graw = read_raw(gyr_path, delimiter)
-        gyr = _merge(raw, t_raw, graw, _time(graw, gyr_time_column if gyr_time_column is not None else time_column),
-                     gyr_columns, notes)
+        gyr = _merge(
+            raw,
+            t_raw,
+            graw,
+            _time(graw, gyr_time_column if gyr_time_column is not None else time_column),
+            gyr_columns,
+            notes,
+        )
     gyr_factor = _scale(gyr_unit, gyr_scale, "gyr", GYR_UNITS, notes)
     gyr = gyr * gyr_factor
     t, rate = _time_axis(t_raw, len(acc), rate_hz, time_unit, notes, path)
     if not (np.all(np.isfinite(acc)) and np.all(np.isfinite(gyr))):
         raise ValueError(f"{path}: the table has non-finite values")
-    return ImuTable(t_s=t, acc_m_s2=acc, gyr_rad_s=gyr, rate_hz=rate, source=str(path), acc_si_per_unit=acc_factor,
-                    gyr_si_per_unit=gyr_factor, notes=notes)
+    return ImuTable(
+        t_s=t,
+        acc_m_s2=acc,
+        gyr_rad_s=gyr,
+        rate_hz=rate,
+        source=str(path),
+        acc_si_per_unit=acc_factor,
+        gyr_si_per_unit=gyr_factor,
+        notes=notes,
+    )
 
 
 def _merge(raw, t_acc, graw, t_gyr, gyr_columns, notes):
     if t_acc is None or t_gyr is None:
-        raise ValueError("time_column: two files need a shared time column (name it with time_column / "
-                         "gyr_time_column)")
+        raise ValueError(
+            "time_column: two files need a shared time column (name it with time_column / gyr_time_column)"
+        )
     gyr = _triad(graw, gyr_columns, "gyr")
     if len(t_acc) == len(t_gyr) and np.array_equal(t_acc, t_gyr):
         return gyr
     if t_acc[0] < t_gyr[0] or t_acc[-1] > t_gyr[-1]:
-        raise ValueError(f"time_column: the gyro file {graw.path} does not cover the accelerometer's times "
-                         f"({t_acc[0]}..{t_acc[-1]} vs {t_gyr[0]}..{t_gyr[-1]}); trim the files")
+        raise ValueError(
+            f"time_column: the gyro file {graw.path} does not cover the accelerometer's times "
+            f"({t_acc[0]}..{t_acc[-1]} vs {t_gyr[0]}..{t_gyr[-1]}); trim the files"
+        )
     notes.append("gyro interpolated linearly onto the accelerometer's times")
     return np.column_stack([np.interp(t_acc, t_gyr, gyr[:, i]) for i in range(3)])

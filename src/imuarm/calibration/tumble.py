@@ -61,7 +61,7 @@ def _moving_variance(x: np.ndarray, w: int) -> np.ndarray:
     hi = np.clip(np.arange(n) + w - w // 2, 0, n)
     cnt = (hi - lo)[:, None]
     mean = (c1[hi] - c1[lo]) / cnt
-    return np.sum((c2[hi] - c2[lo]) / cnt - mean ** 2, axis=1)
+    return np.sum((c2[hi] - c2[lo]) / cnt - mean**2, axis=1)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -69,8 +69,14 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
 
 
-def detect_static(acc, gyr, rate_hz: float, window_s: float = STATIC_WINDOW_S, factor: float = STATIC_FACTOR,
-                  min_duration_s: float = MIN_STATIC_S) -> StaticDetection:
+def detect_static(
+    acc,
+    gyr,
+    rate_hz: float,
+    window_s: float = STATIC_WINDOW_S,
+    factor: float = STATIC_FACTOR,
+    min_duration_s: float = MIN_STATIC_S,
+) -> StaticDetection:
     """Static parts: samples whose centred window has both the accelerometer's and the gyro's variance below
     `factor` × the noise floor (the 20th percentile of the windowed variance: a calibration session is at least a
     fifth static). Works on any units; thresholds are returned in the input's."""
@@ -97,7 +103,7 @@ def _upper(p: np.ndarray, diagonal: bool) -> np.ndarray:
 
 def _acc_unpack(p, diagonal):
     k = 3 if diagonal else 6
-    return _upper(p[:k], diagonal), p[k:k + 3]
+    return _upper(p[:k], diagonal), p[k : k + 3]
 
 
 def _acc_residual(p, means, g, diagonal):
@@ -139,15 +145,19 @@ def fit_accelerometer(means, gravity_m_s2: float = GRAVITY_DEFAULT_M_S2, model: 
         off = None if cal is None else cal.matrix_std[np.triu_indices(3, 1)]
         if cal is not None and np.max(off) <= MAX_MISALIGNMENT_STD:
             return cal, w
-        warnings.append(f"accelerometer: {len(means)} positions do not determine the cross-axis terms (σ up to "
-                        f"{np.max(off) if off is not None else math.inf:.2g}); fitted scale and bias only: hold the "
-                        "device in more, and tilted, positions for misalignment")
+        warnings.append(
+            f"accelerometer: {len(means)} positions do not determine the cross-axis terms (σ up to "
+            f"{np.max(off) if off is not None else math.inf:.2g}); fitted scale and bias only: hold the "
+            "device in more, and tilted, positions for misalignment"
+        )
         model = "diagonal"
     diagonal = model == "diagonal"
     n_par = 6 if diagonal else 9
     if len(means) < n_par:
-        raise ValueError(f"static positions: {len(means)} found, the {model} accelerometer model needs at least "
-                         f"{n_par} (imu_tk asks for 12 or more)")
+        raise ValueError(
+            f"static positions: {len(means)} found, the {model} accelerometer model needs at least "
+            f"{n_par} (imu_tk asks for 12 or more)"
+        )
     p0 = np.concatenate([[1.0, 1.0, 1.0] if diagonal else [1.0, 0, 0, 1.0, 0, 1.0], np.zeros(3)])
     res = least_squares(_acc_residual, p0, args=(means, gravity_m_s2, diagonal), method="lm", x_scale="jac")
     cov = _ls_covariance(res, len(means))
@@ -186,30 +196,32 @@ def transitions(acc_cal, gyr, t_s, segments, rate_hz, edge_s: float = EDGE_S) ->
     edge = max(1, int(round(edge_s * rate_hz)))
     out = []
     for i, ((a0, a1), (b0, b1)) in enumerate(zip(segments[:-1], segments[1:])):
-        u0 = _unit(acc_cal[max(a0, a1 - edge):a1].mean(axis=0))
-        u1 = _unit(acc_cal[b0:min(b1, b0 + edge)].mean(axis=0))
+        u0 = _unit(acc_cal[max(a0, a1 - edge) : a1].mean(axis=0))
+        u1 = _unit(acc_cal[b0 : min(b1, b0 + edge)].mean(axis=0))
         tr = Transition(i, a1 - 1, b0, u0, u1, gyr[a0:a1].mean(axis=0), gyr[b0:b1].mean(axis=0))
         angles = np.degrees(_rate_integral(gyr, t_s, tr, np.eye(3)))
         axis = int(np.argmax(np.abs(angles)))
         if abs(angles[axis]) > TURN_MIN_DEG:
-            tr = Transition(*[getattr(tr, f) for f in ("index", "start", "end", "u_start", "u_end", "bias_start",
-                                                       "bias_end")], turn_axis=axis,
-                            turn_deg_before=float(angles[axis]))
+            tr = Transition(
+                *[getattr(tr, f) for f in ("index", "start", "end", "u_start", "u_end", "bias_start", "bias_end")],
+                turn_axis=axis,
+                turn_deg_before=float(angles[axis]),
+            )
         out.append(tr)
     return out
 
 
 def _bias_line(tr: Transition, t_s):
     """Gyro bias during a transition: linear in time between the two holds' means."""
-    t = t_s[tr.start:tr.end + 1]
+    t = t_s[tr.start : tr.end + 1]
     u = (t - t[0]) / max(t[-1] - t[0], 1e-12)
     return tr.bias_start + u[:, None] * (tr.bias_end - tr.bias_start)
 
 
 def _rate_integral(gyr, t_s, tr, t_corr) -> np.ndarray:
     """∫ ω dt over the transition (trapezoid), ω = T (m − b): the turn angle per axis for a one-axis turn."""
-    w = (gyr[tr.start:tr.end + 1] - _bias_line(tr, t_s)) @ t_corr.T
-    return np.trapezoid(w, t_s[tr.start:tr.end + 1], axis=0)
+    w = (gyr[tr.start : tr.end + 1] - _bias_line(tr, t_s)) @ t_corr.T
+    return np.trapezoid(w, t_s[tr.start : tr.end + 1], axis=0)
 
 
 def _ordered_product(q: np.ndarray) -> np.ndarray:
@@ -233,8 +245,8 @@ def _gyro_residual(p, gyr, t_s, trans, diagonal, turns=(), turn_rad=None):
     t_corr = np.diag(p) if diagonal else p.reshape(3, 3)
     out = []
     for tr in trans:
-        w = (gyr[tr.start:tr.end + 1] - _bias_line(tr, t_s)) @ t_corr.T
-        r = integrate_rotation(w, t_s[tr.start:tr.end + 1])
+        w = (gyr[tr.start : tr.end + 1] - _bias_line(tr, t_s)) @ t_corr.T
+        r = integrate_rotation(w, t_s[tr.start : tr.end + 1])
         out.append(r.T @ tr.u_start - tr.u_end)
     # Known full turns (Ferraris-style, optional): r = ∫ω_axis dt − (±θ), in rad like the direction residuals.
     for tr in turns:
@@ -257,12 +269,15 @@ def fit_gyro(gyr, t_s, trans: list[Transition], model: str = "auto", turns=(), t
     turns = list(turns) if turn_angle_deg is not None else []
     n_eq = 2 * len(trans) + len(turns)  # 2 independent components per unit-vector residual, 1 per turn
     if n_eq < n_par + 1:
-        raise ValueError(f"transitions: {len(trans)} turns between static positions are too few for the {model} "
-                         f"gyro model ({n_par} parameters, 2 equations per turn)")
+        raise ValueError(
+            f"transitions: {len(trans)} turns between static positions are too few for the {model} "
+            f"gyro model ({n_par} parameters, 2 equations per turn)"
+        )
     p0 = np.ones(3) if diagonal else np.eye(3).ravel()
     turn_rad = None if turn_angle_deg is None else math.radians(abs(turn_angle_deg))
-    res = least_squares(_gyro_residual, p0, args=(gyr, t_s, trans, diagonal, turns, turn_rad), method="lm",
-                        x_scale="jac")
+    res = least_squares(
+        _gyro_residual, p0, args=(gyr, t_s, trans, diagonal, turns, turn_rad), method="lm", x_scale="jac"
+    )
     cov = _ls_covariance(res, n_eq)
     k_of = lambda p: np.linalg.inv(np.diag(p) if diagonal else p.reshape(3, 3))  # noqa: E731
     k_std = np.sqrt(np.maximum(np.diag(_propagate(k_of, res.x, cov)), 0)).reshape(3, 3)
@@ -273,8 +288,8 @@ def _direction_errors_deg(gyr, t_s, trans, t_corr) -> np.ndarray:
     """Angle between predicted and measured gravity direction per transition (deg)."""
     out = []
     for tr in trans:
-        w = (gyr[tr.start:tr.end + 1] - _bias_line(tr, t_s)) @ t_corr.T
-        pred = integrate_rotation(w, t_s[tr.start:tr.end + 1]).T @ tr.u_start
+        w = (gyr[tr.start : tr.end + 1] - _bias_line(tr, t_s)) @ t_corr.T
+        pred = integrate_rotation(w, t_s[tr.start : tr.end + 1]).T @ tr.u_start
         out.append(math.degrees(math.acos(np.clip(pred @ tr.u_end, -1.0, 1.0))))
     return np.array(out)
 
@@ -325,17 +340,26 @@ def _turn_checks(gyr, t_s, fit_trans, turns, k_gyr, gyr_model, turn_angle_deg) -
     for i, tr in enumerate(turns):
         k = k_gyr
         if turn_angle_deg is not None:
-            others = turns[:i] + turns[i + 1:]
+            others = turns[:i] + turns[i + 1 :]
             k = fit_gyro(gyr, t_s, fit_trans, gyr_model, others, turn_angle_deg)[0]
         after = np.degrees(_rate_integral(gyr, t_s, tr, np.linalg.inv(k)))[tr.turn_axis]
         out.append(TurnCheck("xyz"[tr.turn_axis], tr.start, tr.end, tr.turn_deg_before, float(after)))
     return out
 
 
-def calibrate_tumble(acc, gyr, t_s, rate_hz: float, gravity_m_s2: float = GRAVITY_DEFAULT_M_S2,
-                     acc_model: str = "auto", gyr_model: str = "auto", counts_to_si: dict | None = None,
-                     device_id: int | None = None, detection: StaticDetection | None = None,
-                     turn_angle_deg: float | None = None) -> TumbleResult:
+def calibrate_tumble(
+    acc,
+    gyr,
+    t_s,
+    rate_hz: float,
+    gravity_m_s2: float = GRAVITY_DEFAULT_M_S2,
+    acc_model: str = "auto",
+    gyr_model: str = "auto",
+    counts_to_si: dict | None = None,
+    device_id: int | None = None,
+    detection: StaticDetection | None = None,
+    turn_angle_deg: float | None = None,
+) -> TumbleResult:
     """imu_tk-style calibration of hand-held data (acc m/s², gyr rad/s at nominal scale; N×3, times t_s).
 
     Full turns (one axis > 270°) are held out of the gyro fit and reported as a check, unless turn_angle_deg
@@ -361,16 +385,28 @@ def calibrate_tumble(acc, gyr, t_s, rate_hz: float, gravity_m_s2: float = GRAVIT
     checks = _turn_checks(gyr, t_s, fit_trans, turns, k_gyr, gyr_model, turn_angle_deg)
     if len(segs) < 12:
         warnings.append(f"{len(segs)} static positions found; imu_tk recommends 12 or more, in varied orientations")
-    residuals = {"acc_gravity_norm_rms_before_m_s2": _rms(norm_before), "acc_gravity_norm_rms_m_s2": _rms(norm_after),
-                 "gyr_gravity_direction_rms_before_deg": _rms(dir_before),
-                 "gyr_gravity_direction_rms_deg": _rms(dir_after)}
+    residuals = {
+        "acc_gravity_norm_rms_before_m_s2": _rms(norm_before),
+        "acc_gravity_norm_rms_m_s2": _rms(norm_after),
+        "gyr_gravity_direction_rms_before_deg": _rms(dir_before),
+        "gyr_gravity_direction_rms_deg": _rms(dir_after),
+    }
     validation = {}
     if checks:
         validation["gyr_turn_angle_before_deg"] = [c.angle_before_deg for c in checks]
         validation["gyr_turn_angle_deg"] = [c.angle_after_deg for c in checks]
-    cal = Calibration(version=cm.FORMAT_VERSION, device_id=device_id, created_utc=cm.utc_now_text(),
-                      method="tumble", counts_to_si=counts_to_si or _si_counts(1.0, 1.0), acc=acc_cal, gyr=gyr_cal,
-                      residuals=residuals, validation=validation, warnings=warnings)
+    cal = Calibration(
+        version=cm.FORMAT_VERSION,
+        device_id=device_id,
+        created_utc=cm.utc_now_text(),
+        method="tumble",
+        counts_to_si=counts_to_si or _si_counts(1.0, 1.0),
+        acc=acc_cal,
+        gyr=gyr_cal,
+        residuals=residuals,
+        validation=validation,
+        warnings=warnings,
+    )
     return TumbleResult(cal, det, means, norm_before, norm_after, trans, dir_before, dir_after, checks)
 
 
@@ -381,14 +417,25 @@ def _rms(x) -> float:
 
 def _si_counts(acc_factor: float, gyr_factor: float) -> dict:
     """counts_to_si for table input: the factors the table reader applied to the file's numbers."""
-    return {"acc_m_s2_per_lsb": float(acc_factor), "gyr_rad_s_per_lsb": float(gyr_factor), "mag_ut_per_lsb": None,
-            "mag_part": None, "mag_gain_code": None}
+    return {
+        "acc_m_s2_per_lsb": float(acc_factor),
+        "gyr_rad_s_per_lsb": float(gyr_factor),
+        "mag_ut_per_lsb": None,
+        "mag_part": None,
+        "mag_gain_code": None,
+    }
 
 
 def calibrate_table(table: ImuTable, **options) -> TumbleResult:
     """calibrate_tumble on a table read by imuarm.calibration.tables.read_table."""
-    return calibrate_tumble(table.acc_m_s2, table.gyr_rad_s, table.t_s, table.rate_hz,
-                            counts_to_si=_si_counts(table.acc_si_per_unit, table.gyr_si_per_unit), **options)
+    return calibrate_tumble(
+        table.acc_m_s2,
+        table.gyr_rad_s,
+        table.t_s,
+        table.rate_hz,
+        counts_to_si=_si_counts(table.acc_si_per_unit, table.gyr_si_per_unit),
+        **options,
+    )
 
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -418,9 +465,16 @@ def _mean_std(x, a, b):
     return seg.mean(axis=0), seg.std(axis=0, ddof=1) / math.sqrt(len(seg))
 
 
-def ferraris(acc, gyr, rate_hz: float, sections: dict, expected_angle_deg=-360.0,
-             gravity_m_s2: float = GRAVITY_DEFAULT_M_S2, counts_to_si: dict | None = None,
-             device_id: int | None = None) -> Calibration:
+def ferraris(
+    acc,
+    gyr,
+    rate_hz: float,
+    sections: dict,
+    expected_angle_deg=-360.0,
+    gravity_m_s2: float = GRAVITY_DEFAULT_M_S2,
+    counts_to_si: dict | None = None,
+    device_id: int | None = None,
+) -> Calibration:
     """Ferraris et al. (1995), exactly determined, in our model (measured = K·true + b, + G·f for the gyro):
 
       K_a[:, i] = (ā(i_p) − ā(i_a)) / 2g,   b_a,i = (ā_i(i_p) + ā_i(i_a)) / 2
@@ -455,17 +509,28 @@ def ferraris(acc, gyr, rate_hz: float, sections: dict, expected_angle_deg=-360.0
     dur = np.array([(sections[t][1] - sections[t][0]) / rate_hz for t in FERRARIS_TURNS])
     # The bias enters each column as b_g·duration/θ: its uncertainty is the dominant noise term.
     k_g_std = np.abs(b_g_std[:, None] * dur[None, :] / theta[None, :])
-    gyr_cal = SensorCal(bias=b_g, matrix=k_g, bias_std=b_g_std, matrix_std=k_g_std, g_sensitivity=gs,
-                        g_sensitivity_std=gs_std)
+    gyr_cal = SensorCal(
+        bias=b_g, matrix=k_g, bias_std=b_g_std, matrix_std=k_g_std, g_sensitivity=gs, g_sensitivity_std=gs_std
+    )
     norm_before = np.array([np.linalg.norm(ms[p][0]) - g for p in FERRARIS_POSES])
     norm_after = np.array([np.linalg.norm(acc_cal.apply(ms[p][0])) - g for p in FERRARIS_POSES])
     return Calibration(
-        version=cm.FORMAT_VERSION, device_id=device_id, created_utc=cm.utc_now_text(), method="ferraris",
-        counts_to_si=counts_to_si or _si_counts(1.0, 1.0), acc=acc_cal, gyr=gyr_cal,
-        residuals={"acc_gravity_norm_rms_before_m_s2": _rms(norm_before),
-                   "acc_gravity_norm_rms_m_s2": _rms(norm_after)},
-        warnings=["Ferraris is exactly determined: its residuals are zero by construction and say nothing about "
-                  "the fit's quality; uncertainties are from sample noise only"])
+        version=cm.FORMAT_VERSION,
+        device_id=device_id,
+        created_utc=cm.utc_now_text(),
+        method="ferraris",
+        counts_to_si=counts_to_si or _si_counts(1.0, 1.0),
+        acc=acc_cal,
+        gyr=gyr_cal,
+        residuals={
+            "acc_gravity_norm_rms_before_m_s2": _rms(norm_before),
+            "acc_gravity_norm_rms_m_s2": _rms(norm_after),
+        },
+        warnings=[
+            "Ferraris is exactly determined: its residuals are zero by construction and say nothing about "
+            "the fit's quality; uncertainties are from sample noise only"
+        ],
+    )
 
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -487,12 +552,20 @@ def add_table_arguments(p) -> list[argparse.Action]:
         p.add_argument("--gyr-unit", default="rad/s", choices=("rad/s", "deg/s", "counts")),
         p.add_argument("--acc-scale", type=float, default=None, help="m/s^2 per count (counts only)"),
         p.add_argument("--gyr-scale", type=float, default=None, help="rad/s per count (counts only)"),
-        p.add_argument("--turn-angle-deg", type=float, default=None,
-                       help="the full turns' angle (e.g. 360): fit them too (default: hold them out as a check)"),
+        p.add_argument(
+            "--turn-angle-deg",
+            type=float,
+            default=None,
+            help="the full turns' angle (e.g. 360): fit them too (default: hold them out as a check)",
+        ),
         p.add_argument("--sections", default=None, help="Ferraris section list (JSON): exact Ferraris solve instead"),
         p.add_argument("--expected-angle-deg", type=float, default=-360.0, help="Ferraris turn angle (with sign)"),
-        p.add_argument("--device-id", type=lambda s: int(s, 0), default=None,
-                       help="the device's id to write into the file (e.g. 0x1A2B0007)"),
+        p.add_argument(
+            "--device-id",
+            type=lambda s: int(s, 0),
+            default=None,
+            help="the device's id to write into the file (e.g. 0x1A2B0007)",
+        ),
     ]
 
 
@@ -510,18 +583,43 @@ def run(args) -> tuple[Calibration, TumbleResult | None]:
     """Do what add_arguments' options ask; print the summary; write --out and --report-dir."""
     from imuarm.calibration import report
 
-    table = read_table(args.input, acc_columns=args.acc_columns, gyr_columns=args.gyr_columns,
-                       time_column=args.time_column, rate_hz=args.rate_hz, acc_unit=args.acc_unit,
-                       gyr_unit=args.gyr_unit, acc_scale=args.acc_scale, gyr_scale=args.gyr_scale,
-                       time_unit=args.time_unit, gyr_path=args.gyr_file)
+    table = read_table(
+        args.input,
+        acc_columns=args.acc_columns,
+        gyr_columns=args.gyr_columns,
+        time_column=args.time_column,
+        rate_hz=args.rate_hz,
+        acc_unit=args.acc_unit,
+        gyr_unit=args.gyr_unit,
+        acc_scale=args.acc_scale,
+        gyr_scale=args.gyr_scale,
+        time_unit=args.time_unit,
+        gyr_path=args.gyr_file,
+    )
     counts = _si_counts(table.acc_si_per_unit, table.gyr_si_per_unit)
     result = None
     if args.sections:
-        cal = ferraris(table.acc_m_s2, table.gyr_rad_s, table.rate_hz, read_sections(args.sections),
-                       args.expected_angle_deg, args.gravity, counts, args.device_id)
+        cal = ferraris(
+            table.acc_m_s2,
+            table.gyr_rad_s,
+            table.rate_hz,
+            read_sections(args.sections),
+            args.expected_angle_deg,
+            args.gravity,
+            counts,
+            args.device_id,
+        )
     else:
-        result = calibrate_tumble(table.acc_m_s2, table.gyr_rad_s, table.t_s, table.rate_hz, args.gravity,
-                                  counts_to_si=counts, device_id=args.device_id, turn_angle_deg=args.turn_angle_deg)
+        result = calibrate_tumble(
+            table.acc_m_s2,
+            table.gyr_rad_s,
+            table.t_s,
+            table.rate_hz,
+            args.gravity,
+            counts_to_si=counts,
+            device_id=args.device_id,
+            turn_angle_deg=args.turn_angle_deg,
+        )
         cal = result.calibration
     print(report.summary_text(cal))
     if args.out:

@@ -13,8 +13,13 @@ from imuarm.sim.cell import SimCell, flange_mount
 from imuarm.demo.teleop import TeleopResult, run_teleop
 
 # The issue's targets for the full method (docs/calibration.md): what the summary checks the errors against.
-TARGETS = {"acc_scale_ppm": 100.0, "acc_bias_mg": 1.0, "acc_misalignment_deg": 0.01, "gyr_scale_ppm": 200.0,
-           "gyr_bias_deg_s": 0.01}
+TARGETS = {
+    "acc_scale_ppm": 100.0,
+    "acc_bias_mg": 1.0,
+    "acc_misalignment_deg": 0.01,
+    "gyr_scale_ppm": 200.0,
+    "gyr_bias_deg_s": 0.01,
+}
 BASE_TILT_RAD = (0.0017, -0.0012)  # (pitch, roll): the arm's base is not quite level; the full method finds it
 
 
@@ -30,10 +35,23 @@ def truth_calibration(cell: SimCell) -> Calibration:
     model = cell.device.sensor.model
     at, gt = model.acc_truth(), model.gyr_truth()
     z3, z33, t_ref = np.zeros(3), np.zeros((3, 3)), model.temperature.reference_c
-    acc = SensorCal(bias=at.bias_m_s2, matrix=at.K, bias_std=z3, matrix_std=z33,
-                    tempco=np.array(model.accel.bias_tempco_m_s2_per_c), t_ref_c=t_ref)
-    gyr = SensorCal(bias=gt.bias_rad_s, matrix=gt.K, bias_std=z3, matrix_std=z33,
-                    tempco=np.array(model.gyro.bias_tempco_rad_s_per_c), t_ref_c=t_ref, g_sensitivity=gt.g_sensitivity)
+    acc = SensorCal(
+        bias=at.bias_m_s2,
+        matrix=at.K,
+        bias_std=z3,
+        matrix_std=z33,
+        tempco=np.array(model.accel.bias_tempco_m_s2_per_c),
+        t_ref_c=t_ref,
+    )
+    gyr = SensorCal(
+        bias=gt.bias_rad_s,
+        matrix=gt.K,
+        bias_std=z3,
+        matrix_std=z33,
+        tempco=np.array(model.gyro.bias_tempco_rad_s_per_c),
+        t_ref_c=t_ref,
+        g_sensitivity=gt.g_sensitivity,
+    )
     nominal = Calibration.nominal(mag_part=cell.device.mag_part.name)
     return nominal.replace(acc=acc, gyr=gyr, mounting_rotation=model.mounting_matrix())
 
@@ -50,8 +68,9 @@ def calibration_errors(cal: Calibration, cell: SimCell, walks: tuple[np.ndarray,
     out = {}
     acc_t, gyr_t = model.acc_truth(temp_c), model.gyr_truth(temp_c)
     for name, est, true_k, true_b, unit_scale in (
-            ("acc", cal.acc, acc_t.K, acc_t.bias_m_s2 + walks[0], 1e3 / 9.80665),
-            ("gyr", cal.gyr, gyr_t.K, gyr_t.bias_rad_s + walks[1], np.degrees(1.0))):
+        ("acc", cal.acc, acc_t.K, acc_t.bias_m_s2 + walks[0], 1e3 / 9.80665),
+        ("gyr", cal.gyr, gyr_t.K, gyr_t.bias_rad_s + walks[1], np.degrees(1.0)),
+    ):
         scale_err = (np.linalg.norm(est.matrix, axis=1) / np.linalg.norm(true_k, axis=1) - 1.0) * 1e6
         out[f"{name}_scale_ppm"] = np.abs(scale_err).max()
         out[f"{name}_bias_{'mg' if name == 'acc' else 'deg_s'}"] = np.abs((est.bias - true_b) * unit_scale).max()
@@ -73,8 +92,15 @@ def run_cell_parts(out_dir: Path, seed: int, realtime: bool, speed: float) -> di
     if realtime:
         return _realtime(cell, out_dir, speed)
     walks = _WalkProbe(cell)
-    cal = run_calibration(cell.robot(), cell.device_link(), "full", out_dir / "calibration.yaml", walks,
-                          out_dir / "calibration.mcap", report_dir=out_dir / "calibration_plots")
+    cal = run_calibration(
+        cell.robot(),
+        cell.device_link(),
+        "full",
+        out_dir / "calibration.yaml",
+        walks,
+        out_dir / "calibration.mcap",
+        report_dir=out_dir / "calibration_plots",
+    )
     calib = _calibration_summary(cal, cell, time.perf_counter() - t0, out_dir, walks.means())
     t1 = time.perf_counter()
     tele = run_teleop(cell, cal, out_dir / "teleop.mcap")
@@ -85,13 +111,21 @@ def _realtime(cell: SimCell, out_dir: Path, speed: float) -> dict:
     """The same two parts through `imuarm sim`'s endpoints: a pseudo-terminal and TCP ports."""
     from imuarm.device import DeviceLink
     from imuarm.robot import RobotClient
+
     with cell.serve(speed=speed, port=0, monitor_port=0) as rt:
         t0 = time.perf_counter()
         link = DeviceLink.open(rt.port_path, timeout_s=1.0)
         robot = RobotClient.connect(f"127.0.0.1:{rt.server.port}", timeout_s=5.0)
         walks = _WalkProbe(cell)
-        cal = run_calibration(robot, link, "full", out_dir / "calibration.yaml", walks, out_dir / "calibration.mcap",
-                              report_dir=out_dir / "calibration_plots")
+        cal = run_calibration(
+            robot,
+            link,
+            "full",
+            out_dir / "calibration.yaml",
+            walks,
+            out_dir / "calibration.mcap",
+            report_dir=out_dir / "calibration_plots",
+        )
         calib = _calibration_summary(cal, cell, time.perf_counter() - t0, out_dir, walks.means())
         t1 = time.perf_counter()
         tele = run_teleop(cell, cal, out_dir / "teleop.mcap", link=link, robot=robot, rerun_now=False)
@@ -123,33 +157,57 @@ def _calibration_summary(cal: Calibration, cell: SimCell, wall_s: float, out_dir
     for key, target in TARGETS.items():
         print(f"  {key:22s} {errors[key]:10.4f}   target ≤ {target:g}   {'ok' if errors[key] <= target else 'MISSED'}")
     if cal.base_tilt_rad is not None:
-        print(f"  base tilt (roll, pitch) found {np.degrees(cal.base_tilt_rad).round(4).tolist()} °, "
-              f"true {np.degrees(BASE_TILT_RAD[::-1]).round(4).tolist()} °")
+        print(
+            f"  base tilt (roll, pitch) found {np.degrees(cal.base_tilt_rad).round(4).tolist()} °, "
+            f"true {np.degrees(BASE_TILT_RAD[::-1]).round(4).tolist()} °"
+        )
     print(f"  solved in the session, {wall_s:.1f} s of wall time; file {out_dir / 'calibration.yaml'}")
     plots = sorted(str(p) for p in (out_dir / "calibration_plots").glob("*.png"))
     print(f"  plots: {', '.join(Path(p).name for p in plots)}")
-    return {"errors": errors, "targets": TARGETS, "within_targets": within, "wall_s": wall_s, "plots": plots,
-            "warnings": list(cal.warnings)}
+    return {
+        "errors": errors,
+        "targets": TARGETS,
+        "within_targets": within,
+        "wall_s": wall_s,
+        "plots": plots,
+        "warnings": list(cal.warnings),
+    }
 
 
 def _teleop_summary(r: TeleopResult, wall_s: float) -> dict:
     print("\nimuarm demo — 3. teleoperation (seed law, improved filter, calibrated): a square, then a lift")
     for name, intended, drawn in r.legs:
         i, d = intended * 1e3, drawn * 1e3
-        print(f"  {name:12s} intended {i[0]:+6.0f} {i[1]:+6.0f} {i[2]:+6.0f} mm   drawn {d[0]:+6.0f} {d[1]:+6.0f} "
-              f"{d[2]:+6.0f} mm")
-    print(f"  path: RMS distance between the drawn and the intended path {r.path_rms_m * 1e3:.1f} mm, end point off by "
-          f"{r.final_error_m * 1e3:.1f} mm")
+        print(
+            f"  {name:12s} intended {i[0]:+6.0f} {i[1]:+6.0f} {i[2]:+6.0f} mm   drawn {d[0]:+6.0f} {d[1]:+6.0f} "
+            f"{d[2]:+6.0f} mm"
+        )
+    print(
+        f"  path: RMS distance between the drawn and the intended path {r.path_rms_m * 1e3:.1f} mm, end point off by "
+        f"{r.final_error_m * 1e3:.1f} mm"
+    )
     print("  host per sample (decode → calibrate → filter → law → supervisor → command):")
     if r.host_latency_us is not None:
-        print(f"    the host alone (the loop re-run on the session's inputs, same commands) "
-              f"p50 {r.host_latency_us[0]:.0f} µs, p99 {r.host_latency_us[1]:.0f} µs   (target p99 ≤ 100 µs)")
-    print(f"    in the run itself, the simulator sharing the process  p50 {r.latency_us[0]:.0f} µs, "
-          f"p99 {r.latency_us[1]:.0f} µs")
+        print(
+            f"    the host alone (the loop re-run on the session's inputs, same commands) "
+            f"p50 {r.host_latency_us[0]:.0f} µs, p99 {r.host_latency_us[1]:.0f} µs   (target p99 ≤ 100 µs)"
+        )
+    print(
+        f"    in the run itself, the simulator sharing the process  p50 {r.latency_us[0]:.0f} µs, "
+        f"p99 {r.latency_us[1]:.0f} µs"
+    )
     acts = {k: v for k, v in r.interventions.items() if k not in ("WAITING", "ENGAGE")}
-    print(f"  engaged {r.engaged_at_s:.2f} s after taking the handheld in hand; supervisor interventions: "
-          + (", ".join(f"{k} ×{v}" for k, v in sorted(acts.items())) or "none"))
-    return {"legs": [(n, i.tolist(), d.tolist()) for n, i, d in r.legs], "path_rms_mm": r.path_rms_m * 1e3,
-            "final_error_mm": r.final_error_m * 1e3, "latency_us_p50_p99": list(r.latency_us),
-            "host_alone_latency_us_p50_p99": None if r.host_latency_us is None else list(r.host_latency_us),
-            "interventions": r.interventions, "engaged_at_s": r.engaged_at_s, "wall_s": wall_s}
+    print(
+        f"  engaged {r.engaged_at_s:.2f} s after taking the handheld in hand; supervisor interventions: "
+        + (", ".join(f"{k} ×{v}" for k, v in sorted(acts.items())) or "none")
+    )
+    return {
+        "legs": [(n, i.tolist(), d.tolist()) for n, i, d in r.legs],
+        "path_rms_mm": r.path_rms_m * 1e3,
+        "final_error_mm": r.final_error_m * 1e3,
+        "latency_us_p50_p99": list(r.latency_us),
+        "host_alone_latency_us_p50_p99": None if r.host_latency_us is None else list(r.host_latency_us),
+        "interventions": r.interventions,
+        "engaged_at_s": r.engaged_at_s,
+        "wall_s": wall_s,
+    }

@@ -15,9 +15,9 @@ import numpy as np
 from imuarm import quaternion as quat
 from imuarm.sim.motion import Hold, MotionState, Rotate, ScriptedMotion
 
-TILT_DEG = 30.0          # each leg: 30° of roll or pitch → 1/3 of the maximum speed
-LEG_HOLD_S = 1.5         # how long each tilt is held: 1/3 of 250 mm/s for 1.5 s ≈ a 140 mm side
-TURN_RATE_DEG_S = 90.0   # how fast the wrist tilts (a relaxed hand)
+TILT_DEG = 30.0  # each leg: 30° of roll or pitch → 1/3 of the maximum speed
+LEG_HOLD_S = 1.5  # how long each tilt is held: 1/3 of 250 mm/s for 1.5 s ≈ a 140 mm side
+TURN_RATE_DEG_S = 90.0  # how fast the wrist tilts (a relaxed hand)
 
 
 @dataclass(frozen=True)
@@ -52,10 +52,18 @@ def square_and_lift(start: MotionState, t0_s: float, settle_s: float = 4.0) -> t
     segments.append(Hold(settle_s))  # held level: the supervisor engages after 0.5 s of this
     strokes = [("+roll", (1, 0, 0), d), ("+pitch", (0, 1, 0), d), ("-roll", (1, 0, 0), -d), ("-pitch", (0, 1, 0), -d)]
     for name, axis, angle in strokes:
-        segments += [Rotate(axis, angle, rate, ramp_s=0.15), Hold(LEG_HOLD_S), Rotate(axis, -angle, rate, ramp_s=0.15),
-                     Hold(1.0)]
-    segments += [Rotate((0, 0, 1), math.radians(45.0), rate, ramp_s=0.15, frame="earth"), Hold(LEG_HOLD_S),
-                 Rotate((0, 0, 1), math.radians(-45.0), rate, ramp_s=0.15, frame="earth"), Hold(2.0)]
+        segments += [
+            Rotate(axis, angle, rate, ramp_s=0.15),
+            Hold(LEG_HOLD_S),
+            Rotate(axis, -angle, rate, ramp_s=0.15),
+            Hold(1.0),
+        ]
+    segments += [
+        Rotate((0, 0, 1), math.radians(45.0), rate, ramp_s=0.15, frame="earth"),
+        Hold(LEG_HOLD_S),
+        Rotate((0, 0, 1), math.radians(-45.0), rate, ramp_s=0.15, frame="earth"),
+        Hold(2.0),
+    ]
     motion = ScriptedMotion(segments, q0_wxyz=start.q_wxyz, pos0_m=start.pos_earth_m, t0_s=t0_s)
     starts = motion.segment_start_times_s()
     first = 2 if level is not None else 1
@@ -82,5 +90,11 @@ class TremorMotion:
         dd_tremor = -self._amp * (2 * math.pi * f) ** 2 * np.sin(phase)
         # small body-frame rotation: q = q_s ⊗ exp(r/2), ω ≈ ω_s + ṙ, α ≈ α_s + r̈ (the cross terms are ~1e-5)
         q = quat.multiply(s.q_wxyz, quat.from_rotvec(tremor))
-        return MotionState(q, s.omega_body_rad_s + d_tremor, s.acc_earth_m_s2, s.pos_earth_m, s.vel_earth_m_s,
-                           s.alpha_body_rad_s2 + dd_tremor)
+        return MotionState(
+            q,
+            s.omega_body_rad_s + d_tremor,
+            s.acc_earth_m_s2,
+            s.pos_earth_m,
+            s.vel_earth_m_s,
+            s.alpha_body_rad_s2 + dd_tremor,
+        )

@@ -34,23 +34,35 @@ RATE_HZ = 100
 def demo_motion() -> ScriptedMotion:
     """A person picking the handheld up: rest, tilt it about each axis and back, turn it, carry it a little."""
     d = math.radians
-    return ScriptedMotion([
-        Hold(2.0),
-        Rotate((1, 0, 0), d(40), d(60)), Hold(1.0), Rotate((1, 0, 0), d(-40), d(60)),
-        Rotate((0, 1, 0), d(-35), d(60)), Hold(1.0), Rotate((0, 1, 0), d(35), d(60)),
-        Rotate((0, 0, 1), d(90), d(45), frame="earth"), Hold(1.0),
-        Translate((0.2, 0.0, 0.1), 1.5), Hold(30.0),
-    ])
+    return ScriptedMotion(
+        [
+            Hold(2.0),
+            Rotate((1, 0, 0), d(40), d(60)),
+            Hold(1.0),
+            Rotate((1, 0, 0), d(-40), d(60)),
+            Rotate((0, 1, 0), d(-35), d(60)),
+            Hold(1.0),
+            Rotate((0, 1, 0), d(35), d(60)),
+            Rotate((0, 0, 1), d(90), d(45), frame="earth"),
+            Hold(1.0),
+            Translate((0.2, 0.0, 0.1), 1.5),
+            Hold(30.0),
+        ]
+    )
 
 
 def demo_faults(seed: int) -> LinkFaults:
     """A radio with 1 % random frame loss, a burst of bit errors, a lag spike and a 0.4 s drop-out."""
-    return LinkFaults(seed=seed, latency_s=0.004, schedule=[
-        Fault("drop", probability=0.01),
-        Fault("corrupt", 4.0, 4.2, probability=0.5),
-        Fault("delay", 6.0, 6.01, delay_s=0.15),
-        Fault("silence", 9.0, 9.4),
-    ])
+    return LinkFaults(
+        seed=seed,
+        latency_s=0.004,
+        schedule=[
+            Fault("drop", probability=0.01),
+            Fault("corrupt", 4.0, 4.2, probability=0.5),
+            Fault("delay", 6.0, 6.01, delay_s=0.15),
+            Fault("silence", 9.0, 9.4),
+        ],
+    )
 
 
 def _stream(link: DeviceLink, seconds: float, recorder: Recorder) -> tuple[list, list[float]]:
@@ -88,12 +100,14 @@ def run_link_part(out_dir: Path, seed: int = 1, realtime: bool = False, seconds:
     t_wall = time.perf_counter()
     if realtime:
         from imuarm.sim.pty_device import PtyDevice
+
         with PtyDevice(device) as pty:
             link = DeviceLink.open(pty.path)
             info, samples = _stream(link, seconds, Recorder(rec_path, source=pty.path))
             link.close()
     else:
         from imuarm.sim.link import SimLink
+
         link = DeviceLink(SimLink(device))
         info, samples = _stream(link, seconds, Recorder(rec_path, source="simulator (lock-step)"))
     wall_s = time.perf_counter() - t_wall
@@ -106,6 +120,7 @@ def run_link_part(out_dir: Path, seed: int = 1, realtime: bool = False, seconds:
 def run_demo(out_dir: Path, seed: int = 1, realtime: bool = False, seconds: float = 10.0, speed: float = 1.0) -> int:
     """All three parts; prints the summary and writes recordings, calibration, plots and summary.json to out_dir."""
     from imuarm.demo.cell import run_cell_parts
+
     out_dir.mkdir(parents=True, exist_ok=True)
     summary = {"link": run_link_part(out_dir, seed, realtime, seconds)}
     summary.update(run_cell_parts(out_dir, seed, realtime, speed))
@@ -126,14 +141,25 @@ def _summary(info, samples, link, device, replayed, replay, cpu_us, wall_s, real
     truth = device.faults.counts
     return {
         "mode": "real-time over a pseudo-terminal" if realtime else "lock-step simulation",
-        "device": {"id": f"{info.device_id:08x}", "firmware": f"{info.fw_major}.{info.fw_minor}.{info.fw_patch}",
-                   "magnetometer": chips.HMC_PART_CODES[info.mag_part], "rate_hz": info.rate_hz},
-        "samples": len(samples), "span_s": samples[-1].t_dev_s - samples[0].t_dev_s,
+        "device": {
+            "id": f"{info.device_id:08x}",
+            "firmware": f"{info.fw_major}.{info.fw_minor}.{info.fw_patch}",
+            "magnetometer": chips.HMC_PART_CODES[info.mag_part],
+            "rate_hz": info.rate_hz,
+        },
+        "samples": len(samples),
+        "span_s": samples[-1].t_dev_s - samples[0].t_dev_s,
         "link": link.stats.as_dict(),
-        "injected": {"frames_sent": truth.sent, "dropped": truth.dropped + truth.silenced,
-                     "corrupted": truth.corrupted, "delayed": truth.delayed},
-        "rest_nominal": {"acc_norm_m_s2": float(np.linalg.norm(acc.mean(axis=0))),
-                         "gyro_offset_deg_s": np.degrees(gyr.mean(axis=0)).round(3).tolist()},
+        "injected": {
+            "frames_sent": truth.sent,
+            "dropped": truth.dropped + truth.silenced,
+            "corrupted": truth.corrupted,
+            "delayed": truth.delayed,
+        },
+        "rest_nominal": {
+            "acc_norm_m_s2": float(np.linalg.norm(acc.mean(axis=0))),
+            "gyro_offset_deg_s": np.degrees(gyr.mean(axis=0)).round(3).tolist(),
+        },
         "host_us_per_sample": {"p50": float(np.percentile(cpu_us, 50)), "p99": float(np.percentile(cpu_us, 99))},
         "replay_identical": same_samples(replayed, samples) and replay.stats == link.stats,
         "wall_s": wall_s,
@@ -143,17 +169,26 @@ def _summary(info, samples, link, device, replayed, replay, cpu_us, wall_s, real
 def _print_summary(s: dict, rec_path: Path) -> None:
     link, inj = s["link"], s["injected"]
     print(f"imuarm demo — 1. the link ({s['mode']})")
-    print(f"  device      {s['device']['id']}  firmware {s['device']['firmware']}  "
-          f"{s['device']['magnetometer']}  {s['device']['rate_hz']} Hz")
-    print(f"  streamed    {s['samples']} samples over {s['span_s']:.2f} s of device time "
-          f"(wall {s['wall_s']:.2f} s)")
-    print(f"  link        ok {link['frames_ok']}  lost {link['frames_lost']}  corrupt {link['frames_corrupt']}  "
-          f"late {link['frames_late']}")
-    print(f"  injected    dropped {inj['dropped']}  corrupted {inj['corrupted']}  delayed {inj['delayed']} "
-          f"of {inj['frames_sent']} frames sent")
+    print(
+        f"  device      {s['device']['id']}  firmware {s['device']['firmware']}  "
+        f"{s['device']['magnetometer']}  {s['device']['rate_hz']} Hz"
+    )
+    print(f"  streamed    {s['samples']} samples over {s['span_s']:.2f} s of device time (wall {s['wall_s']:.2f} s)")
+    print(
+        f"  link        ok {link['frames_ok']}  lost {link['frames_lost']}  corrupt {link['frames_corrupt']}  "
+        f"late {link['frames_late']}"
+    )
+    print(
+        f"  injected    dropped {inj['dropped']}  corrupted {inj['corrupted']}  delayed {inj['delayed']} "
+        f"of {inj['frames_sent']} frames sent"
+    )
     r = s["rest_nominal"]
-    print(f"  at rest     |acc| {r['acc_norm_m_s2']:.3f} m/s² and gyro offset {r['gyro_offset_deg_s']} °/s "
-          "with the datasheet scales (uncalibrated)")
+    print(
+        f"  at rest     |acc| {r['acc_norm_m_s2']:.3f} m/s² and gyro offset {r['gyro_offset_deg_s']} °/s "
+        "with the datasheet scales (uncalibrated)"
+    )
     h = s["host_us_per_sample"]
-    print(f"  host        {h['p50']:.1f} µs/sample median, {h['p99']:.1f} µs p99 (link decode and checks, timed on the replay)")
+    print(
+        f"  host        {h['p50']:.1f} µs/sample median, {h['p99']:.1f} µs p99 (link decode and checks, timed on the replay)"
+    )
     print(f"  recording   {rec_path}  replay {'identical' if s['replay_identical'] else 'DIFFERS'}")

@@ -28,7 +28,7 @@ class Tape:
     def __init__(self, link: DeviceLink) -> None:
         """Tape a fresh link's transport, before its first command (identify, start_stream)."""
         self.events: list = []  # (kind, value, raised)
-        self._inside = False    # a taped call's own inner calls (RobotClient.vel → lines.now) are not the session's
+        self._inside = False  # a taped call's own inner calls (RobotClient.vel → lines.now) are not the session's
         self._taped: list = []
         self.link_settings = {"timeout_s": link.timeout_s, "retries": link.retries, "late_after_s": link.late_after_s}
         self._tape(link.transport, "read", "read")
@@ -36,8 +36,12 @@ class Tape:
 
     def attach_robot(self, robot) -> None:
         """Tape the robot's answers from now on (what a re-run's session asks of the robot)."""
-        for obj, name, kind in ((robot, "status", "status"), (robot.lines, "now", "robot_now"), (robot, "vel", "vel"),
-                                (robot, "stop", "stop")):
+        for obj, name, kind in (
+            (robot, "status", "status"),
+            (robot.lines, "now", "robot_now"),
+            (robot, "vel", "vel"),
+            (robot, "stop", "stop"),
+        ):
             self._tape(obj, name, kind)
 
     def _tape(self, obj, name: str, kind: str) -> None:
@@ -58,6 +62,7 @@ class Tape:
                 self._inside = False
             self.events.append((kind, args if kind in ("vel", "stop") else value, None))
             return value
+
         return wrapper
 
     def stop(self) -> None:
@@ -80,8 +85,9 @@ class TapePlayer:
         if got != kind:
             raise AssertionError(f"re-run diverged at event {self._i}: the live session called {got}, this one {kind}")
         self._i += 1
-        if kind in ("vel", "stop") and not (len(value) == len(args) and all(
-                np.array_equal(a, b) for a, b in zip(value, args))):
+        if kind in ("vel", "stop") and not (
+            len(value) == len(args) and all(np.array_equal(a, b) for a, b in zip(value, args))
+        ):
             raise AssertionError(f"re-run sent {kind.upper()} {args} where the live session sent {value}")
         if raised is not None:
             raise raised
@@ -114,8 +120,14 @@ class _PlayerLines:
         return self._player._next("robot_now")
 
 
-def rerun_host(tape: Tape, calibration: Calibration, config: TeleopConfig, mode: str, model,
-               session_cls: type[TeleopSession] = TeleopSession) -> TeleopSession:
+def rerun_host(
+    tape: Tape,
+    calibration: Calibration,
+    config: TeleopConfig,
+    mode: str,
+    model,
+    session_cls: type[TeleopSession] = TeleopSession,
+) -> TeleopSession:
     """A fresh session (of `session_cls`) fed the tape of a live one until the tape ends; returns it (its stats hold
     the latency). Raises AssertionError if it calls out or sends a command differently at any point (the loop is
     deterministic)."""

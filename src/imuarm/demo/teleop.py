@@ -30,10 +30,10 @@ START_Q_RAD = np.radians([13.13, -12.99, -39.61, 0.0, -37.4, -13.13])
 
 @dataclass
 class TeleopResult:
-    legs: list            # per leg: name, intended displacement (m, 3), drawn displacement (m, 3)
-    path_rms_m: float     # RMS of the distances drawn → intended path and intended → drawn path, over the session
+    legs: list  # per leg: name, intended displacement (m, 3), drawn displacement (m, 3)
+    path_rms_m: float  # RMS of the distances drawn → intended path and intended → drawn path, over the session
     final_error_m: float
-    latency_us: tuple     # p50, p99 of the host's per-sample processing in the run, beside the simulator
+    latency_us: tuple  # p50, p99 of the host's per-sample processing in the run, beside the simulator
     host_latency_us: tuple | None  # p50, p99 of the same processing re-run alone on the recorded inputs
     interventions: dict
     engaged_at_s: float | None
@@ -42,8 +42,16 @@ class TeleopResult:
     rerun: Callable[..., tuple] | None = None  # (session_cls=TeleopSession) → host_latency_us: the re-run, deferred
 
 
-def run_teleop(cell: SimCell, calibration: Calibration, recording_path, config: TeleopConfig | None = None,
-               mode: str = "seed", link=None, robot=None, rerun_now: bool = True) -> TeleopResult:
+def run_teleop(
+    cell: SimCell,
+    calibration: Calibration,
+    recording_path,
+    config: TeleopConfig | None = None,
+    mode: str = "seed",
+    link=None,
+    robot=None,
+    rerun_now: bool = True,
+) -> TeleopResult:
     """The scripted square and lift; returns the comparison with the intended path.
 
     Lock-step by default; pass a DeviceLink and a RobotClient on the real endpoints of a running `cell.serve()`
@@ -53,8 +61,11 @@ def run_teleop(cell: SimCell, calibration: Calibration, recording_path, config: 
     """
     world = cell.world
     # a fresh DeviceLink (also over a transport used before): its receive state is then empty, as the re-run's is
-    link = cell.device_link() if link is None else DeviceLink(link.transport, timeout_s=link.timeout_s,
-                                                              retries=link.retries, late_after_s=link.late_after_s)
+    link = (
+        cell.device_link()
+        if link is None
+        else DeviceLink(link.transport, timeout_s=link.timeout_s, retries=link.retries, late_after_s=link.late_after_s)
+    )
     robot = robot if robot is not None else cell.robot()
     robot.motor(True)
     robot.go_joints(START_Q_RAD)  # flange down, 300 mm out and 300 mm up: room for the square and the lift
@@ -80,6 +91,7 @@ def run_teleop(cell: SimCell, calibration: Calibration, recording_path, config: 
         link.stop_stream()
     robot.stop()
     robot.wait(5.0)
+
     def rerun(session_cls: type[TeleopSession] = TeleopSession) -> tuple:
         session = rerun_host(tape, calibration, config, mode, cell.arm.model, session_cls)
         result.host_latency_us = session.stats.latency_percentiles()
@@ -117,14 +129,24 @@ def _compare(log: dict, legs, motion, config, mode, session, p0, host_latency) -
     intended = p0 + np.vstack([np.zeros(3), np.cumsum(v[:-1] * np.diff(t[after])[:, None], axis=0)])
     drawn = tcp[after]
     # both ways: how far the drawn path strays from the intended one, and how much of the intended one it misses
-    dist = np.array([np.min(np.linalg.norm(intended - p, axis=1)) for p in drawn[::5]]
-                    + [np.min(np.linalg.norm(drawn - p, axis=1)) for p in intended[::5]])
+    dist = np.array(
+        [np.min(np.linalg.norm(intended - p, axis=1)) for p in drawn[::5]]
+        + [np.min(np.linalg.norm(drawn - p, axis=1)) for p in intended[::5]]
+    )
     rows = []
     for leg in legs:
         i0, i1 = np.searchsorted(t[after], [leg.t_start_s - 0.5, leg.t_end_s + 1.0])
         i1 = min(i1, len(drawn) - 1)
         rows.append((leg.name, intended[i1] - intended[i0], drawn[i1] - drawn[i0]))
     p50, p99 = session.stats.latency_percentiles()
-    return TeleopResult(rows, float(np.sqrt(np.mean(dist ** 2))), float(np.linalg.norm(drawn[-1] - intended[-1])),
-                        (p50, p99), host_latency, dict(session.stats.interventions), log["engaged_at"],
-                        session.stats.samples, session.stats.commands)
+    return TeleopResult(
+        rows,
+        float(np.sqrt(np.mean(dist**2))),
+        float(np.linalg.norm(drawn[-1] - intended[-1])),
+        (p50, p99),
+        host_latency,
+        dict(session.stats.interventions),
+        log["engaged_at"],
+        session.stats.samples,
+        session.stats.commands,
+    )

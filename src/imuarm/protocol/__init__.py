@@ -16,6 +16,16 @@ from imuarm.protocol.frame import (
 from imuarm.protocol import messages
 
 __all__ = [
-    "MAX_ENCODED", "MAX_PAYLOAD", "PROTOCOL_VERSION", "Frame", "FrameDecoder", "FrameError",
-    "cobs_decode", "cobs_encode", "crc16", "encode_frame", "parse_frame", "messages",
+    "MAX_ENCODED",
+    "MAX_PAYLOAD",
+    "PROTOCOL_VERSION",
+    "Frame",
+    "FrameDecoder",
+    "FrameError",
+    "cobs_decode",
+    "cobs_encode",
+    "crc16",
+    "encode_frame",
+    "parse_frame",
+    "messages",
 ]

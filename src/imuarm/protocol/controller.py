@@ -40,12 +40,48 @@ STOP_REASONS = ("NONE", "CMD", "WATCHDOG", "LINK", "LIMIT", "WORKSPACE", "SINGUL
 
 # Command word → allowed field counts after the word (docs/controller-protocol.md §2, "Commands").
 ARITY: dict[str, tuple[int, ...]] = {
-    "HELLO": (1,), "MOTOR": (1,), "POWER": (1,), "SPEED": (3,), "SPEEDJ": (3,), "GOJ": (6,), "GO": (6, 7),
-    "MOVE": (6, 7), "SWEEP": (3,), "VEL": (3, 6), "WATCHDOG": (1,), "STOP": (0,), "WAIT": (1,), "RESET": (0,),
-    "STATUS": (0,), "LOG": (1,), "LOGGET": (2,), "TIME": (0,), "WORKSPACE": (6,), "TOOL": (3,),
+    "HELLO": (1,),
+    "MOTOR": (1,),
+    "POWER": (1,),
+    "SPEED": (3,),
+    "SPEEDJ": (3,),
+    "GOJ": (6,),
+    "GO": (6, 7),
+    "MOVE": (6, 7),
+    "SWEEP": (3,),
+    "VEL": (3, 6),
+    "WATCHDOG": (1,),
+    "STOP": (0,),
+    "WAIT": (1,),
+    "RESET": (0,),
+    "STATUS": (0,),
+    "LOG": (1,),
+    "LOGGET": (2,),
+    "TIME": (0,),
+    "WORKSPACE": (6,),
+    "TOOL": (3,),
 }
-STATUS_FIELDS = ("state", "j1", "j2", "j3", "j4", "j5", "j6", "x", "y", "z", "u", "v", "w", "vx", "vy", "vz",
-                 "power", "error", "stop_reason")
+STATUS_FIELDS = (
+    "state",
+    "j1",
+    "j2",
+    "j3",
+    "j4",
+    "j5",
+    "j6",
+    "x",
+    "y",
+    "z",
+    "u",
+    "v",
+    "w",
+    "vx",
+    "vy",
+    "vz",
+    "power",
+    "error",
+    "stop_reason",
+)
 
 
 class ProtocolError(ValueError):

@@ -55,8 +55,7 @@ def cobs_decode(encoded: bytes) -> bytes:
         raise FrameError("cobs", f"not a valid COBS frame: {exc}") from None
 
 
-def encode_frame(type_: int, seq: int, t_us: int, payload: bytes = b"",
-                 version: int = PROTOCOL_VERSION) -> bytes:
+def encode_frame(type_: int, seq: int, t_us: int, payload: bytes = b"", version: int = PROTOCOL_VERSION) -> bytes:
     """Build the wire bytes of one frame: COBS(header | payload | crc16 LE) followed by the 0x00 delimiter."""
     if len(payload) > MAX_PAYLOAD:
         raise ValueError(f"payload of {len(payload)} bytes exceeds the protocol's {MAX_PAYLOAD}")

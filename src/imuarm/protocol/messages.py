@@ -108,13 +108,14 @@ class Record:
         fixed = struct.Struct("<" + "".join(f"{c}{_CTYPES[t]}" for _, t, c in cls.FIELDS if c))
         variable = bool(cls.FIELDS) and cls.FIELDS[-1][2] == 0
         if len(payload) != fixed.size and not (variable and len(payload) >= fixed.size):
-            raise MessageError(f"{cls.NAME}: payload of {len(payload)} bytes, expected {fixed.size}"
-                               + (" or more" if variable else ""))
+            raise MessageError(
+                f"{cls.NAME}: payload of {len(payload)} bytes, expected {fixed.size}" + (" or more" if variable else "")
+            )
         flat = list(fixed.unpack_from(payload))
         values = {}
         for name, _ctype, count in cls.FIELDS:
             if count == 0:
-                values[name] = bytes(payload[fixed.size:])
+                values[name] = bytes(payload[fixed.size :])
             elif count == 1:
                 values[name] = flat.pop(0)
             else:
@@ -138,16 +139,20 @@ class Record:
 
 def _record(name: str, key: str, fields: tuple[tuple[str, str, int], ...]):
     """Decorator filling in the class attributes that describe a record's layout."""
+
     def wrap(cls):
         cls.NAME, cls.KEY, cls.FIELDS = name, key, fields
         return dataclass(frozen=True)(cls)
+
     return wrap
 
 
 # ---- device → host -------------------------------------------------------------------------------------------
 
-@_record("SAMPLE", "01", (("acc", "i16", 3), ("gyr", "i16", 3), ("mag", "i16", 3), ("temp", "i16", 1),
-                          ("flags", "u8", 1)))
+
+@_record(
+    "SAMPLE", "01", (("acc", "i16", 3), ("gyr", "i16", 3), ("mag", "i16", 3), ("temp", "i16", 1), ("flags", "u8", 1))
+)
 class Sample(Record):
     """Raw counts of one sample: ADXL345, ITG-3200, HMC58x3 (X, Y, Z order), ITG-3200 temperature, flags."""
 
@@ -176,8 +181,17 @@ class Ack(Record):
     data: bytes = b""
 
 
-@_record("STATUS", "04", (("faults", "u8", 1), ("i2c_errors", "u16", 1), ("rx_bad_frames", "u16", 1),
-                          ("tx_overruns", "u16", 1), ("samples", "u32", 1)))
+@_record(
+    "STATUS",
+    "04",
+    (
+        ("faults", "u8", 1),
+        ("i2c_errors", "u16", 1),
+        ("rx_bad_frames", "u16", 1),
+        ("tx_overruns", "u16", 1),
+        ("samples", "u32", 1),
+    ),
+)
 class Status(Record):
     """Device health: sensor faults, error counters, samples taken."""
 
@@ -189,6 +203,7 @@ class Status(Record):
 
 
 # ---- host → device commands ----------------------------------------------------------------------------------
+
 
 @_record("PING", "40", (("token", "u32", 1),))
 class Ping(Record):
@@ -221,8 +236,9 @@ class SetRate(Record):
     rate_hz: int
 
 
-@_record("SET_RANGES", "45", (("acc_range_g", "u8", 1), ("gyr_dlpf", "u8", 1), ("mag_gain", "u8", 1),
-                              ("mag_rate", "u8", 1)))
+@_record(
+    "SET_RANGES", "45", (("acc_range_g", "u8", 1), ("gyr_dlpf", "u8", 1), ("mag_gain", "u8", 1), ("mag_rate", "u8", 1))
+)
 class SetRanges(Record):
     """Set the accelerometer range, gyro low-pass, magnetometer gain and rate codes."""
 
@@ -261,12 +277,30 @@ class WriteCalib(Record):
 
 # ---- reply records (ACK data) --------------------------------------------------------------------------------
 
-@_record("IDENTIFY_INFO", "41r", (
-    ("device_id", "u32", 1), ("fw_major", "u8", 1), ("fw_minor", "u8", 1), ("fw_patch", "u8", 1),
-    ("protocol_version", "u8", 1), ("schema_hash", "u32", 1), ("acc_part", "u8", 1), ("gyr_part", "u8", 1),
-    ("mag_part", "u8", 1), ("capabilities", "u8", 1), ("rate_hz", "u16", 1), ("acc_range_g", "u8", 1),
-    ("gyr_dlpf", "u8", 1), ("mag_gain", "u8", 1), ("mag_rate", "u8", 1), ("streaming", "u8", 1),
-    ("calib_size", "u16", 1)))
+
+@_record(
+    "IDENTIFY_INFO",
+    "41r",
+    (
+        ("device_id", "u32", 1),
+        ("fw_major", "u8", 1),
+        ("fw_minor", "u8", 1),
+        ("fw_patch", "u8", 1),
+        ("protocol_version", "u8", 1),
+        ("schema_hash", "u32", 1),
+        ("acc_part", "u8", 1),
+        ("gyr_part", "u8", 1),
+        ("mag_part", "u8", 1),
+        ("capabilities", "u8", 1),
+        ("rate_hz", "u16", 1),
+        ("acc_range_g", "u8", 1),
+        ("gyr_dlpf", "u8", 1),
+        ("mag_gain", "u8", 1),
+        ("mag_rate", "u8", 1),
+        ("streaming", "u8", 1),
+        ("calib_size", "u16", 1),
+    ),
+)
 class IdentifyInfo(Record):
     """Who the device is and how it is configured now."""
 
@@ -289,8 +323,11 @@ class IdentifyInfo(Record):
     calib_size: int
 
 
-@_record("SELF_TEST_RESULT", "46r", (("passed", "u8", 1), ("acc_delta", "i16", 3), ("mag_bias", "i16", 3),
-                                     ("gyr_temp", "i16", 1)))
+@_record(
+    "SELF_TEST_RESULT",
+    "46r",
+    (("passed", "u8", 1), ("acc_delta", "i16", 3), ("mag_bias", "i16", 3), ("gyr_temp", "i16", 1)),
+)
 class SelfTestResult(Record):
     """Self-test outcome: pass bits and the measured self-test responses in LSB."""
 
@@ -317,19 +354,42 @@ class CalibWritten(Record):
     length: int
 
 
-MESSAGES: dict[int, type[Record]] = {int(MsgType[c.NAME]): c for c in (
-    Sample, Attitude, Ack, Status, Ping, Identify, StartStream, StopStream, SetRate, SetRanges, SelfTest,
-    GetStatus, ReadCalib, WriteCalib)}
+MESSAGES: dict[int, type[Record]] = {
+    int(MsgType[c.NAME]): c
+    for c in (
+        Sample,
+        Attitude,
+        Ack,
+        Status,
+        Ping,
+        Identify,
+        StartStream,
+        StopStream,
+        SetRate,
+        SetRanges,
+        SelfTest,
+        GetStatus,
+        ReadCalib,
+        WriteCalib,
+    )
+}
 """Frame type → the record class of its payload."""
 
 REPLIES: dict[int, type[Record] | None] = {
-    MsgType.PING: Ping, MsgType.IDENTIFY: IdentifyInfo, MsgType.START_STREAM: None, MsgType.STOP_STREAM: None,
-    MsgType.SET_RATE: None, MsgType.SET_RANGES: None, MsgType.SELF_TEST: SelfTestResult,
-    MsgType.GET_STATUS: Status, MsgType.READ_CALIB: CalibData, MsgType.WRITE_CALIB: CalibWritten}
+    MsgType.PING: Ping,
+    MsgType.IDENTIFY: IdentifyInfo,
+    MsgType.START_STREAM: None,
+    MsgType.STOP_STREAM: None,
+    MsgType.SET_RATE: None,
+    MsgType.SET_RANGES: None,
+    MsgType.SELF_TEST: SelfTestResult,
+    MsgType.GET_STATUS: Status,
+    MsgType.READ_CALIB: CalibData,
+    MsgType.WRITE_CALIB: CalibWritten,
+}
 """Command type → the record class of its ACK data (None: no data)."""
 
-RECORDS: tuple[type[Record], ...] = tuple(MESSAGES.values()) + (IdentifyInfo, SelfTestResult, CalibData,
-                                                                  CalibWritten)
+RECORDS: tuple[type[Record], ...] = tuple(MESSAGES.values()) + (IdentifyInfo, SelfTestResult, CalibData, CalibWritten)
 
 
 def schema_text() -> str:

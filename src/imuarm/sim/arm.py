@@ -29,8 +29,16 @@ from imuarm import quaternion as quat
 from imuarm.kinematics import C3Model, KinematicsError
 from imuarm.sim.history import MIN_KNOT_GAP_S, JointHistory
 from imuarm.sim.motion import MotionState
-from imuarm.sim.profiles import (JointMotion, LinearMotion, Profile, blendable, chain_end_pose, chain_motion, line_poses,
-                                 trapezoid)
+from imuarm.sim.profiles import (
+    JointMotion,
+    LinearMotion,
+    Profile,
+    blendable,
+    chain_end_pose,
+    chain_motion,
+    line_poses,
+    trapezoid,
+)
 
 __all__ = [
     "ArmFault",
@@ -61,23 +69,34 @@ deceleration began (SPEL+ ref. p253: CP_Offset compensates 10–24 ms of overhea
 HISTORY_S = 2.0
 """How far back ``flange_motion`` can be asked."""
 
-TCP_SPEED_CAP_M_S = {False: 0.25, True: 2.0}        # Power Low / High (protocol §6; SPEL+ ref. p639)
-CART_ACCEL_CAP_M_S2 = {False: 2.5, True: 5.0}       # AccelS limits (protocol §6)
-JOINT_SPEED_FRAC_CAP = {False: 0.1, True: 1.0}      # SPEEDJ in Low at most 10 % (protocol §6)
-ROT_SPEED_MAX_RAD_S = math.radians(720.0)           # SpeedR: the fastest joint's speed [U]
-ROT_ACCEL_MAX_RAD_S2 = math.radians(7200.0)         # AccelR [U]
+TCP_SPEED_CAP_M_S = {False: 0.25, True: 2.0}  # Power Low / High (protocol §6; SPEL+ ref. p639)
+CART_ACCEL_CAP_M_S2 = {False: 2.5, True: 5.0}  # AccelS limits (protocol §6)
+JOINT_SPEED_FRAC_CAP = {False: 0.1, True: 1.0}  # SPEEDJ in Low at most 10 % (protocol §6)
+ROT_SPEED_MAX_RAD_S = math.radians(720.0)  # SpeedR: the fastest joint's speed [U]
+ROT_ACCEL_MAX_RAD_S2 = math.radians(7200.0)  # AccelR [U]
 DEFAULT_WORKSPACE_M = ((-0.7, -0.7, -0.2), (0.7, 0.7, 0.8))
 
-_PATH_STEP_M = 0.005            # path checks sample a line at least this finely ...
+_PATH_STEP_M = 0.005  # path checks sample a line at least this finely ...
 _PATH_STEP_RAD = math.radians(2.0)  # ... and this finely in orientation
 _PATH_SAMPLES_MAX = 4000
-_BATCH_STEPS = 1000             # grid steps evaluated in one batch
-_JUMP_FACTOR = 1.5              # an IK step larger than this × max speed × Δt is a jump through a singularity
+_BATCH_STEPS = 1000  # grid steps evaluated in one batch
+_JUMP_FACTOR = 1.5  # an IK step larger than this × max speed × Δt is a jump through a singularity
 _TINY = 1e-12
 
 
-_ASCII = {" °": " deg", "°": " deg", "²": "^2", "…": "..", "≥": ">=", "≤": "<=", "×": "x", "−": "-", "→": "->", "ṡ": "ds/dt",
-          ",": ";"}
+_ASCII = {
+    " °": " deg",
+    "°": " deg",
+    "²": "^2",
+    "…": "..",
+    "≥": ">=",
+    "≤": "<=",
+    "×": "x",
+    "−": "-",
+    "→": "->",
+    "ṡ": "ds/dt",
+    ",": ";",
+}
 
 
 def protocol_text(text: str) -> str:
@@ -102,7 +121,7 @@ class MotionRejected(Exception):
 class ArmFault:
     """Why the arm stopped on its own: protocol error code, stop reason (protocol §2 STATUS) and clear text."""
 
-    code: int         # 30 joint limit, 32 reach, 34 singularity (joint overspeed)
+    code: int  # 30 joint limit, 32 reach, 34 singularity (joint overspeed)
     stop_reason: str  # "LIMIT", "SINGULARITY", "ERROR"
     text: str
     t_s: float
@@ -116,12 +135,12 @@ class ArmState:
     q_rad: np.ndarray
     qd_rad_s: np.ndarray
     qdd_rad_s2: np.ndarray
-    tcp_pose: np.ndarray          # 4×4
-    tcp_vel_m_s: np.ndarray       # (3,)
-    tcp_omega_rad_s: np.ndarray   # (3,)
-    moving: bool                  # a motion is running or queued
-    stopping: bool                # decelerating after stop()
-    target_pose: np.ndarray       # the commanded target (4×4)
+    tcp_pose: np.ndarray  # 4×4
+    tcp_vel_m_s: np.ndarray  # (3,)
+    tcp_omega_rad_s: np.ndarray  # (3,)
+    moving: bool  # a motion is running or queued
+    stopping: bool  # decelerating after stop()
+    target_pose: np.ndarray  # the commanded target (4×4)
     fault: ArmFault | None
 
 
@@ -167,9 +186,13 @@ class FlangeMotion:
         r_body = body[:3, :3]
         # body rates: ω_body = R_bodyᵀ ω_base (the constant base tilt drops out), likewise α
         return MotionState(
-            q_wxyz=quat.from_matrix(r_e @ r_body), omega_body_rad_s=r_body.T @ omega, acc_earth_m_s2=r_e @ acc,
-            pos_earth_m=r_e @ body[:3, 3] + self.base_to_earth[:3, 3], vel_earth_m_s=r_e @ v,
-            alpha_body_rad_s2=r_body.T @ alpha)
+            q_wxyz=quat.from_matrix(r_e @ r_body),
+            omega_body_rad_s=r_body.T @ omega,
+            acc_earth_m_s2=r_e @ acc,
+            pos_earth_m=r_e @ body[:3, 3] + self.base_to_earth[:3, 3],
+            vel_earth_m_s=r_e @ v,
+            alpha_body_rad_s2=r_body.T @ alpha,
+        )
 
 
 # ------------------------------------------------------------------------------------------------------------- arm
@@ -181,8 +204,16 @@ class ArmSim:
     ``junction_dip_s`` is the time lost at each CP junction; ``history_s`` how far back ``flange_motion`` reaches.
     """
 
-    def __init__(self, model: C3Model | None = None, q0_rad: ArrayLike | None = None, t0_s: float = 0.0,
-                 dt_s: float = 0.001, *, junction_dip_s: float = JUNCTION_DIP_S, history_s: float = HISTORY_S) -> None:
+    def __init__(
+        self,
+        model: C3Model | None = None,
+        q0_rad: ArrayLike | None = None,
+        t0_s: float = 0.0,
+        dt_s: float = 0.001,
+        *,
+        junction_dip_s: float = JUNCTION_DIP_S,
+        history_s: float = HISTORY_S,
+    ) -> None:
         if not (dt_s > 0 and math.isfinite(dt_s)):
             raise ValueError(f"dt_s must be > 0, got {dt_s!r}")
         if not (junction_dip_s >= 0 and math.isfinite(junction_dip_s)):
@@ -210,9 +241,9 @@ class ArmSim:
     def reset_settings(self) -> None:
         """What SPEL+ Motor On resets (ref. p549): Power Low, default SPEED, SPEEDJ and rotation speeds.
         The tool and the workspace stay."""
-        self._cart = (0.1, 1.0, 1.0)                                                # SPEED: m/s, m/s², m/s²
+        self._cart = (0.1, 1.0, 1.0)  # SPEED: m/s, m/s², m/s²
         self._rot = (math.radians(90.0), math.radians(900.0), math.radians(900.0))  # rad/s, rad/s², rad/s²
-        self._joint = (0.1, 0.1, 0.1)                                               # SPEEDJ fractions
+        self._joint = (0.1, 0.1, 0.1)  # SPEEDJ fractions
         self._power_high = False
 
     def set_cartesian_speed(self, speed_m_s: float, accel_m_s2: float, decel_m_s2: float) -> None:
@@ -221,12 +252,16 @@ class ArmSim:
         mode = self._power_name()
         cap_v, cap_a = TCP_SPEED_CAP_M_S[self._power_high], CART_ACCEL_CAP_M_S2[self._power_high]
         if speed_m_s > cap_v + _TINY:
-            raise MotionRejected(33, f"speed {speed_m_s * 1e3:.1f} mm/s is above the {mode} cap of "
-                                     f"{cap_v * 1e3:.0f} mm/s; lower it{' or use POWER HIGH' if mode == 'LOW' else ''}")
+            raise MotionRejected(
+                33,
+                f"speed {speed_m_s * 1e3:.1f} mm/s is above the {mode} cap of "
+                f"{cap_v * 1e3:.0f} mm/s; lower it{' or use POWER HIGH' if mode == 'LOW' else ''}",
+            )
         for name, value in (("acceleration", accel_m_s2), ("deceleration", decel_m_s2)):
             if value > cap_a + _TINY:
-                raise MotionRejected(33, f"{name} {value * 1e3:.0f} mm/s² is above the {mode} cap of "
-                                         f"{cap_a * 1e3:.0f} mm/s²; lower it")
+                raise MotionRejected(
+                    33, f"{name} {value * 1e3:.0f} mm/s² is above the {mode} cap of {cap_a * 1e3:.0f} mm/s²; lower it"
+                )
         self._cart = (float(speed_m_s), float(accel_m_s2), float(decel_m_s2))
 
     def set_joint_speed(self, speed_frac: float, accel_frac: float, decel_frac: float) -> None:
@@ -234,8 +269,11 @@ class ArmSim:
         _positive(speed_frac=speed_frac, accel_frac=accel_frac, decel_frac=decel_frac)
         cap = JOINT_SPEED_FRAC_CAP[self._power_high]
         if speed_frac > cap + _TINY:
-            raise MotionRejected(33, f"joint speed {speed_frac * 100:.1f} % is above the {self._power_name()} cap of "
-                                     f"{cap * 100:.0f} % of the joint maxima; lower it")
+            raise MotionRejected(
+                33,
+                f"joint speed {speed_frac * 100:.1f} % is above the {self._power_name()} cap of "
+                f"{cap * 100:.0f} % of the joint maxima; lower it",
+            )
         for name, value in (("acceleration", accel_frac), ("deceleration", decel_frac)):
             if value > 1.0 + _TINY:
                 raise MotionRejected(33, f"joint {name} {value * 100:.1f} % is above 100 % of the joint maxima")
@@ -245,8 +283,11 @@ class ArmSim:
         """SpeedR/AccelR of straight lines: a line takes as long as the slower of translation and rotation needs."""
         _positive(speed=speed_rad_s, accel=accel_rad_s2, decel=decel_rad_s2)
         if speed_rad_s > ROT_SPEED_MAX_RAD_S + _TINY or max(accel_rad_s2, decel_rad_s2) > ROT_ACCEL_MAX_RAD_S2 + _TINY:
-            raise MotionRejected(33, f"rotation speed/acceleration above {math.degrees(ROT_SPEED_MAX_RAD_S):.0f} °/s, "
-                                     f"{math.degrees(ROT_ACCEL_MAX_RAD_S2):.0f} °/s²; lower them")
+            raise MotionRejected(
+                33,
+                f"rotation speed/acceleration above {math.degrees(ROT_SPEED_MAX_RAD_S):.0f} °/s, "
+                f"{math.degrees(ROT_ACCEL_MAX_RAD_S2):.0f} °/s²; lower them",
+            )
         self._rot = (float(speed_rad_s), float(accel_rad_s2), float(decel_rad_s2))
 
     def set_power(self, high: bool) -> None:
@@ -335,9 +376,12 @@ class ArmSim:
         # the ramps need w²/(2a) + w²/(2d) of the angle
         need = w * w * (0.5 / acc + 0.5 / dec)
         if abs(angle) < need:
-            raise MotionRejected(33, f"J{j + 1} sweep of {math.degrees(abs(angle)):.2f}° is too short for its ramps "
-                                     f"at {math.degrees(w):.2f} °/s (needs ≥ {math.degrees(need):.2f}°); lower the "
-                                     "rate, raise the SPEEDJ accelerations, or sweep further")
+            raise MotionRejected(
+                33,
+                f"J{j + 1} sweep of {math.degrees(abs(angle)):.2f}° is too short for its ramps "
+                f"at {math.degrees(w):.2f} °/s (needs ≥ {math.degrees(need):.2f}°); lower the "
+                "rate, raise the SPEEDJ accelerations, or sweep further",
+            )
         dq = np.zeros(6)
         dq[j] = angle
         q_end = self._cmd_q + dq
@@ -484,8 +528,19 @@ class ArmSim:
             frames = kin.fk_all(q, self.model)
             cached = self._kin_cache = (key, self.model, frames[7].copy(), kin.jacobian_from_frames(frames) @ qd)
         tcp, twist = cached[2], cached[3]
-        return ArmState(t_s, q.copy(), qd.copy(), qdd.copy(), tcp.copy(), twist[:3].copy(), twist[3:].copy(),
-                        bool(self._motions), self._stopping, self._cmd_pose.copy(), self._fault)
+        return ArmState(
+            t_s,
+            q.copy(),
+            qd.copy(),
+            qdd.copy(),
+            tcp.copy(),
+            twist[:3].copy(),
+            twist[3:].copy(),
+            bool(self._motions),
+            self._stopping,
+            self._cmd_pose.copy(),
+            self._fault,
+        )
 
     # ---- acceptance ----------------------------------------------------------------------------------------
 
@@ -502,23 +557,35 @@ class ArmSim:
         m = self.model
         bad = [i for i in range(6) if not m.q_min[i] - 1e-12 <= q[i] <= m.q_max[i] + 1e-12]
         if bad:
-            raise MotionRejected(30, "target outside the joint limits: " + "; ".join(
-                f"J{i + 1} = {math.degrees(q[i]):.2f}° (limits {math.degrees(m.q_min[i]):.0f}°…"
-                f"{math.degrees(m.q_max[i]):.0f}°)" for i in bad))
+            raise MotionRejected(
+                30,
+                "target outside the joint limits: "
+                + "; ".join(
+                    f"J{i + 1} = {math.degrees(q[i]):.2f}° (limits {math.degrees(m.q_min[i]):.0f}°…"
+                    f"{math.degrees(m.q_max[i]):.0f}°)"
+                    for i in bad
+                ),
+            )
         self._check_box(kin.fk(q, m)[:3, 3], "the target")
 
     def _check_box(self, p: np.ndarray, what: str) -> None:
         lo, hi = self._box
         if np.any(p < lo - 1e-9) or np.any(p > hi + 1e-9):
-            raise MotionRejected(31, f"{what} ({_mm(p)} mm) is outside the workspace "
-                                     f"box {(lo * 1e3).round(1).tolist()}…{(hi * 1e3).round(1).tolist()} mm")
+            raise MotionRejected(
+                31,
+                f"{what} ({_mm(p)} mm) is outside the workspace "
+                f"box {(lo * 1e3).round(1).tolist()}…{(hi * 1e3).round(1).tolist()} mm",
+            )
 
     def _solve_pose(self, pose: np.ndarray, flags: str | None) -> np.ndarray:
         """IK for GO: the nearest in-limit branch, or the one the flags name; 32 unreachable, 30 out of limits."""
         _, reach = kin.ik_branches(pose, self.model, q_hint=self._cmd_q)
         if not reach.any():
-            raise MotionRejected(32, f"target ({_mm(pose[:3, 3])} mm) is out of reach: "
-                                     "no inverse kinematics solution; bring it closer to the arm")
+            raise MotionRejected(
+                32,
+                f"target ({_mm(pose[:3, 3])} mm) is out of reach: "
+                "no inverse kinematics solution; bring it closer to the arm",
+            )
         if flags is None:
             try:
                 return kin.ik_nearest(pose, self._cmd_q, self.model).q_rad
@@ -528,8 +595,11 @@ class ArmSim:
         every = kin.ik_all(pose, self.model, include_out_of_limits=True)
         if not any(kin.flags_match(s.flags, want, turns=False) for s in every):
             raise MotionRejected(32, f"target has no inverse kinematics solution with the flags {flags}")
-        fits = [s for s in kin.ik_all(pose, self.model, include_out_of_limits=True, all_turns=True)
-                if s.within_limits and kin.flags_match(s.flags, want, turns=True)]
+        fits = [
+            s
+            for s in kin.ik_all(pose, self.model, include_out_of_limits=True, all_turns=True)
+            if s.within_limits and kin.flags_match(s.flags, want, turns=True)
+        ]
         if not fits:
             raise MotionRejected(30, f"target with the flags {flags} is reachable only outside the joint limits")
         return min(fits, key=lambda s: float(np.linalg.norm(s.q_rad - self._cmd_q))).q_rad
@@ -550,19 +620,28 @@ class ArmSim:
         q, reach = self._track_ik(line_poses(p0, dp, r0, phi, s), self._cmd_q)
         where = lambda i: f"at {s[i] * 100:.0f} % of the path ({_mm(p0 + s[i] * dp)} mm)"
         if not reach.all():
-            raise MotionRejected(32, f"the straight path leaves the arm's reach {where(int(np.argmin(reach)))}; "
-                                     "go there point to point (GO) or split the path")
+            raise MotionRejected(
+                32,
+                f"the straight path leaves the arm's reach {where(int(np.argmin(reach)))}; "
+                "go there point to point (GO) or split the path",
+            )
         inside = kin.within_limits(q, self.model)
         if not inside.all():
             i = int(np.argmin(inside))
             j = int(np.argmin(kin.limit_margin(q[i], self.model)))
-            raise MotionRejected(30, f"the straight path takes J{j + 1} outside its limits {where(i)} "
-                                     f"(J{j + 1} = {math.degrees(q[i, j]):.1f}°)")
+            raise MotionRejected(
+                30,
+                f"the straight path takes J{j + 1} outside its limits {where(i)} "
+                f"(J{j + 1} = {math.degrees(q[i, j]):.1f}°)",
+            )
         closest = self._closest_to_wrist_singularity(p0, dp, r0, phi, s, q)
         if closest < WRIST_SINGULAR_RAD:
-            raise MotionRejected(34, f"the straight path passes through the wrist singularity (|J5| down to "
-                                     f"{math.degrees(closest):.2f}°, J4 and J6 aligned); approach it point to point "
-                                     "(GO) or keep |J5| above 5°")
+            raise MotionRejected(
+                34,
+                f"the straight path passes through the wrist singularity (|J5| down to "
+                f"{math.degrees(closest):.2f}°, J4 and J6 aligned); approach it point to point "
+                "(GO) or keep |J5| above 5°",
+            )
         return q[-1]
 
     def _closest_to_wrist_singularity(self, p0, dp, r0, phi, s, q) -> float:
@@ -615,9 +694,12 @@ class ArmSim:
         cap = TCP_SPEED_CAP_M_S[self._power_high]
         peak = self._tcp_rate(self._cmd_q, dq) * rate_s
         if peak > cap:
-            raise MotionRejected(33, f"J{j + 1} sweep would move the TCP at up to {peak * 1e3:.0f} mm/s, above the "
-                                     f"{self._power_name()} cap of {cap * 1e3:.0f} mm/s; lower the rate"
-                                     f"{' or use POWER HIGH' if not self._power_high else ''}")
+            raise MotionRejected(
+                33,
+                f"J{j + 1} sweep would move the TCP at up to {peak * 1e3:.0f} mm/s, above the "
+                f"{self._power_name()} cap of {cap * 1e3:.0f} mm/s; lower the rate"
+                f"{' or use POWER HIGH' if not self._power_high else ''}",
+            )
 
     def _sweep_arguments(self, joint: int, rate_rad_s: float, angle_rad: float) -> tuple[int, float, float]:
         if not isinstance(joint, (int, np.integer)) or not 1 <= joint <= 6:
@@ -629,8 +711,11 @@ class ArmSim:
         j, w = int(joint) - 1, abs(float(rate_rad_s))
         cap = JOINT_SPEED_FRAC_CAP[self._power_high] * self.model.joint_speed_max_rad_s[j]
         if w > cap + _TINY:
-            raise MotionRejected(33, f"J{j + 1} sweep rate {math.degrees(w):.1f} °/s is above the {self._power_name()} "
-                                     f"limit of {math.degrees(cap):.1f} °/s")
+            raise MotionRejected(
+                33,
+                f"J{j + 1} sweep rate {math.degrees(w):.1f} °/s is above the {self._power_name()} "
+                f"limit of {math.degrees(cap):.1f} °/s",
+            )
         return j, w, float(angle_rad)
 
     def _enqueue(self, motion: JointMotion | LinearMotion, profile: Profile) -> None:
@@ -642,7 +727,7 @@ class ArmSim:
     def _schedule(self, motion, profile: Profile) -> tuple[float, float]:
         """(taken from the queue, start) times. CP lines blend; every other junction starts from rest."""
         now = self._t
-        t_free = max([now] + [m.profile.t_end_s for m in self._motions])   # a short blended line may end first
+        t_free = max([now] + [m.profile.t_end_s for m in self._motions])  # a short blended line may end first
         if t_free <= now:
             return now, now
         tail = self._motions[-1]
@@ -684,7 +769,7 @@ class ArmSim:
             return min(t_cap, started[0].profile.t_end_s), "joint", started[:1]
         end = max(m.profile.t_end_s for m in started)
         chain = list(started)
-        for m in self._motions[len(started):]:
+        for m in self._motions[len(started) :]:
             if m.is_linear and m.profile.t0_s < end:
                 chain.append(m)
                 end = max(end, m.profile.t_end_s)
@@ -703,8 +788,9 @@ class ArmSim:
         grid = grid[(grid > self._t) & (grid < t_end - MIN_KNOT_GAP_S)]
         return np.append(grid, t_end)
 
-    def _append(self, times: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
-                qdd_left: np.ndarray | None = None) -> None:
+    def _append(
+        self, times: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, qdd_left: np.ndarray | None = None
+    ) -> None:
         self._history.append(times, q, qd, qdd, qdd_left)
         self._t, self._q, self._qd, self._qdd = float(times[-1]), q[-1].copy(), qd[-1].copy(), qdd[-1].copy()
 
@@ -735,8 +821,11 @@ class ArmSim:
         dt = np.diff(np.concatenate([[self._t], times]))
         jump = np.abs(np.diff(np.vstack([self._q, q]), axis=0)) > _JUMP_FACTOR * vmax * dt[:, None] + 1e-9
         fast = ~np.isfinite(qd) | (np.abs(np.where(np.isfinite(qd), qd, np.inf)) > vmax * (1.0 + 1e-9)) | jump
-        checks = ((~reach, 32, "ERROR"), (~kin.within_limits(q, self.model), 30, "LIMIT"),
-                  (np.any(fast, axis=1), 34, "SINGULARITY"))
+        checks = (
+            (~reach, 32, "ERROR"),
+            (~kin.within_limits(q, self.model), 30, "LIMIT"),
+            (np.any(fast, axis=1), 34, "SINGULARITY"),
+        )
         hits = [(int(np.argmax(bad)), code, reason) for bad, code, reason in checks if bad.any()]
         if not hits:
             return None
@@ -744,8 +833,10 @@ class ArmSim:
         t = float(times[i])
         if code == 34:
             j = int(np.argmax(np.where(fast[i], 1.0, 0.0) * np.nan_to_num(np.abs(qd[i]) / vmax, nan=1e9, posinf=1e9)))
-            text = (f"J{j + 1} would exceed its maximum speed {math.degrees(vmax[j]):.0f} °/s at t = {t:.3f} s "
-                    f"(|J5| = {math.degrees(abs(q[i, 4])):.2f}°): the path runs too close to a singularity; servo off")
+            text = (
+                f"J{j + 1} would exceed its maximum speed {math.degrees(vmax[j]):.0f} °/s at t = {t:.3f} s "
+                f"(|J5| = {math.degrees(abs(q[i, 4])):.2f}°): the path runs too close to a singularity; servo off"
+            )
         elif code == 30:
             text = f"a joint reached its limit at t = {t:.3f} s during a blended path; servo off"
         else:

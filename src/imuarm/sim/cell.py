@@ -34,14 +34,22 @@ class SimCell:
     device: VirtualHandheld
 
     @classmethod
-    def create(cls, seed: int = 0, model_path: str | None = None, faults: LinkFaults | None = None,
-               base_tilt_rad: tuple[float, float] = (0.0, 0.0), q0_rad=READY_Q_RAD, model=None) -> "SimCell":
+    def create(
+        cls,
+        seed: int = 0,
+        model_path: str | None = None,
+        faults: LinkFaults | None = None,
+        base_tilt_rad: tuple[float, float] = (0.0, 0.0),
+        q0_rad=READY_Q_RAD,
+        model=None,
+    ) -> "SimCell":
         """A cell with a device drawn from `seed` (or loaded from model_path, or the DeviceModel `model`), the arm
         at rest at q0_rad, the handheld lying still on the table, the robot base tilted by (pitch, roll) in ENU."""
         arm = ArmSim(q0_rad=q0_rad)
         device = make_handheld(model_path=model_path, seed=seed, faults=faults, model=model)
-        world = World(arm, device, base_to_earth=base_to_earth_transform(pitch_rad=base_tilt_rad[0],
-                                                                         roll_rad=base_tilt_rad[1]))
+        world = World(
+            arm, device, base_to_earth=base_to_earth_transform(pitch_rad=base_tilt_rad[0], roll_rad=base_tilt_rad[1])
+        )
         program = ControllerProgram(arm)
         world.add_task(program.step, TICK_S)
         return cls(world, arm, program, device)
@@ -56,11 +64,21 @@ class SimCell:
         """A lock-step DeviceLink to the handheld."""
         return DeviceLink(self.world.device_link(), **kwargs)
 
-    def serve(self, speed: float = 1.0, host: str = "127.0.0.1", port: int = cp.COMMAND_PORT,
-              monitor_port: int = cp.MONITOR_PORT, pty_link: str | None = None) -> "RealtimeCell":
+    def serve(
+        self,
+        speed: float = 1.0,
+        host: str = "127.0.0.1",
+        port: int = cp.COMMAND_PORT,
+        monitor_port: int = cp.MONITOR_PORT,
+        pty_link: str | None = None,
+    ) -> "RealtimeCell":
         """Serve the cell in real time (scaled by `speed`) on a pseudo-terminal and two TCP ports."""
-        return RealtimeCell(self, speed, ControllerServer(self.program, host, port, monitor_port),
-                            PtyDevice(self.device, speed=speed, link=pty_link))
+        return RealtimeCell(
+            self,
+            speed,
+            ControllerServer(self.program, host, port, monitor_port),
+            PtyDevice(self.device, speed=speed, link=pty_link),
+        )
 
 
 class RealtimeCell(RealtimeLoop):

@@ -20,14 +20,19 @@ from imuarm.protocol.controller import ErrCode, ProtocolError, fmt, number, word
 from imuarm.sim.arm import ArmSim, MotionRejected
 
 MM = 1e-3
-T_SEG_S = 0.1            # velocity streaming segment (docs/controller-protocol.md §3)
-LOG_PERIOD_S = 0.01      # motion log and monitor: 100 Hz
-LOG_CAPACITY = 10_000    # 100 s at 100 Hz: the RC180's global array limit; older entries are overwritten
+T_SEG_S = 0.1  # velocity streaming segment (docs/controller-protocol.md §3)
+LOG_PERIOD_S = 0.01  # motion log and monitor: 100 Hz
+LOG_CAPACITY = 10_000  # 100 s at 100 Hz: the RC180's global array limit; older entries are overwritten
 WRIST_SINGULAR_RAD = math.radians(5.0)  # streaming refuses to end a segment closer to J5 = 0
-TICK_S = 0.005           # how often the program's tasks run (World.add_task period)
+TICK_S = 0.005  # how often the program's tasks run (World.add_task period)
 ROTATION_ACCEL_RAD_S2 = (math.radians(900.0), math.radians(900.0))  # AccelR of rotating segments
-REASON_OF_CODE = {ErrCode.JOINT_LIMIT: "LIMIT", ErrCode.UNREACHABLE: "LIMIT", ErrCode.WORKSPACE: "WORKSPACE",
-                  ErrCode.SINGULARITY: "SINGULARITY", ErrCode.SPEED_LIMIT: "LIMIT"}
+REASON_OF_CODE = {
+    ErrCode.JOINT_LIMIT: "LIMIT",
+    ErrCode.UNREACHABLE: "LIMIT",
+    ErrCode.WORKSPACE: "WORKSPACE",
+    ErrCode.SINGULARITY: "SINGULARITY",
+    ErrCode.SPEED_LIMIT: "LIMIT",
+}
 
 
 @dataclass
@@ -197,8 +202,11 @@ class ControllerProgram:
         v = np.array([number(a, "v", -5000, 5000) for a in req.args[:3]]) * MM
         w = np.radians([number(a, "w", -720, 720) for a in req.args[3:]]) if len(req.args) == 6 else np.zeros(3)
         if np.linalg.norm(v) / MM > self.arm_speed_cap_mm_s():
-            raise ProtocolError(ErrCode.SPEED_LIMIT, f"|v| {np.linalg.norm(v) / MM:.1f} mm/s above the cap "
-                                f"{self.arm_speed_cap_mm_s():.0f} mm/s of Power {'High' if self.settings.power_high else 'Low'}")
+            raise ProtocolError(
+                ErrCode.SPEED_LIMIT,
+                f"|v| {np.linalg.norm(v) / MM:.1f} mm/s above the cap "
+                f"{self.arm_speed_cap_mm_s():.0f} mm/s of Power {'High' if self.settings.power_high else 'Low'}",
+            )
         self._require_motion_allowed(streaming_ok=True)
         if self.state == "MOVING":
             raise ProtocolError(ErrCode.MOVING, "a point motion is running: WAIT or STOP first")
@@ -303,8 +311,15 @@ class ControllerProgram:
             v = a.tcp_vel_m_s
         else:
             v = self.stream.v_m_s if self.stream is not None else np.zeros(3)
-        return (self.state, *np.degrees(a.q_rad), *kin.pose_to_xyzuvw(a.tcp_pose), *(np.asarray(v) / MM),
-                "HIGH" if self.settings.power_high else "LOW", self.error, self.stop_reason)
+        return (
+            self.state,
+            *np.degrees(a.q_rad),
+            *kin.pose_to_xyzuvw(a.tcp_pose),
+            *(np.asarray(v) / MM),
+            "HIGH" if self.settings.power_high else "LOW",
+            self.error,
+            self.stop_reason,
+        )
 
     def _cmd_status(self, req, t_s):
         return self.status_values()
@@ -325,7 +340,7 @@ class ControllerProgram:
         oldest = self._log_total - len(self.log)
         if first != int(first) or count != int(count) or first < oldest:
             raise ProtocolError(ErrCode.BAD_FIELD, f"first: entries before {oldest} were overwritten")
-        rows = self.log[int(first) - oldest:int(first) - oldest + int(count)]
+        rows = self.log[int(first) - oldest : int(first) - oldest + int(count)]
         return (self._log_total, len(rows), *[x for row in rows for x in row])
 
     def _cmd_workspace(self, req, t_s):
@@ -419,6 +434,7 @@ class ProgramLines:
     def send(self, line: str) -> None:
         if self.closed:
             from imuarm.robot import ConnectionLost
+
             raise ConnectionLost("simulated controller link is closed")
         self.program.handle_line(line, self.world.now())
 

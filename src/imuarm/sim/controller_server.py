@@ -20,8 +20,13 @@ class ControllerServer:
     Nothing here moves the arm: `poll(t_s)` moves bytes and lines between the sockets and the program.
     """
 
-    def __init__(self, program: ControllerProgram, host: str = "127.0.0.1", port: int = cp.COMMAND_PORT,
-                 monitor_port: int = cp.MONITOR_PORT) -> None:
+    def __init__(
+        self,
+        program: ControllerProgram,
+        host: str = "127.0.0.1",
+        port: int = cp.COMMAND_PORT,
+        monitor_port: int = cp.MONITOR_PORT,
+    ) -> None:
         self.program = program
         self._sel = selectors.DefaultSelector()
         self._cmd_listener = self._listen(host, port, "command")
@@ -43,8 +48,10 @@ class ControllerServer:
             sock.bind((host, port))
         except OSError as exc:
             sock.close()
-            raise OSError(f"cannot serve the {role} port on {host}:{port}: {exc.strerror}; "
-                          "is another controller running? choose another port") from None
+            raise OSError(
+                f"cannot serve the {role} port on {host}:{port}: {exc.strerror}; "
+                "is another controller running? choose another port"
+            ) from None
         sock.listen(4)
         sock.setblocking(False)
         self._sel.register(sock, selectors.EVENT_READ, role)
@@ -149,7 +156,9 @@ class ControllerServer:
                 del self._observers[conn]
 
     def close(self) -> None:
-        for sock in [self._cmd_listener, self._mon_listener, *self._observers] + ([self._client] if self._client else []):
+        for sock in [self._cmd_listener, self._mon_listener, *self._observers] + (
+            [self._client] if self._client else []
+        ):
             try:
                 sock.close()
             except OSError:

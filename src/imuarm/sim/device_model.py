@@ -32,8 +32,9 @@ _GYR_LSB_RAD_S = math.pi / 180.0 / chips.ITG3200_LSB_PER_DEG_S
 
 
 def _param(default, kind, unit, doc, lo=None, hi=None, choices=None, zero_diagonal=False, singular=None):
-    meta = dict(kind=kind, unit=unit, doc=doc, lo=lo, hi=hi, choices=choices, zero_diagonal=zero_diagonal,
-                singular=singular)
+    meta = dict(
+        kind=kind, unit=unit, doc=doc, lo=lo, hi=hi, choices=choices, zero_diagonal=zero_diagonal, singular=singular
+    )
     return field(default=default, metadata=meta)
 
 
@@ -83,11 +84,15 @@ def _check_mat3(x, meta, path):
     rows = _as_list(x)
     if rows is None or len(rows) != 3 or any(_as_list(r) is None or len(_as_list(r)) != 3 for r in rows):
         raise ValueError(f"{path}: expected 3×3 numbers (a list of 3 rows of 3), got {x!r}")
-    m = tuple(tuple(_check_number(v, meta, f"{path}[{i}][{j}]") for j, v in enumerate(_as_list(r)))
-              for i, r in enumerate(rows))
+    m = tuple(
+        tuple(_check_number(v, meta, f"{path}[{i}][{j}]") for j, v in enumerate(_as_list(r)))
+        for i, r in enumerate(rows)
+    )
     if meta["zero_diagonal"] and any(m[i][i] != 0.0 for i in range(3)):
-        raise ValueError(f"{path}: the diagonal must be 0 (only the 6 off-diagonal angles are used; "
-                         f"per-axis gain goes in scale_error), got {[m[i][i] for i in range(3)]}")
+        raise ValueError(
+            f"{path}: the diagonal must be 0 (only the 6 off-diagonal angles are used; "
+            f"per-axis gain goes in scale_error), got {[m[i][i] for i in range(3)]}"
+        )
     if meta["singular"] is not None:
         lo, hi = meta["singular"]
         sv = np.linalg.svd(np.array(m), compute_uv=False)
@@ -121,8 +126,14 @@ def _check_bool(x, meta, path):
     return x
 
 
-_CHECKS = {"float": _check_number, "vec3": _check_vec3, "mat3": _check_mat3, "int": _check_int,
-           "str": _check_str, "bool": _check_bool}
+_CHECKS = {
+    "float": _check_number,
+    "vec3": _check_vec3,
+    "mat3": _check_mat3,
+    "int": _check_int,
+    "str": _check_str,
+    "bool": _check_bool,
+}
 
 
 class _Section:
@@ -151,22 +162,43 @@ class AccelModel(_Section):
     """ADXL345 errors and settings (sensor board frame)."""
 
     SECTION: ClassVar[str] = "accel"
-    bias_m_s2: tuple = _param((-0.078, 0.109, 1.661), "vec3", "m/s²",
-                              "offset at the reference temperature (seed Table 1: −2, 3, 43 LSB)", -20.0, 20.0)
-    scale_error: tuple = _param((0.0099, 0.0293, -0.0183), "vec3", "fraction",
-                                "sensitivity error against 256 LSB/g (seed Table 1)", -0.5, 0.5)
-    misalignment_deg: tuple = _param(((0.0, 0.6, -0.4), (-0.5, 0.0, 0.8), (0.7, -0.3, 0.0)), "mat3", "deg",
-                                     "[i][j]: tilt of sensitive axis i toward board axis j; diagonal 0", -10.0, 10.0,
-                                     zero_diagonal=True)
-    noise_density_m_s2_sqrt_hz: tuple = _param((0.00284, 0.00284, 0.00422), "vec3", "m/s²/√Hz",
-                                               "white noise density (data sheet 290/290/430 µg/√Hz)", 0.0, 1.0)
-    bias_random_walk_m_s2_per_sqrt_s: tuple = _param((1e-4, 1e-4, 1e-4), "vec3", "m/s²/√s",
-                                                     "bias random walk: bias std grows as this × √t", 0.0, 0.1)
-    bias_tempco_m_s2_per_c: tuple = _param((0.0039, -0.0029, 0.0098), "vec3", "m/s²/°C",
-                                           "bias change per °C from temperature.reference_c (0.4, −0.3, 1 mg/°C)",
-                                           -0.1, 0.1)
-    range_g: int = _param(16, "int", "g", "DATA_FORMAT range (full resolution): 2, 4, 8 or 16",
-                          choices=chips.ADXL345_RANGES_G)
+    bias_m_s2: tuple = _param(
+        (-0.078, 0.109, 1.661),
+        "vec3",
+        "m/s²",
+        "offset at the reference temperature (seed Table 1: −2, 3, 43 LSB)",
+        -20.0,
+        20.0,
+    )
+    scale_error: tuple = _param(
+        (0.0099, 0.0293, -0.0183), "vec3", "fraction", "sensitivity error against 256 LSB/g (seed Table 1)", -0.5, 0.5
+    )
+    misalignment_deg: tuple = _param(
+        ((0.0, 0.6, -0.4), (-0.5, 0.0, 0.8), (0.7, -0.3, 0.0)),
+        "mat3",
+        "deg",
+        "[i][j]: tilt of sensitive axis i toward board axis j; diagonal 0",
+        -10.0,
+        10.0,
+        zero_diagonal=True,
+    )
+    noise_density_m_s2_sqrt_hz: tuple = _param(
+        (0.00284, 0.00284, 0.00422), "vec3", "m/s²/√Hz", "white noise density (data sheet 290/290/430 µg/√Hz)", 0.0, 1.0
+    )
+    bias_random_walk_m_s2_per_sqrt_s: tuple = _param(
+        (1e-4, 1e-4, 1e-4), "vec3", "m/s²/√s", "bias random walk: bias std grows as this × √t", 0.0, 0.1
+    )
+    bias_tempco_m_s2_per_c: tuple = _param(
+        (0.0039, -0.0029, 0.0098),
+        "vec3",
+        "m/s²/°C",
+        "bias change per °C from temperature.reference_c (0.4, −0.3, 1 mg/°C)",
+        -0.1,
+        0.1,
+    )
+    range_g: int = _param(
+        16, "int", "g", "DATA_FORMAT range (full resolution): 2, 4, 8 or 16", choices=chips.ADXL345_RANGES_G
+    )
 
 
 @dataclass(frozen=True)
@@ -174,24 +206,53 @@ class GyroModel(_Section):
     """ITG-3200 errors and settings (sensor board frame)."""
 
     SECTION: ClassVar[str] = "gyro"
-    bias_rad_s: tuple = _param((-0.0189, -0.0585, -0.0442), "vec3", "rad/s",
-                               "zero-rate offset at the reference temperature (seed Table 1: −16, −48, −36 LSB)",
-                               -1.0, 1.0)
-    scale_error: tuple = _param((-0.0287, -0.0364, -0.0364), "vec3", "fraction",
-                                "sensitivity error against 14.375 LSB/(°/s) (seed Table 1)", -0.5, 0.5)
-    misalignment_deg: tuple = _param(((0.0, -0.7, 0.5), (0.9, 0.0, -0.4), (-0.6, 0.8, 0.0)), "mat3", "deg",
-                                     "[i][j]: tilt of sensitive axis i toward board axis j; diagonal 0", -10.0, 10.0,
-                                     zero_diagonal=True)
-    g_sensitivity_rad_s_per_m_s2: tuple = _param(((1.8e-4, 0.5e-4, 0.0), (-0.4e-4, 1.5e-4, 0.3e-4),
-                                                  (0.2e-4, 0.0, 1.2e-4)), "mat3", "rad/s per m/s²",
-                                                 "G: rate error per specific force (≈0.1 °/s/g)", -0.01, 0.01)
-    noise_density_rad_s_sqrt_hz: tuple = _param((6.63e-4, 6.63e-4, 6.63e-4), "vec3", "rad/s/√Hz",
-                                                "white noise density (data sheet 0.038 °/s/√Hz)", 0.0, 0.1)
-    bias_random_walk_rad_s_per_sqrt_s: tuple = _param((2e-5, 2e-5, 2e-5), "vec3", "rad/s/√s",
-                                                      "bias random walk: bias std grows as this × √t", 0.0, 0.01)
-    bias_tempco_rad_s_per_c: tuple = _param((3.5e-4, -5.2e-4, 2.6e-4), "vec3", "rad/s/°C",
-                                            "bias change per °C from temperature.reference_c (≈0.02–0.03 °/s/°C)",
-                                            -0.01, 0.01)
+    bias_rad_s: tuple = _param(
+        (-0.0189, -0.0585, -0.0442),
+        "vec3",
+        "rad/s",
+        "zero-rate offset at the reference temperature (seed Table 1: −16, −48, −36 LSB)",
+        -1.0,
+        1.0,
+    )
+    scale_error: tuple = _param(
+        (-0.0287, -0.0364, -0.0364),
+        "vec3",
+        "fraction",
+        "sensitivity error against 14.375 LSB/(°/s) (seed Table 1)",
+        -0.5,
+        0.5,
+    )
+    misalignment_deg: tuple = _param(
+        ((0.0, -0.7, 0.5), (0.9, 0.0, -0.4), (-0.6, 0.8, 0.0)),
+        "mat3",
+        "deg",
+        "[i][j]: tilt of sensitive axis i toward board axis j; diagonal 0",
+        -10.0,
+        10.0,
+        zero_diagonal=True,
+    )
+    g_sensitivity_rad_s_per_m_s2: tuple = _param(
+        ((1.8e-4, 0.5e-4, 0.0), (-0.4e-4, 1.5e-4, 0.3e-4), (0.2e-4, 0.0, 1.2e-4)),
+        "mat3",
+        "rad/s per m/s²",
+        "G: rate error per specific force (≈0.1 °/s/g)",
+        -0.01,
+        0.01,
+    )
+    noise_density_rad_s_sqrt_hz: tuple = _param(
+        (6.63e-4, 6.63e-4, 6.63e-4), "vec3", "rad/s/√Hz", "white noise density (data sheet 0.038 °/s/√Hz)", 0.0, 0.1
+    )
+    bias_random_walk_rad_s_per_sqrt_s: tuple = _param(
+        (2e-5, 2e-5, 2e-5), "vec3", "rad/s/√s", "bias random walk: bias std grows as this × √t", 0.0, 0.01
+    )
+    bias_tempco_rad_s_per_c: tuple = _param(
+        (3.5e-4, -5.2e-4, 2.6e-4),
+        "vec3",
+        "rad/s/°C",
+        "bias change per °C from temperature.reference_c (≈0.02–0.03 °/s/°C)",
+        -0.01,
+        0.01,
+    )
     dlpf_code: int = _param(3, "int", "code", "DLPF_CFG 0..6 (256, 188, 98, 42, 20, 10, 5 Hz)", 0, 6)
     simulate_dlpf: bool = _param(True, "bool", "-", "apply a first-order low-pass at the DLPF bandwidth")
 
@@ -201,21 +262,36 @@ class MagModel(_Section):
     """HMC58x3 errors and settings (sensor board frame)."""
 
     SECTION: ClassVar[str] = "mag"
-    part: str = _param("HMC5883L", "str", "-", "'HMC5883L' or 'HMC5843' (same ID registers, other tables)",
-                       choices=chips.HMC_PARTS)
+    part: str = _param(
+        "HMC5883L", "str", "-", "'HMC5883L' or 'HMC5843' (same ID registers, other tables)", choices=chips.HMC_PARTS
+    )
     gain_code: int = _param(1, "int", "code", "CRB GN 0..7 (HMC5883L: 1090 LSB/Ga at 1)", 0, 7)
     rate_code: int = _param(6, "int", "code", "CRA DO 0..6 (HMC5883L: 75 Hz at 6)", 0, 6)
     hard_iron_ut: tuple = _param((8.0, -5.0, 12.0), "vec3", "µT", "h: offset of the reading", -1000.0, 1000.0)
-    soft_iron: tuple = _param(((1.02, 0.015, -0.01), (0.015, 0.98, 0.02), (-0.01, 0.02, 1.01)), "mat3", "-",
-                              "S: distortion of the field by the board, singular values in [0.5, 2]", -2.0, 2.0,
-                              singular=(0.5, 2.0))
-    scale_error: tuple = _param((0.015, -0.01, 0.02), "vec3", "fraction",
-                                "gain error against the data sheet's LSB/Ga", -0.5, 0.5)
-    misalignment_deg: tuple = _param(((0.0, 1.2, -0.8), (-0.9, 0.0, 1.0), (0.6, -1.1, 0.0)), "mat3", "deg",
-                                     "[i][j]: tilt of sensitive axis i toward board axis j; diagonal 0", -10.0, 10.0,
-                                     zero_diagonal=True)
-    noise_ut: tuple = _param((0.2, 0.2, 0.2), "vec3", "µT", "white noise std of one reading (2 mGa noise floor)",
-                             0.0, 100.0)
+    soft_iron: tuple = _param(
+        ((1.02, 0.015, -0.01), (0.015, 0.98, 0.02), (-0.01, 0.02, 1.01)),
+        "mat3",
+        "-",
+        "S: distortion of the field by the board, singular values in [0.5, 2]",
+        -2.0,
+        2.0,
+        singular=(0.5, 2.0),
+    )
+    scale_error: tuple = _param(
+        (0.015, -0.01, 0.02), "vec3", "fraction", "gain error against the data sheet's LSB/Ga", -0.5, 0.5
+    )
+    misalignment_deg: tuple = _param(
+        ((0.0, 1.2, -0.8), (-0.9, 0.0, 1.0), (0.6, -1.1, 0.0)),
+        "mat3",
+        "deg",
+        "[i][j]: tilt of sensitive axis i toward board axis j; diagonal 0",
+        -10.0,
+        10.0,
+        zero_diagonal=True,
+    )
+    noise_ut: tuple = _param(
+        (0.2, 0.2, 0.2), "vec3", "µT", "white noise std of one reading (2 mGa noise floor)", 0.0, 100.0
+    )
 
 
 @dataclass(frozen=True)
@@ -234,8 +310,9 @@ class MountingModel(_Section):
     """Pose of the sensor board in the device body frame."""
 
     SECTION: ClassVar[str] = "mounting"
-    rotation_zyx_deg: tuple = _param(_ZERO3, "vec3", "deg",
-                                     "yaw, pitch, roll of board→body: R_m = Rz(yaw) Ry(pitch) Rx(roll)", -180.0, 180.0)
+    rotation_zyx_deg: tuple = _param(
+        _ZERO3, "vec3", "deg", "yaw, pitch, roll of board→body: R_m = Rz(yaw) Ry(pitch) Rx(roll)", -180.0, 180.0
+    )
     offset_m: tuple = _param(_ZERO3, "vec3", "m", "r: board origin in the body frame (lever arm)", -2.0, 2.0)
 
 
@@ -247,8 +324,7 @@ class TemperatureModel(_Section):
     start_c: float = _param(25.0, "float", "°C", "temperature at power-on", -40.0, 85.0)
     warmup_rise_c: float = _param(3.0, "float", "°C", "self-heating rise (final − start)", -50.0, 50.0)
     warmup_time_constant_s: float = _param(300.0, "float", "s", "τ of the warm-up", 1e-3, 1e6)
-    reference_c: float = _param(25.0, "float", "°C", "temperature at which the biases are the given ones",
-                                -40.0, 85.0)
+    reference_c: float = _param(25.0, "float", "°C", "temperature at which the biases are the given ones", -40.0, 85.0)
 
 
 @dataclass(frozen=True)
@@ -257,8 +333,9 @@ class ClockModel(_Section):
 
     SECTION: ClassVar[str] = "clock"
     offset_s: float = _param(0.0, "float", "s", "counter value at power-on", 0.0, 1e6)
-    drift_ppm: float = _param(25.0, "float", "ppm", "counter rate error (+ = device clock runs fast)",
-                              -10000.0, 10000.0)
+    drift_ppm: float = _param(
+        25.0, "float", "ppm", "counter rate error (+ = device clock runs fast)", -10000.0, 10000.0
+    )
 
     def device_us(self, elapsed_s: float) -> float:
         """Device time in µs (not wrapped) after elapsed_s of true time since power-on.
@@ -276,8 +353,10 @@ class ClockModel(_Section):
         return (device_us - self.offset_s * 1e6) / (1e6 + self.drift_ppm)
 
 
-_SECTIONS = {cls.SECTION: cls for cls in (AccelModel, GyroModel, MagModel, EnvironmentModel, MountingModel,
-                                          TemperatureModel, ClockModel)}
+_SECTIONS = {
+    cls.SECTION: cls
+    for cls in (AccelModel, GyroModel, MagModel, EnvironmentModel, MountingModel, TemperatureModel, ClockModel)
+}
 
 # ---------------------------------------------------------------------------------------------------------------------
 # Truth in the form a calibration solver estimates.
@@ -356,14 +435,26 @@ class DeviceModel:
         """A perfect device: no bias, scale error, misalignment, noise, drift, iron or clock error; default chip
         settings and environment. The starting point of hand-computed tests."""
         return cls(
-            accel=AccelModel(bias_m_s2=_ZERO3, scale_error=_ZERO3, misalignment_deg=_ZERO33,
-                             noise_density_m_s2_sqrt_hz=_ZERO3, bias_random_walk_m_s2_per_sqrt_s=_ZERO3,
-                             bias_tempco_m_s2_per_c=_ZERO3),
-            gyro=GyroModel(bias_rad_s=_ZERO3, scale_error=_ZERO3, misalignment_deg=_ZERO33,
-                           g_sensitivity_rad_s_per_m_s2=_ZERO33, noise_density_rad_s_sqrt_hz=_ZERO3,
-                           bias_random_walk_rad_s_per_sqrt_s=_ZERO3, bias_tempco_rad_s_per_c=_ZERO3),
-            mag=MagModel(hard_iron_ut=_ZERO3, soft_iron=_EYE33, scale_error=_ZERO3, misalignment_deg=_ZERO33,
-                         noise_ut=_ZERO3),
+            accel=AccelModel(
+                bias_m_s2=_ZERO3,
+                scale_error=_ZERO3,
+                misalignment_deg=_ZERO33,
+                noise_density_m_s2_sqrt_hz=_ZERO3,
+                bias_random_walk_m_s2_per_sqrt_s=_ZERO3,
+                bias_tempco_m_s2_per_c=_ZERO3,
+            ),
+            gyro=GyroModel(
+                bias_rad_s=_ZERO3,
+                scale_error=_ZERO3,
+                misalignment_deg=_ZERO33,
+                g_sensitivity_rad_s_per_m_s2=_ZERO33,
+                noise_density_rad_s_sqrt_hz=_ZERO3,
+                bias_random_walk_rad_s_per_sqrt_s=_ZERO3,
+                bias_tempco_rad_s_per_c=_ZERO3,
+            ),
+            mag=MagModel(
+                hard_iron_ut=_ZERO3, soft_iron=_EYE33, scale_error=_ZERO3, misalignment_deg=_ZERO33, noise_ut=_ZERO3
+            ),
             temperature=TemperatureModel(warmup_rise_c=0.0),
             clock=ClockModel(offset_s=0.0, drift_ppm=0.0),
         )
@@ -372,11 +463,15 @@ class DeviceModel:
     def random(cls, seed) -> DeviceModel:
         """A random but plausible device around the default's orders of magnitude (seeded)."""
         rng = np.random.default_rng(seed)
-        return cls(accel=_random_accel(rng), gyro=_random_gyro(rng), mag=_random_mag(rng),
-                   temperature=TemperatureModel(start_c=float(rng.uniform(18.0, 30.0)),
-                                                warmup_rise_c=float(rng.uniform(1.0, 6.0))),
-                   clock=ClockModel(offset_s=float(rng.uniform(0.0, 100.0)),
-                                    drift_ppm=float(rng.uniform(-50.0, 50.0))))
+        return cls(
+            accel=_random_accel(rng),
+            gyro=_random_gyro(rng),
+            mag=_random_mag(rng),
+            temperature=TemperatureModel(
+                start_c=float(rng.uniform(18.0, 30.0)), warmup_rise_c=float(rng.uniform(1.0, 6.0))
+            ),
+            clock=ClockModel(offset_s=float(rng.uniform(0.0, 100.0)), drift_ppm=float(rng.uniform(-50.0, 50.0))),
+        )
 
     # --- serialisation -----------------------------------------------------------------------------------------------
     def to_dict(self) -> dict:
@@ -415,8 +510,10 @@ class DeviceModel:
         Path(path).write_text(self.to_yaml_text(), encoding="utf-8")
 
     def to_yaml_text(self) -> str:
-        lines = ["# imuarm simulated device model; fields, units and defaults: docs/simulator.md",
-                 f"version: {FORMAT_VERSION}"]
+        lines = [
+            "# imuarm simulated device model; fields, units and defaults: docs/simulator.md",
+            f"version: {FORMAT_VERSION}",
+        ]
         for name in _SECTIONS:
             section = getattr(self, name)
             lines.append(f"{name}:")
@@ -452,8 +549,11 @@ class DeviceModel:
         gm = self.gyro
         k = np.diag(1.0 + np.array(gm.scale_error)) @ misalignment_matrix(gm.misalignment_deg)
         g = np.array(gm.g_sensitivity_rad_s_per_m_s2)
-        return GyroTruth(self._biased(gm.bias_rad_s, gm.bias_tempco_rad_s_per_c, temp_c),
-                         self._in_frame(k, frame), self._in_frame(g, frame))
+        return GyroTruth(
+            self._biased(gm.bias_rad_s, gm.bias_tempco_rad_s_per_c, temp_c),
+            self._in_frame(k, frame),
+            self._in_frame(g, frame),
+        )
 
     def mag_truth(self, frame: str = "sensor") -> MagTruth:
         """True magnetometer model: K = diag(1 + s) · M · S, offset = hard iron."""
@@ -539,7 +639,8 @@ def _random_gyro(rng):
         g_sensitivity_rad_s_per_m_s2=tuple(_tup(row) for row in g_sens),
         noise_density_rad_s_sqrt_hz=_tup(np.array(d.noise_density_rad_s_sqrt_hz) * rng.uniform(0.8, 1.25, 3)),
         bias_random_walk_rad_s_per_sqrt_s=_tup(
-            np.array(d.bias_random_walk_rad_s_per_sqrt_s) * rng.uniform(0.5, 2.0, 3)),
+            np.array(d.bias_random_walk_rad_s_per_sqrt_s) * rng.uniform(0.5, 2.0, 3)
+        ),
         bias_tempco_rad_s_per_c=_tup(rng.uniform(-0.03, 0.03, 3) * _DEG),
         dlpf_code=d.dlpf_code,
         simulate_dlpf=d.simulate_dlpf,
@@ -551,7 +652,9 @@ def _random_mag(rng):
     off = rng.uniform(-0.03, 0.03, (3, 3))
     soft = np.eye(3) + 0.5 * (off + off.T)  # symmetric, as the soft iron of a fixed board is
     return MagModel(
-        part=d.part, gain_code=d.gain_code, rate_code=d.rate_code,
+        part=d.part,
+        gain_code=d.gain_code,
+        rate_code=d.rate_code,
         hard_iron_ut=_tup(rng.uniform(-15.0, 15.0, 3)),
         soft_iron=tuple(_tup(row) for row in soft),
         scale_error=_tup(rng.uniform(-0.03, 0.03, 3)),

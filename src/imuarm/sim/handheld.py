@@ -40,9 +40,9 @@ class DeviceCounters:
 @dataclass
 class _Stream:
     content: int = 0
-    next_k: int = 0          # index of the next sample on the device's timer
-    t0_dev_us: float = 0.0   # device time of sample 0
-    mag_index: int = -1      # last magnetometer conversion read
+    next_k: int = 0  # index of the next sample on the device's timer
+    t0_dev_us: float = 0.0  # device time of sample 0
+    mag_index: int = -1  # last magnetometer conversion read
     mag_last: tuple = (0, 0, 0)
     flags_extra: int = 0
 
@@ -111,8 +111,22 @@ class VirtualHandheld:
         s = self.settings
         caps = 0x02 | (0x01 if self.attitude_source is not None else 0)
         return m.AckStatus.OK, m.IdentifyInfo(
-            self.device_id, *FW_VERSION, fr.PROTOCOL_VERSION, m.SCHEMA_HASH, 1, 1, int(self.mag_part), caps,
-            s.rate_hz, s.acc_range_g, s.gyr_dlpf, s.mag_gain, s.mag_rate, self._stream.content, CALIB_SIZE)
+            self.device_id,
+            *FW_VERSION,
+            fr.PROTOCOL_VERSION,
+            m.SCHEMA_HASH,
+            1,
+            1,
+            int(self.mag_part),
+            caps,
+            s.rate_hz,
+            s.acc_range_g,
+            s.gyr_dlpf,
+            s.mag_gain,
+            s.mag_rate,
+            self._stream.content,
+            CALIB_SIZE,
+        )
 
     def _cmd_start_stream(self, cmd: m.StartStream, t_s: float):
         if cmd.content & ~0x03 or cmd.content == 0:
@@ -170,12 +184,14 @@ class VirtualHandheld:
     def _cmd_read_calib(self, cmd: m.ReadCalib, t_s: float):
         if cmd.length > m.CALIB_CHUNK_MAX or cmd.offset + cmd.length > CALIB_SIZE:
             return m.AckStatus.INVALID_ARGUMENT, None
-        return m.AckStatus.OK, m.CalibData(cmd.offset, cmd.length, bytes(self.calib[cmd.offset:cmd.offset + cmd.length]))
+        return m.AckStatus.OK, m.CalibData(
+            cmd.offset, cmd.length, bytes(self.calib[cmd.offset : cmd.offset + cmd.length])
+        )
 
     def _cmd_write_calib(self, cmd: m.WriteCalib, t_s: float):
         if cmd.length > m.CALIB_CHUNK_MAX or cmd.offset + cmd.length > CALIB_SIZE:
             return m.AckStatus.INVALID_ARGUMENT, None
-        self.calib[cmd.offset:cmd.offset + cmd.length] = cmd.data
+        self.calib[cmd.offset : cmd.offset + cmd.length] = cmd.data
         return m.AckStatus.OK, m.CalibWritten(cmd.offset, cmd.length)
 
     # ---- device → host ---------------------------------------------------------------------------------------
@@ -183,8 +199,13 @@ class VirtualHandheld:
     def status(self) -> m.Status:
         """The STATUS record now (counters saturate as the firmware's do)."""
         c = self.counters
-        return m.Status(c.faults, min(c.i2c_errors, 0xFFFF), min(c.rx_bad_frames, 0xFFFF),
-                        min(c.tx_overruns, 0xFFFF), min(c.samples, 0xFFFFFFFF))
+        return m.Status(
+            c.faults,
+            min(c.i2c_errors, 0xFFFF),
+            min(c.rx_bad_frames, 0xFFFF),
+            min(c.tx_overruns, 0xFFFF),
+            min(c.samples, 0xFFFFFFFF),
+        )
 
     def _ack(self, frame: fr.Frame, status: m.AckStatus, t_s: float, data: bytes = b"") -> None:
         self._send(m.MsgType.ACK, m.Ack(frame.type, frame.seq, int(status), data).pack(), t_s)
@@ -221,8 +242,9 @@ class VirtualHandheld:
             flags |= m.SampleFlag.MAG_FRESH
         self.counters.samples += 1
         if st.content & m.StreamContent.SAMPLES:
-            sample = m.Sample(tuple(int(v) for v in raw.acc), tuple(int(v) for v in raw.gyr), st.mag_last,
-                              int(raw.temp), flags)
+            sample = m.Sample(
+                tuple(int(v) for v in raw.acc), tuple(int(v) for v in raw.gyr), st.mag_last, int(raw.temp), flags
+            )
             self._send(m.MsgType.SAMPLE, sample.pack(), t_s)
         if st.content & m.StreamContent.ATTITUDE:
             att = self.attitude_source.update(raw, t_s)
@@ -230,13 +252,18 @@ class VirtualHandheld:
 
     def _configure_sensor(self) -> None:
         s = self.settings
-        self.sensor.configure(acc_range_g=s.acc_range_g, gyr_dlpf=s.gyr_dlpf, mag_gain=s.mag_gain,
-                              mag_rate=s.mag_rate)
+        self.sensor.configure(acc_range_g=s.acc_range_g, gyr_dlpf=s.gyr_dlpf, mag_gain=s.mag_gain, mag_rate=s.mag_rate)
         self.sensor.set_rate(s.rate_hz)
 
 
-def make_handheld(model_path: str | None = None, seed: int = 0, motion=None, faults: LinkFaults | None = None,
-                  model=None, device_id: int | None = None) -> VirtualHandheld:
+def make_handheld(
+    model_path: str | None = None,
+    seed: int = 0,
+    motion=None,
+    faults: LinkFaults | None = None,
+    model=None,
+    device_id: int | None = None,
+) -> VirtualHandheld:
     """A virtual handheld: the device model from a YAML file, or given, or drawn at random from `seed`.
 
     motion defaults to lying still, flat on a table; faults to a perfect link.
@@ -249,7 +276,10 @@ def make_handheld(model_path: str | None = None, seed: int = 0, motion=None, fau
         model = DeviceModel.from_yaml(model_path) if model_path else DeviceModel.random(seed)
     sensor = ImuSimulator(model, seed=seed)
     return VirtualHandheld(
-        sensor=sensor, motion=motion or StaticMotion((1.0, 0.0, 0.0, 0.0)),
+        sensor=sensor,
+        motion=motion or StaticMotion((1.0, 0.0, 0.0, 0.0)),
         clock=model.clock,
-        mag_part=m.MagPart[model.mag.part], device_id=0x1A2B0000 + (seed & 0xFFFF) if device_id is None else device_id,
-        faults=faults or LinkFaults(seed=seed))
+        mag_part=m.MagPart[model.mag.part],
+        device_id=0x1A2B0000 + (seed & 0xFFFF) if device_id is None else device_id,
+        faults=faults or LinkFaults(seed=seed),
+    )

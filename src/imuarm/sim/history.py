@@ -31,8 +31,9 @@ class JointHistory:
     def span_s(self) -> tuple[float, float]:
         return float(self._t[0]), float(self._t[self._n - 1])
 
-    def append(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
-               qdd_left: np.ndarray | None = None) -> None:
+    def append(
+        self, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, qdd_left: np.ndarray | None = None
+    ) -> None:
         qdd_left = qdd if qdd_left is None else qdd_left
         for k in range(len(t)):
             if self._n and t[k] - self._t[self._n - 1] < MIN_KNOT_GAP_S:
@@ -49,25 +50,27 @@ class JointHistory:
 
     def _compact(self) -> None:
         """Drop knots older than keep_s (keeping one before), growing the buffer if the window needs it."""
-        first = max(int(np.searchsorted(self._t[:self._n], self._t[self._n - 1] - self.keep_s)) - 1, 0)
+        first = max(int(np.searchsorted(self._t[: self._n], self._t[self._n - 1] - self.keep_s)) - 1, 0)
         keep = self._n - first
         if keep > len(self._t) // 2:
             self._t = np.concatenate([self._t, np.zeros(len(self._t))])
             self._x = np.concatenate([self._x, np.zeros_like(self._x)])
-        self._t[:keep], self._x[:keep] = self._t[first:self._n], self._x[first:self._n]
+        self._t[:keep], self._x[:keep] = self._t[first : self._n], self._x[first : self._n]
         self._n = keep
 
     def knots(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        x = self._x[:self._n]
-        return self._t[:self._n].copy(), x[:, 0].copy(), x[:, 1].copy(), x[:, 2].copy()
+        x = self._x[: self._n]
+        return self._t[: self._n].copy(), x[:, 0].copy(), x[:, 1].copy(), x[:, 2].copy()
 
     def at(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q, q̇, q̈) at t_s, which must lie within the kept history."""
         t_first, t_last = float(self._t[0]), float(self._t[self._n - 1])
         if not t_first - 1e-9 <= t_s <= t_last + 1e-9:
-            raise ValueError(f"t_s = {t_s:.6f} s is outside the arm's history [{t_first:.6f}, {t_last:.6f}] s: "
-                             "advance the arm first, or ask for a more recent time")
-        i = int(np.searchsorted(self._t[:self._n], t_s, side="right")) - 1
+            raise ValueError(
+                f"t_s = {t_s:.6f} s is outside the arm's history [{t_first:.6f}, {t_last:.6f}] s: "
+                "advance the arm first, or ask for a more recent time"
+            )
+        i = int(np.searchsorted(self._t[: self._n], t_s, side="right")) - 1
         if i >= self._n - 1 or i < 0:
             k = self._n - 1 if i >= 0 else 0
             return self._x[k, 0].copy(), self._x[k, 1].copy(), self._x[k, 2].copy()
@@ -81,9 +84,9 @@ def quintic(t0: float, x0: np.ndarray, t1: float, x1: np.ndarray, t: float):
     # q = q0 + v0 τ + ½a0 τ² + c3 τ³ + c4 τ⁴ + c5 τ⁵; with Δ = q1 − q0 − v0 h − ½a0 h², Δv = v1 − v0 − a0 h,
     # Δa = a1 − a0:  c3 h³ = 10Δ − 4Δv h + ½Δa h²,  c4 h⁴ = −15Δ + 7Δv h − Δa h²,  c5 h⁵ = 6Δ − 3Δv h + ½Δa h²
     d, dv, da = q1 - q0 - v0 * h - 0.5 * a0 * h * h, v1 - v0 - a0 * h, a1 - a0
-    c3 = (10 * d - 4 * dv * h + 0.5 * da * h * h) / h ** 3
-    c4 = (-15 * d + 7 * dv * h - da * h * h) / h ** 4
-    c5 = (6 * d - 3 * dv * h + 0.5 * da * h * h) / h ** 5
+    c3 = (10 * d - 4 * dv * h + 0.5 * da * h * h) / h**3
+    c4 = (-15 * d + 7 * dv * h - da * h * h) / h**4
+    c5 = (6 * d - 3 * dv * h + 0.5 * da * h * h) / h**5
     q = q0 + tau * (v0 + tau * (0.5 * a0 + tau * (c3 + tau * (c4 + tau * c5))))
     qd = v0 + tau * (a0 + tau * (3 * c3 + tau * (4 * c4 + tau * 5 * c5)))
     qdd = a0 + tau * (6 * c3 + tau * (12 * c4 + tau * 20 * c5))

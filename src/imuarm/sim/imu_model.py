@@ -187,8 +187,9 @@ class ImuSimulator:
         """Move time to t_s: random walks grow by σ·√dt·n (two 3-vectors drawn on every call)."""
         dt = t_s - self._t_last
         if not math.isfinite(dt) or dt < 0:
-            raise ValueError(f"t_s: {t_s} s is before the previous measurement at {self._t_last} s; "
-                             "time must not go backwards")
+            raise ValueError(
+                f"t_s: {t_s} s is before the previous measurement at {self._t_last} s; time must not go backwards"
+            )
         n = self._rng.standard_normal(6)
         self._walk_acc = self._walk_acc + self._acc_rw * math.sqrt(dt) * n[0:3]
         self._walk_gyr = self._walk_gyr + self._gyr_rw * math.sqrt(dt) * n[3:6]
@@ -238,7 +239,8 @@ class ImuSimulator:
             flags |= FLAG_MAG_OVERFLOW
             mag = np.where(overflow, chips.HMC_OVERFLOW, mag)
         # TEMP_OUT = 280·(T − 35) − 13200
-        raw_t = round(chips.ITG3200_TEMP_LSB_PER_C * (temp_c - chips.ITG3200_TEMP_REFERENCE_C)
-                      + chips.ITG3200_TEMP_OFFSET_LSB)
+        raw_t = round(
+            chips.ITG3200_TEMP_LSB_PER_C * (temp_c - chips.ITG3200_TEMP_REFERENCE_C) + chips.ITG3200_TEMP_OFFSET_LSB
+        )
         temp = min(max(raw_t, -32768), 32767)
         return RawCounts(acc.astype(np.int16), gyr.astype(np.int16), mag.astype(np.int16), temp, flags)

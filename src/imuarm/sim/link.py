@@ -16,8 +16,9 @@ class SimLink:
     (``device.advance``), in a World its ``World.device_link()`` advances arm and device together.
     """
 
-    def __init__(self, device: VirtualHandheld, clock: ManualClock | None = None,
-                 advance: Callable[[float], bytes] | None = None) -> None:
+    def __init__(
+        self, device: VirtualHandheld, clock: ManualClock | None = None, advance: Callable[[float], bytes] | None = None
+    ) -> None:
         self.device = device
         self.clock = clock or ManualClock()
         self._advance = advance or device.advance

@@ -157,7 +157,8 @@ class Rotate:
             raise ValueError(
                 f"Rotate.angle_rad: {abs(self.angle_rad):.6g} rad is too short to reach {self.rate_rad_s:.6g} rad/s "
                 f"with ramp_s = {self.ramp_s:.6g} s (needs >= rate·ramp = {self.rate_rad_s * self.ramp_s:.6g} rad); "
-                "lower the rate or the ramp")
+                "lower the rate or the ramp"
+            )
 
     @property
     def duration_s(self) -> float:
@@ -217,7 +218,7 @@ class Translate:
         T = self.duration_s
         u = min(max(tau_s / T, 0.0), 1.0)
         # Minimum jerk: s(u) = 10u³ − 15u⁴ + 6u⁵, zero velocity and acceleration at both ends.
-        s = u ** 3 * (10.0 - 15.0 * u + 6.0 * u * u)
+        s = u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
         ds = 30.0 * u * u * (1.0 - u) ** 2 / T
         dds = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / (T * T)
         d = np.array(self.displacement_m)
@@ -293,8 +294,9 @@ class ReplayMotion:
         self._t = t
         self._q = self._prepare_quaternions(q_wxyz, t.size)
         # Rotation vector of each interval in the body frame of its first sample.
-        self._rotvec = np.array([quat.to_rotvec(quat.multiply(quat.conjugate(a), b))
-                                 for a, b in zip(self._q[:-1], self._q[1:])])
+        self._rotvec = np.array(
+            [quat.to_rotvec(quat.multiply(quat.conjugate(a), b)) for a, b in zip(self._q[:-1], self._q[1:])]
+        )
         self._spline = None
         if pos_m is not None:
             pos = np.asarray(pos_m, dtype=float)

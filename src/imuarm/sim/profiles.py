@@ -41,10 +41,10 @@ class Profile:
     """Path parameter s(t) made of constant-acceleration pieces; at rest at its first s before t0_s, at s_end after."""
 
     t0_s: float
-    tau_s: np.ndarray   # piece starts relative to t0_s, tau_s[0] = 0
-    s0: np.ndarray      # s at each piece start
-    v0: np.ndarray      # ds/dt at each piece start (1/s)
-    acc: np.ndarray     # d²s/dt² within each piece (1/s²)
+    tau_s: np.ndarray  # piece starts relative to t0_s, tau_s[0] = 0
+    s0: np.ndarray  # s at each piece start
+    v0: np.ndarray  # ds/dt at each piece start (1/s)
+    acc: np.ndarray  # d²s/dt² within each piece (1/s²)
     duration_s: float
     decel_rel_s: float  # start of the final deceleration, relative to t0_s
     accel_rel_s: float  # end of the initial acceleration, relative to t0_s
@@ -59,8 +59,17 @@ class Profile:
         return self.t0_s + self.decel_rel_s
 
     def shifted(self, t0_s: float) -> Profile:
-        return Profile(t0_s, self.tau_s, self.s0, self.v0, self.acc, self.duration_s, self.decel_rel_s,
-                        self.accel_rel_s, self.s_end)
+        return Profile(
+            t0_s,
+            self.tau_s,
+            self.s0,
+            self.v0,
+            self.acc,
+            self.duration_s,
+            self.decel_rel_s,
+            self.accel_rel_s,
+            self.s_end,
+        )
 
     def at(self, t_s: ArrayLike, left: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(s, ds/dt, d²s/dt²) at the times t_s (array); `left`: d²s/dt² just before t_s where it jumps.
@@ -77,8 +86,9 @@ class Profile:
         s = self.s0[i] + self.v0[i] * h + 0.5 * self.acc[i] * h * h
         v = self.v0[i] + self.acc[i] * h
         a = self.acc[i] + 0.0 * h
-        before, after = (tau + e <= 0.0, tau + e > self.duration_s) if left else \
-            (tau + e < 0.0, tau + e >= self.duration_s)
+        before, after = (
+            (tau + e <= 0.0, tau + e > self.duration_s) if left else (tau + e < 0.0, tau + e >= self.duration_s)
+        )
         s = np.where(before, self.s0[0], np.where(after, self.s_end, s))
         rest = before | after
         return s, np.where(rest, 0.0, v), np.where(rest, 0.0, a)
@@ -92,10 +102,28 @@ class Profile:
         dur, hold_s = v / decel, max(float(hold_s), 0.0)
         s_brake = s + v * hold_s
         if hold_s <= MIN_KNOT_GAP_S:
-            return Profile(t_s, np.zeros(1), np.array([s]), np.array([v]), np.array([-decel]), dur, 0.0, 0.0,
-                            s + v * v / (2.0 * decel))
-        return Profile(t_s, np.array([0.0, hold_s]), np.array([s, s_brake]), np.array([v, v]),
-                        np.array([0.0, -decel]), hold_s + dur, hold_s, 0.0, s_brake + v * v / (2.0 * decel))
+            return Profile(
+                t_s,
+                np.zeros(1),
+                np.array([s]),
+                np.array([v]),
+                np.array([-decel]),
+                dur,
+                0.0,
+                0.0,
+                s + v * v / (2.0 * decel),
+            )
+        return Profile(
+            t_s,
+            np.array([0.0, hold_s]),
+            np.array([s, s_brake]),
+            np.array([v, v]),
+            np.array([0.0, -decel]),
+            hold_s + dur,
+            hold_s,
+            0.0,
+            s_brake + v * v / (2.0 * decel),
+        )
 
 
 def trapezoid(v: float, a: float, d: float) -> Profile:
@@ -107,8 +135,17 @@ def trapezoid(v: float, a: float, d: float) -> Profile:
     ta, td = vp / a, vp / d
     sa, sd = 0.5 * vp * ta, 0.5 * vp * td
     tc = max(0.0, (1.0 - sa - sd) / vp)
-    return Profile(0.0, np.array([0.0, ta, ta + tc]), np.array([0.0, sa, sa + vp * tc]), np.array([0.0, vp, vp]),
-                    np.array([a, 0.0, -d]), ta + tc + td, ta + tc, ta, 1.0)
+    return Profile(
+        0.0,
+        np.array([0.0, ta, ta + tc]),
+        np.array([0.0, sa, sa + vp * tc]),
+        np.array([0.0, vp, vp]),
+        np.array([a, 0.0, -d]),
+        ta + tc + td,
+        ta + tc,
+        ta,
+        1.0,
+    )
 
 
 # -------------------------------------------------------------------------------------------------------- motions
@@ -121,8 +158,8 @@ class JointMotion:
     q0: np.ndarray
     dq: np.ndarray
     profile: Profile
-    decel: float        # ds/dt deceleration used by stop()
-    t_take_s: float     # when the controller takes it from the queue
+    decel: float  # ds/dt deceleration used by stop()
+    t_take_s: float  # when the controller takes it from the queue
     is_linear = False
 
     def joints(self, t_s: np.ndarray):
@@ -143,7 +180,7 @@ class LinearMotion:
     profile: Profile
     decel: float
     t_take_s: float
-    blend_out: bool     # CP and a target away from the wrist singularity: the next line may blend in
+    blend_out: bool  # CP and a target away from the wrist singularity: the next line may blend in
     is_linear = True
 
 
@@ -176,8 +213,11 @@ def chain_motion(chain: list[LinearMotion], t_s: np.ndarray):
     prod, w, al = np.tile(np.eye(3), (n, 1, 1)), np.zeros((n, 3)), np.zeros((n, 2, 3))
     for m, (s, sd, sdd, sdd_left) in reversed(list(zip(chain, prof))):
         u = np.einsum("nji,j->ni", prod, m.phi)
-        al = (al + u[:, None, :] * np.stack([sdd, sdd_left], axis=1)[..., None]
-              - kin.cross(w, u * sd[:, None])[:, None, :])
+        al = (
+            al
+            + u[:, None, :] * np.stack([sdd, sdd_left], axis=1)[..., None]
+            - kin.cross(w, u * sd[:, None])[:, None, :]
+        )
         w = w + u * sd[:, None]
         prod = Rotation.from_rotvec(s[:, None] * m.phi).as_matrix() @ prod
     rot = first.r0 @ prod

@@ -29,8 +29,14 @@ def _serve(loop: RealtimeLoop, seconds: float | None) -> None:
         loop.stop()
 
 
-def serve_device(model_path: str | None = None, seed: int = 0, faults_path: str | None = None, speed: float = 1.0,
-                 link: str | None = None, seconds: float | None = None) -> None:
+def serve_device(
+    model_path: str | None = None,
+    seed: int = 0,
+    faults_path: str | None = None,
+    speed: float = 1.0,
+    link: str | None = None,
+    seconds: float | None = None,
+) -> None:
     """The virtual handheld alone on a pseudo-terminal (`link`: also a symlink to it, a stable port name)."""
     faults = load_faults(faults_path, seed=seed) if faults_path else None
     device = make_handheld(model_path=model_path, seed=seed, faults=faults)
@@ -40,14 +46,21 @@ def serve_device(model_path: str | None = None, seed: int = 0, faults_path: str 
     _serve(pty, seconds)
 
 
-def serve_cell(model_path: str | None = None, seed: int = 0, faults_path: str | None = None, speed: float = 1.0,
-               link: str | None = None, seconds: float | None = None, host: str = "127.0.0.1",
-               port: int = cp.COMMAND_PORT, monitor_port: int = cp.MONITOR_PORT) -> None:
+def serve_cell(
+    model_path: str | None = None,
+    seed: int = 0,
+    faults_path: str | None = None,
+    speed: float = 1.0,
+    link: str | None = None,
+    seconds: float | None = None,
+    host: str = "127.0.0.1",
+    port: int = cp.COMMAND_PORT,
+    monitor_port: int = cp.MONITOR_PORT,
+) -> None:
     """The whole cell: the handheld on a pseudo-terminal, the controller on TCP host:port (monitor: monitor_port;
     0 picks free ports). faults_path: a schedule for the device and the controller links (docs/simulator.md)."""
     schedule = load_fault_schedule(faults_path) if faults_path else {"device": [], "controller": []}
-    cell = SimCell.create(seed=seed, model_path=model_path,
-                          faults=LinkFaults(schedule=schedule["device"], seed=seed))
+    cell = SimCell.create(seed=seed, model_path=model_path, faults=LinkFaults(schedule=schedule["device"], seed=seed))
     rt = cell.serve(speed=speed, host=host, port=port, monitor_port=monitor_port, pty_link=link)
     rt.server.faults = schedule["controller"]
     _announce(f"virtual handheld on {rt.port_path}")

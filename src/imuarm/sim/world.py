@@ -22,8 +22,9 @@ from imuarm.sim.motion import MotionSource, MotionState
 __all__ = ["AnchoredMotion", "World", "WorldClock", "base_to_earth_transform"]
 
 
-def base_to_earth_transform(yaw_rad: float = 0.0, pitch_rad: float = 0.0, roll_rad: float = 0.0,
-                            pos_m: ArrayLike = (0.0, 0.0, 0.0)) -> np.ndarray:
+def base_to_earth_transform(
+    yaw_rad: float = 0.0, pitch_rad: float = 0.0, roll_rad: float = 0.0, pos_m: ArrayLike = (0.0, 0.0, 0.0)
+) -> np.ndarray:
     """4×4 pose of the robot base in ENU earth: R = Rz(yaw)·Ry(pitch)·Rx(roll), origin at pos_m.
 
     Yaw turns base x away from east (towards north for yaw > 0); pitch and roll are the base's tilt, which
@@ -31,9 +32,11 @@ def base_to_earth_transform(yaw_rad: float = 0.0, pitch_rad: float = 0.0, roll_r
     """
     cy, sy, cp, sp, cr, sr = (f(a) for a in (yaw_rad, pitch_rad, roll_rad) for f in (math.cos, math.sin))
     t = np.eye(4)
-    t[:3, :3] = [[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                 [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                 [-sp, cp * sr, cp * cr]]
+    t[:3, :3] = [
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ]
     t[:3, 3] = np.asarray(pos_m, dtype=float)
     return t
 
@@ -55,8 +58,14 @@ class AnchoredMotion:
     def state(self, t_s: float) -> MotionState:
         h = self.source.state(t_s)
         r = self._r_a
-        return MotionState(quat_multiply(self._q_a, h.q_wxyz), h.omega_body_rad_s, r @ h.acc_earth_m_s2,
-                           r @ h.pos_earth_m + self._p_a, r @ h.vel_earth_m_s, h.alpha_body_rad_s2)
+        return MotionState(
+            quat_multiply(self._q_a, h.q_wxyz),
+            h.omega_body_rad_s,
+            r @ h.acc_earth_m_s2,
+            r @ h.pos_earth_m + self._p_a,
+            r @ h.vel_earth_m_s,
+            h.alpha_body_rad_s2,
+        )
 
 
 class WorldClock:
@@ -85,8 +94,9 @@ class World:
     """Owns the clock, the arm and the handheld. The handheld keeps the motion it has until it is mounted on the
     flange (``mount_on_flange``) or taken in a hand (``take_in_hand``)."""
 
-    def __init__(self, arm: ArmSim, device: VirtualHandheld, base_to_earth: ArrayLike | None = None,
-                 t0_s: float = 0.0) -> None:
+    def __init__(
+        self, arm: ArmSim, device: VirtualHandheld, base_to_earth: ArrayLike | None = None, t0_s: float = 0.0
+    ) -> None:
         self.arm = arm
         self.device = device
         self.base_to_earth = _check_transform(np.eye(4) if base_to_earth is None else base_to_earth, "base_to_earth")

@@ -8,12 +8,40 @@ docs/teleop.md describes the laws and every setting, docs/safety.md the supervis
 
 from imuarm.teleop.config import AXES, MODES, TeleopConfig, parameter_table
 from imuarm.teleop.laws import ControlLaw, LawOutput, law_angles, velocity_commands, within_deadbands, wrap_angle
-from imuarm.teleop.supervisor import (Code, Command, CommandKind, Intervention, State, Supervisor, SupervisorInputs,
-                                      SupervisorStatus, Teleop, braking_speed, send)
+from imuarm.teleop.supervisor import (
+    Code,
+    Command,
+    CommandKind,
+    Intervention,
+    State,
+    Supervisor,
+    SupervisorInputs,
+    SupervisorStatus,
+    Teleop,
+    braking_speed,
+    send,
+)
 
 __all__ = [
-    "AXES", "MODES", "TeleopConfig", "parameter_table",
-    "ControlLaw", "LawOutput", "law_angles", "velocity_commands", "within_deadbands", "wrap_angle",
-    "Code", "Command", "CommandKind", "Intervention", "State", "Supervisor", "SupervisorInputs", "SupervisorStatus",
-    "Teleop", "braking_speed", "send",
+    "AXES",
+    "MODES",
+    "TeleopConfig",
+    "parameter_table",
+    "ControlLaw",
+    "LawOutput",
+    "law_angles",
+    "velocity_commands",
+    "within_deadbands",
+    "wrap_angle",
+    "Code",
+    "Command",
+    "CommandKind",
+    "Intervention",
+    "State",
+    "Supervisor",
+    "SupervisorInputs",
+    "SupervisorStatus",
+    "Teleop",
+    "braking_speed",
+    "send",
 ]

@@ -42,60 +42,181 @@ class TeleopConfig:
     axis_roll: str = _f("+x", "axis_roll", 1.0, "—", "robot axis driven by roll (sign: direction for +roll)")
     axis_pitch: str = _f("+y", "axis_pitch", 1.0, "—", "robot axis driven by pitch")
     axis_yaw: str = _f("+z", "axis_yaw", 1.0, "—", "robot axis driven by yaw relative to the yaw at engage")
-    deadband_roll_rad: float = _f(5 * _DEG, "deadband_roll_deg", _DEG, "deg",
-                                  "roll magnitude at or below this is no motion", lo=0.0)
-    deadband_pitch_rad: float = _f(5 * _DEG, "deadband_pitch_deg", _DEG, "deg",
-                                   "pitch magnitude at or below this is no motion", lo=0.0)
-    deadband_yaw_rad: float = _f(20 * _DEG, "deadband_yaw_deg", _DEG, "deg",
-                                 "magnitude of (yaw − yaw at engage) at or below this is no motion", lo=0.0)
-    full_speed_angle_rad: float = _f(90 * _DEG, "full_speed_angle_deg", _DEG, "deg",
-                                     "angle that commands max_speed; larger angles saturate", lo=0.0, lo_open=True,
-                                     hi=math.pi)
-    max_speed_m_s: float = _f(0.25, "max_speed_mm_s", _MM, "mm/s", "speed at full_speed_angle (continuous: also the "
-                              "cap on ‖v‖)", lo=0.0, lo_open=True)
-    tie_hysteresis_rad: float = _f(2 * _DEG, "tie_hysteresis_deg", _DEG, "deg",
-                                   "seed: the other of roll/pitch takes over only when its excess over its deadband "
-                                   "beats the active one's by more than this", lo=0.0)
-    curve_exponent: float = _f(1.0, "curve_exponent", 1.0, "—", "continuous: speed ∝ u^p, u = (‖angle‖ − deadband)"
-                               "/(full_speed_angle − deadband); 1 linear, 2 finer near the deadband", lo=1.0, hi=5.0)
-    accel_limit_m_s2: float = _f(0.5, "accel_limit_mm_s2", _MM, "mm/s²", "continuous: largest change of the "
-                                 "velocity vector per second", lo=0.0, lo_open=True)
-    orientation_control: bool = _f(False, "orientation_control", 1.0, "—", "continuous: allow select('orientation'),"
-                                   " in which the angles drive the tool's angular velocity instead")
-    max_angular_speed_rad_s: float = _f(30 * _DEG, "max_angular_speed_deg_s", _DEG, "deg/s",
-                                        "orientation: angular speed at full_speed_angle (and the cap on ‖ω‖)",
-                                        lo=0.0, lo_open=True)
-    angular_accel_limit_rad_s2: float = _f(90 * _DEG, "angular_accel_limit_deg_s2", _DEG, "deg/s²",
-                                           "orientation: largest change of ω per second", lo=0.0, lo_open=True)
+    deadband_roll_rad: float = _f(
+        5 * _DEG, "deadband_roll_deg", _DEG, "deg", "roll magnitude at or below this is no motion", lo=0.0
+    )
+    deadband_pitch_rad: float = _f(
+        5 * _DEG, "deadband_pitch_deg", _DEG, "deg", "pitch magnitude at or below this is no motion", lo=0.0
+    )
+    deadband_yaw_rad: float = _f(
+        20 * _DEG,
+        "deadband_yaw_deg",
+        _DEG,
+        "deg",
+        "magnitude of (yaw − yaw at engage) at or below this is no motion",
+        lo=0.0,
+    )
+    full_speed_angle_rad: float = _f(
+        90 * _DEG,
+        "full_speed_angle_deg",
+        _DEG,
+        "deg",
+        "angle that commands max_speed; larger angles saturate",
+        lo=0.0,
+        lo_open=True,
+        hi=math.pi,
+    )
+    max_speed_m_s: float = _f(
+        0.25,
+        "max_speed_mm_s",
+        _MM,
+        "mm/s",
+        "speed at full_speed_angle (continuous: also the cap on ‖v‖)",
+        lo=0.0,
+        lo_open=True,
+    )
+    tie_hysteresis_rad: float = _f(
+        2 * _DEG,
+        "tie_hysteresis_deg",
+        _DEG,
+        "deg",
+        "seed: the other of roll/pitch takes over only when its excess over its deadband "
+        "beats the active one's by more than this",
+        lo=0.0,
+    )
+    curve_exponent: float = _f(
+        1.0,
+        "curve_exponent",
+        1.0,
+        "—",
+        "continuous: speed ∝ u^p, u = (‖angle‖ − deadband)"
+        "/(full_speed_angle − deadband); 1 linear, 2 finer near the deadband",
+        lo=1.0,
+        hi=5.0,
+    )
+    accel_limit_m_s2: float = _f(
+        0.5,
+        "accel_limit_mm_s2",
+        _MM,
+        "mm/s²",
+        "continuous: largest change of the velocity vector per second",
+        lo=0.0,
+        lo_open=True,
+    )
+    orientation_control: bool = _f(
+        False,
+        "orientation_control",
+        1.0,
+        "—",
+        "continuous: allow select('orientation'), in which the angles drive the tool's angular velocity instead",
+    )
+    max_angular_speed_rad_s: float = _f(
+        30 * _DEG,
+        "max_angular_speed_deg_s",
+        _DEG,
+        "deg/s",
+        "orientation: angular speed at full_speed_angle (and the cap on ‖ω‖)",
+        lo=0.0,
+        lo_open=True,
+    )
+    angular_accel_limit_rad_s2: float = _f(
+        90 * _DEG,
+        "angular_accel_limit_deg_s2",
+        _DEG,
+        "deg/s²",
+        "orientation: largest change of ω per second",
+        lo=0.0,
+        lo_open=True,
+    )
     # ---- supervisor --------------------------------------------------------------------------------------------
-    engage_hold_s: float = _f(0.5, "engage_hold_s", 1.0, "s", "device held within the deadbands this long before it "
-                              "engages", lo=0.0)
-    stale_timeout_s: float = _f(0.06, "stale_timeout_s", 1.0, "s", "no IMU sample for longer than this: STOP, latched",
-                                lo=0.0, lo_open=True, hi=0.1)
-    robot_state_timeout_s: float = _f(0.25, "robot_state_timeout_s", 1.0, "s", "no robot state for longer than this "
-                                      "while engaged: STOP, latched", lo=0.0, lo_open=True)
-    max_attitude_std_rad: float = _f(10 * _DEG, "max_attitude_std_deg", _DEG, "deg", "filter's attitude standard "
-                                     "deviation above this counts as divergence", lo=0.0, lo_open=True)
-    speed_limit_m_s: float = _f(0.25, "speed_limit_mm_s", _MM, "mm/s", "cap on ‖v‖ sent to the controller (ISO 10218 "
-                                "reduced speed)", lo=0.0, lo_open=True, hi=0.25)
-    angular_speed_limit_rad_s: float = _f(45 * _DEG, "angular_speed_limit_deg_s", _DEG, "deg/s", "cap on ‖ω‖",
-                                          lo=0.0, lo_open=True)
+    engage_hold_s: float = _f(
+        0.5, "engage_hold_s", 1.0, "s", "device held within the deadbands this long before it engages", lo=0.0
+    )
+    stale_timeout_s: float = _f(
+        0.06,
+        "stale_timeout_s",
+        1.0,
+        "s",
+        "no IMU sample for longer than this: STOP, latched",
+        lo=0.0,
+        lo_open=True,
+        hi=0.1,
+    )
+    robot_state_timeout_s: float = _f(
+        0.25,
+        "robot_state_timeout_s",
+        1.0,
+        "s",
+        "no robot state for longer than this while engaged: STOP, latched",
+        lo=0.0,
+        lo_open=True,
+    )
+    max_attitude_std_rad: float = _f(
+        10 * _DEG,
+        "max_attitude_std_deg",
+        _DEG,
+        "deg",
+        "filter's attitude standard deviation above this counts as divergence",
+        lo=0.0,
+        lo_open=True,
+    )
+    speed_limit_m_s: float = _f(
+        0.25,
+        "speed_limit_mm_s",
+        _MM,
+        "mm/s",
+        "cap on ‖v‖ sent to the controller (ISO 10218 reduced speed)",
+        lo=0.0,
+        lo_open=True,
+        hi=0.25,
+    )
+    angular_speed_limit_rad_s: float = _f(
+        45 * _DEG, "angular_speed_limit_deg_s", _DEG, "deg/s", "cap on ‖ω‖", lo=0.0, lo_open=True
+    )
     workspace_min_m: tuple = _f((-0.68, -0.68, -0.18), "workspace_min_mm", _MM, "mm", "TCP box, lower corner (x, y, z)")
     workspace_max_m: tuple = _f((0.68, 0.68, 0.78), "workspace_max_mm", _MM, "mm", "TCP box, upper corner (x, y, z)")
-    brake_decel_m_s2: float = _f(1.0, "brake_decel_mm_s2", _MM, "mm/s²", "planned deceleration toward a wall",
-                                 lo=0.0, lo_open=True)
-    reaction_time_s: float = _f(0.1, "reaction_time_s", 1.0, "s", "time a command takes to act (the controller's "
-                                "0.1 s segment); added to the braking distance", lo=0.0)
-    horizon_s: float = _f(0.5, "horizon_s", 1.0, "s", "joint/singularity look-ahead: a joint may not get closer "
-                          "than its margin within this time", lo=0.0, lo_open=True)
-    joint_margin_rad: float = _f(5 * _DEG, "joint_margin_deg", _DEG, "deg", "closest approach to a joint limit",
-                                 lo=0.0)
-    wrist_singularity_rad: float = _f(10 * _DEG, "wrist_singularity_deg", _DEG, "deg",
-                                      "closest approach of J5 to 0° (controller faults at 5°)", lo=0.0, hi=math.pi / 2)
-    elbow_singularity_rad: float = _f(5 * _DEG, "elbow_singularity_deg", _DEG, "deg",
-                                      "closest approach of J3 to 90° (arm stretched)", lo=0.0, hi=math.pi / 2)
-    shoulder_singularity_m: float = _f(0.05, "shoulder_singularity_mm", _MM, "mm",
-                                       "closest approach of the wrist centre to the J1 axis", lo=0.0)
+    brake_decel_m_s2: float = _f(
+        1.0, "brake_decel_mm_s2", _MM, "mm/s²", "planned deceleration toward a wall", lo=0.0, lo_open=True
+    )
+    reaction_time_s: float = _f(
+        0.1,
+        "reaction_time_s",
+        1.0,
+        "s",
+        "time a command takes to act (the controller's 0.1 s segment); added to the braking distance",
+        lo=0.0,
+    )
+    horizon_s: float = _f(
+        0.5,
+        "horizon_s",
+        1.0,
+        "s",
+        "joint/singularity look-ahead: a joint may not get closer than its margin within this time",
+        lo=0.0,
+        lo_open=True,
+    )
+    joint_margin_rad: float = _f(5 * _DEG, "joint_margin_deg", _DEG, "deg", "closest approach to a joint limit", lo=0.0)
+    wrist_singularity_rad: float = _f(
+        10 * _DEG,
+        "wrist_singularity_deg",
+        _DEG,
+        "deg",
+        "closest approach of J5 to 0° (controller faults at 5°)",
+        lo=0.0,
+        hi=math.pi / 2,
+    )
+    elbow_singularity_rad: float = _f(
+        5 * _DEG,
+        "elbow_singularity_deg",
+        _DEG,
+        "deg",
+        "closest approach of J3 to 90° (arm stretched)",
+        lo=0.0,
+        hi=math.pi / 2,
+    )
+    shoulder_singularity_m: float = _f(
+        0.05, "shoulder_singularity_mm", _MM, "mm", "closest approach of the wrist centre to the J1 axis", lo=0.0
+    )
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -105,8 +226,10 @@ class TeleopConfig:
             raise ValueError(f"axis_roll/axis_pitch/axis_yaw: each robot axis once, got {axes}")
         for name in ("deadband_roll_rad", "deadband_pitch_rad", "deadband_yaw_rad"):
             if getattr(self, name) >= self.full_speed_angle_rad:
-                raise ValueError(f"{_yaml_key(name)}: must be below full_speed_angle_deg "
-                                 f"({math.degrees(self.full_speed_angle_rad):g})")
+                raise ValueError(
+                    f"{_yaml_key(name)}: must be below full_speed_angle_deg "
+                    f"({math.degrees(self.full_speed_angle_rad):g})"
+                )
         lo, hi = self.workspace_min_m, self.workspace_max_m
         if any(a >= b for a, b in zip(lo, hi)):
             raise ValueError("workspace_min_mm: every coordinate must be below workspace_max_mm's")
@@ -213,8 +336,10 @@ def _check_field(f: dataclasses.Field, value) -> None:
         raise ValueError(f"{key}: expected a finite number, got {value!r}")
     lo, hi = m["lo"], m["hi"]
     if lo is not None and (value < lo or (m["lo_open"] and value == lo)):
-        raise ValueError(f"{key}: must be {'above' if m['lo_open'] else 'at least'} {lo / m['scale']:g} {m['unit']}, "
-                         f"got {value / m['scale']:g}")
+        raise ValueError(
+            f"{key}: must be {'above' if m['lo_open'] else 'at least'} {lo / m['scale']:g} {m['unit']}, "
+            f"got {value / m['scale']:g}"
+        )
     if hi is not None and value > hi * (1 + 1e-12):
         raise ValueError(f"{key}: must be at most {hi / m['scale']:g} {m['unit']}, got {value / m['scale']:g}")
 
@@ -225,7 +350,12 @@ def parameter_table() -> list[tuple[str, str, str, str]]:
     rows = []
     for f in dataclasses.fields(TeleopConfig):
         value = _to_user(f, getattr(default, f.name))
-        text = ", ".join(f"{v:g}" for v in value) if isinstance(value, list) else (
-            str(value).lower() if isinstance(value, bool) else (f"{value:g}" if isinstance(value, float) else value))
+        text = (
+            ", ".join(f"{v:g}" for v in value)
+            if isinstance(value, list)
+            else (
+                str(value).lower() if isinstance(value, bool) else (f"{value:g}" if isinstance(value, float) else value)
+            )
+        )
         rows.append((f.metadata["yaml"], f.metadata["unit"], text, f.metadata["doc"]))
     return rows

@@ -32,8 +32,19 @@ from numpy.typing import ArrayLike
 from imuarm import _core
 from imuarm.teleop.config import MODES, TeleopConfig
 
-__all__ = ["ROLL", "PITCH", "YAW", "NO_AXIS", "AXIS_NAMES", "LawOutput", "ControlLaw", "velocity_commands",
-           "wrap_angle", "law_angles", "within_deadbands"]
+__all__ = [
+    "ROLL",
+    "PITCH",
+    "YAW",
+    "NO_AXIS",
+    "AXIS_NAMES",
+    "LawOutput",
+    "ControlLaw",
+    "velocity_commands",
+    "wrap_angle",
+    "law_angles",
+    "within_deadbands",
+]
 
 ROLL, PITCH, YAW, NO_AXIS = 0, 1, 2, -1
 """Indices of the three input angles (and of the seed law's active axis; NO_AXIS: none)."""
@@ -81,13 +92,20 @@ def _axis_map(cfg: TeleopConfig) -> tuple[tuple[int, int, int], tuple[float, flo
 def _core_settings(cfg: TeleopConfig, mode: str) -> dict:
     """The law's part of a TeleopConfig as the fields of ImuLawSettings (core/include/imuarm/law.h)."""
     axes, signs = _axis_map(cfg)
-    return {"mode": mode, "axis": axes, "sign": signs,
-            "deadband_rad": (cfg.deadband_roll_rad, cfg.deadband_pitch_rad, cfg.deadband_yaw_rad),
-            "full_speed_angle_rad": cfg.full_speed_angle_rad, "max_speed_m_s": cfg.max_speed_m_s,
-            "tie_hysteresis_rad": cfg.tie_hysteresis_rad, "curve_exponent": cfg.curve_exponent,
-            "accel_limit_m_s2": cfg.accel_limit_m_s2, "orientation_control": cfg.orientation_control,
-            "max_angular_speed_rad_s": cfg.max_angular_speed_rad_s,
-            "angular_accel_limit_rad_s2": cfg.angular_accel_limit_rad_s2}
+    return {
+        "mode": mode,
+        "axis": axes,
+        "sign": signs,
+        "deadband_rad": (cfg.deadband_roll_rad, cfg.deadband_pitch_rad, cfg.deadband_yaw_rad),
+        "full_speed_angle_rad": cfg.full_speed_angle_rad,
+        "max_speed_m_s": cfg.max_speed_m_s,
+        "tie_hysteresis_rad": cfg.tie_hysteresis_rad,
+        "curve_exponent": cfg.curve_exponent,
+        "accel_limit_m_s2": cfg.accel_limit_m_s2,
+        "orientation_control": cfg.orientation_control,
+        "max_angular_speed_rad_s": cfg.max_angular_speed_rad_s,
+        "angular_accel_limit_rad_s2": cfg.angular_accel_limit_rad_s2,
+    }
 
 
 def _check_mode(mode: str) -> None:
@@ -183,8 +201,10 @@ class ControlLaw:
 def _check_quaternion(q: ArrayLike) -> np.ndarray:
     q = np.asarray(q, dtype=float)
     if q.shape[-1:] != (4,) or not np.all(np.isfinite(q)):
-        raise ValueError(f"attitude must be finite quaternion(s) (w, x, y, z), got shape {q.shape}"
-                         + ("" if q.shape[-1:] != (4,) else " with non-finite values"))
+        raise ValueError(
+            f"attitude must be finite quaternion(s) (w, x, y, z), got shape {q.shape}"
+            + ("" if q.shape[-1:] != (4,) else " with non-finite values")
+        )
     return q
 
 
@@ -198,8 +218,9 @@ def _one_quaternion(q: ArrayLike) -> np.ndarray:
 # --------------------------------------------------------------------------------------------------------- batch
 
 
-def velocity_commands(quat_wxyz: ArrayLike, rate_hz: float, mode: str | None = None,
-                      config: TeleopConfig | None = None) -> np.ndarray:
+def velocity_commands(
+    quat_wxyz: ArrayLike, rate_hz: float, mode: str | None = None, config: TeleopConfig | None = None
+) -> np.ndarray:
     """The law applied to a recording of attitudes (N, 4) at rate_hz, engaged at the first sample: (N, 3) mm/s.
 
     Equal, to the bit, to ``ControlLaw.engage(q[0])`` followed by ``step(q[k], 1/rate_hz)`` for every k (times

@@ -20,8 +20,8 @@ from imuarm.teleop.config import TeleopConfig
 from imuarm.teleop.supervisor import CommandKind, State, SupervisorStatus, Teleop, send
 
 COMMAND_PERIOD_S = 0.025  # VEL at 40 Hz: four per 0.1 s watchdog period, so one late tick does not trip it
-STATUS_PERIOD_S = 0.05    # robot state refresh (the supervisor wants it younger than 0.25 s)
-STALL_LIMIT_S = 0.05      # a tick polls the device at most this long, so the watchdogs keep running
+STATUS_PERIOD_S = 0.05  # robot state refresh (the supervisor wants it younger than 0.25 s)
+STALL_LIMIT_S = 0.05  # a tick polls the device at most this long, so the watchdogs keep running
 
 
 @dataclass
@@ -44,16 +44,24 @@ class SessionStats:
 class TeleopSession:
     """Calibrated attitude from the handheld drives the arm through the supervisor (docs/teleop.md §6)."""
 
-    def __init__(self, link: DeviceLink, robot: RobotClient, calibration: Calibration, config: TeleopConfig,
-                 mode: str = "seed", rate_hz: float = 100.0, model=None) -> None:
+    def __init__(
+        self,
+        link: DeviceLink,
+        robot: RobotClient,
+        calibration: Calibration,
+        config: TeleopConfig,
+        mode: str = "seed",
+        rate_hz: float = 100.0,
+        model=None,
+    ) -> None:
         self.link, self.robot, self.calibration = link, robot, calibration
         self.teleop = Teleop(config, mode, model)
         self.filter = Ahrs(rate_hz)
         self._convert = calibration.sample_converter().apply  # counts → SI, body frame (Calibration.sample_converter)
         self._use_mag = calibration.mag is not None
         self.stats = SessionStats()
-        self.q = None                 # latest attitude, body → ENU
-        self.sample_t_s = None        # host time of the latest sample
+        self.q = None  # latest attitude, body → ENU
+        self.sample_t_s = None  # host time of the latest sample
         self.status: SupervisorStatus | None = None
         self.robot_status: RobotStatus | None = None
         self._robot_t_s: float | None = None
@@ -86,8 +94,9 @@ class TeleopSession:
             self._process_sample(s)
         now = self.link.transport.now()
         due = now >= self._next_cmd_s
-        cmd, st = self.teleop.step(now, self.q, self.sample_t_s, link_ok=self.link_ok, robot=self.robot_status,
-                                   robot_t_s=self._robot_t_s)
+        cmd, st = self.teleop.step(
+            now, self.q, self.sample_t_s, link_ok=self.link_ok, robot=self.robot_status, robot_t_s=self._robot_t_s
+        )
         if new and self._rx_t is not None:
             observers_s = self.link.observer_time_s - self._rx_obs_s  # recording is not the pipeline's cost
             self.stats.latency_us.append((time.perf_counter() - self._rx_t - observers_s) * 1e6)

@@ -25,8 +25,19 @@ from imuarm.robot import RobotStatus
 from imuarm.teleop.config import TeleopConfig
 from imuarm.teleop.laws import ControlLaw, LawOutput, law_angles
 
-__all__ = ["State", "Code", "CommandKind", "Command", "Intervention", "SupervisorInputs", "SupervisorStatus",
-           "Supervisor", "Teleop", "send", "braking_speed"]
+__all__ = [
+    "State",
+    "Code",
+    "CommandKind",
+    "Command",
+    "Intervention",
+    "SupervisorInputs",
+    "SupervisorStatus",
+    "Supervisor",
+    "Teleop",
+    "send",
+    "braking_speed",
+]
 
 _TIME_EPS_S = 1e-9  # times closer than this count as equal (hold timers on a 10 ms grid of floats)
 _TWO_PI = 2.0 * math.pi
@@ -165,25 +176,35 @@ def braking_speed(distance_m: float, decel_m_s2: float, reaction_time_s: float) 
 
 def _limits_settings(cfg: TeleopConfig, model: kin.C3Model) -> dict:
     """The fields of the C stage's ImuLimitsSettings, from the config and the arm's joint limits."""
-    return dict(speed_limit_m_s=cfg.speed_limit_m_s, angular_speed_limit_rad_s=cfg.angular_speed_limit_rad_s,
-                workspace_min_m=tuple(cfg.workspace_min_m), workspace_max_m=tuple(cfg.workspace_max_m),
-                brake_decel_m_s2=cfg.brake_decel_m_s2, reaction_time_s=cfg.reaction_time_s, horizon_s=cfg.horizon_s,
-                joint_margin_rad=cfg.joint_margin_rad, wrist_singularity_rad=cfg.wrist_singularity_rad,
-                elbow_singularity_rad=cfg.elbow_singularity_rad, shoulder_singularity_m=cfg.shoulder_singularity_m,
-                joint_min_rad=tuple(model.joint_min_rad), joint_max_rad=tuple(model.joint_max_rad))
+    return dict(
+        speed_limit_m_s=cfg.speed_limit_m_s,
+        angular_speed_limit_rad_s=cfg.angular_speed_limit_rad_s,
+        workspace_min_m=tuple(cfg.workspace_min_m),
+        workspace_max_m=tuple(cfg.workspace_max_m),
+        brake_decel_m_s2=cfg.brake_decel_m_s2,
+        reaction_time_s=cfg.reaction_time_s,
+        horizon_s=cfg.horizon_s,
+        joint_margin_rad=cfg.joint_margin_rad,
+        wrist_singularity_rad=cfg.wrist_singularity_rad,
+        elbow_singularity_rad=cfg.elbow_singularity_rad,
+        shoulder_singularity_m=cfg.shoulder_singularity_m,
+        joint_min_rad=tuple(model.joint_min_rad),
+        joint_max_rad=tuple(model.joint_max_rad),
+    )
 
 
 def _clamp_intervention(what: str, n: float, limit: float, unit_scale: float, unit: str, scale: float):
-    return Intervention(Code.SPEED_CLAMP, f"{what} {n * unit_scale:.0f} {unit} clamped to {limit * unit_scale:.0f} "
-                        f"{unit}", scale)
+    return Intervention(
+        Code.SPEED_CLAMP, f"{what} {n * unit_scale:.0f} {unit} clamped to {limit * unit_scale:.0f} {unit}", scale
+    )
 
 
 @dataclass(frozen=True)
 class _Kinematics:
-    jac_inv: np.ndarray | None   # None at a singularity (cond J ≥ _COND_SINGULAR)
+    jac_inv: np.ndarray | None  # None at a singularity (cond J ≥ _COND_SINGULAR)
     cond: float
     measures: kin.SingularityMeasures
-    measure_grads: np.ndarray    # (3, 6): ∂(wrist, elbow, shoulder_m)/∂q
+    measure_grads: np.ndarray  # (3, 6): ∂(wrist, elbow, shoulder_m)/∂q
 
 
 class Supervisor:
@@ -240,16 +261,18 @@ class Supervisor:
             v_in = np.asarray(v_in, dtype=float).reshape(3)
         if "estop" in requests:  # always honoured, in every state; STOP even if idle (it costs nothing)
             self.state, self.latched = State.ESTOP, "emergency stop"
-            return Command(CommandKind.STOP), self._status([Intervention(Code.ESTOP, "emergency stop requested")],
-                                                           v_in)
+            return Command(CommandKind.STOP), self._status([Intervention(Code.ESTOP, "emergency stop requested")], v_in)
         v_list = v_in.tolist()
         faults = self._health(inputs, t_s, v_list)
         self._health_now = tuple([f.reason for f in faults]) if faults else ()
         if self.state is State.ENGAGED and not faults and not requests:  # the per-sample case, as decided below
             return self._limit(inputs, v_in, v_list)
         if self.state in (State.FAULT, State.ESTOP):
-            iv = [Intervention(Code.REFUSED, f"not engaging: {self.latched} is latched; reset() first")] \
-                if "engage" in requests else []
+            iv = (
+                [Intervention(Code.REFUSED, f"not engaging: {self.latched} is latched; reset() first")]
+                if "engage" in requests
+                else []
+            )
             return Command(CommandKind.NONE), self._status(iv, v_in)
         if self.state is State.ENGAGED and faults:
             self.state, self.latched = State.FAULT, faults[0].reason
@@ -267,11 +290,22 @@ class Supervisor:
         return Command(CommandKind.NONE), self._status([], v_in)
 
     def _status(self, iv, v_in, v_out=None, w_out=None, engaged_now=False, hold_s=0.0) -> SupervisorStatus:
-        return _frozen(SupervisorStatus, {
-            "state": self.state, "code": max([i.code for i in iv]) if iv else Code.OK,
-            "interventions": tuple(iv) if iv else (), "engaged_now": engaged_now, "v_in_m_s": v_in,
-            "v_out_m_s": np.zeros(3) if v_out is None else v_out, "omega_out_rad_s": w_out, "latched": self.latched,
-            "hold_s": hold_s, "health": self._health_now, "law": None})
+        return _frozen(
+            SupervisorStatus,
+            {
+                "state": self.state,
+                "code": max([i.code for i in iv]) if iv else Code.OK,
+                "interventions": tuple(iv) if iv else (),
+                "engaged_now": engaged_now,
+                "v_in_m_s": v_in,
+                "v_out_m_s": np.zeros(3) if v_out is None else v_out,
+                "omega_out_rad_s": w_out,
+                "latched": self.latched,
+                "hold_s": hold_s,
+                "health": self._health_now,
+                "law": None,
+            },
+        )
 
     # ---- health: the watchdogs ---------------------------------------------------------------------------------
 
@@ -282,17 +316,25 @@ class Supervisor:
             out.append(Intervention(Code.STALE_INPUT, "no IMU sample yet"))
         elif t_s - inp.sample_t_s > cfg.stale_timeout_s + _TIME_EPS_S:
             gap_ms, limit_ms = (t_s - inp.sample_t_s) * 1e3, cfg.stale_timeout_s * 1e3
-            out.append(Intervention(Code.STALE_INPUT, f"IMU stream stale: no sample for {gap_ms:.0f} ms "
-                                    f"(limit {limit_ms:.0f} ms)"))
+            out.append(
+                Intervention(
+                    Code.STALE_INPUT, f"IMU stream stale: no sample for {gap_ms:.0f} ms (limit {limit_ms:.0f} ms)"
+                )
+            )
         std = inp.attitude_std_rad
-        if not (inp.filter_ok and (std is None or std <= cfg.max_attitude_std_rad) and inp.q_wxyz is not None
-                and _all_finite(inp.q_wxyz)):
+        if not (
+            inp.filter_ok
+            and (std is None or std <= cfg.max_attitude_std_rad)
+            and inp.q_wxyz is not None
+            and _all_finite(inp.q_wxyz)
+        ):
             out.append(self._filter_fault(inp))
         if not inp.link_ok:
             out.append(Intervention(Code.LINK_LOST, "controller link lost"))
         self._robot_health(inp, t_s, out)
         if not (_isfinite(v[0]) and _isfinite(v[1]) and _isfinite(v[2])) or (
-                inp.omega_rad_s is not None and not _all_finite(inp.omega_rad_s)):
+            inp.omega_rad_s is not None and not _all_finite(inp.omega_rad_s)
+        ):
             out.append(Intervention(Code.BAD_COMMAND, "the control law produced a non-finite velocity"))
         return out
 
@@ -301,8 +343,11 @@ class Supervisor:
         if not inp.filter_ok:
             return Intervention(Code.FILTER_DIVERGED, "attitude filter reports divergence")
         if inp.attitude_std_rad is not None and not inp.attitude_std_rad <= self.config.max_attitude_std_rad:
-            return Intervention(Code.FILTER_DIVERGED, f"attitude uncertainty {math.degrees(inp.attitude_std_rad):.1f}°"
-                                f" above {math.degrees(self.config.max_attitude_std_rad):.1f}°")
+            return Intervention(
+                Code.FILTER_DIVERGED,
+                f"attitude uncertainty {math.degrees(inp.attitude_std_rad):.1f}°"
+                f" above {math.degrees(self.config.max_attitude_std_rad):.1f}°",
+            )
         if inp.q_wxyz is None:
             return Intervention(Code.FILTER_DIVERGED, "no attitude yet")
         return Intervention(Code.FILTER_DIVERGED, "attitude is not finite (filter diverged)")
@@ -316,17 +361,29 @@ class Supervisor:
             self._checked_state = r
             self._state_finite = _all_finite(r.q_rad) and _all_finite(r.tcp_pose)
         if not self._state_finite:
-            out.append(Intervention(Code.ROBOT_STATE_STALE, "robot state is not finite (joints or TCP pose): the "
-                                    "limits cannot be checked"))
+            out.append(
+                Intervention(
+                    Code.ROBOT_STATE_STALE,
+                    "robot state is not finite (joints or TCP pose): the limits cannot be checked",
+                )
+            )
             return
         if t_s - inp.robot_t_s > self.config.robot_state_timeout_s + _TIME_EPS_S:
-            out.append(Intervention(Code.ROBOT_STATE_STALE, f"robot state {(t_s - inp.robot_t_s) * 1e3:.0f} ms old "
-                                    f"(limit {self.config.robot_state_timeout_s * 1e3:.0f} ms)"))
+            out.append(
+                Intervention(
+                    Code.ROBOT_STATE_STALE,
+                    f"robot state {(t_s - inp.robot_t_s) * 1e3:.0f} ms old "
+                    f"(limit {self.config.robot_state_timeout_s * 1e3:.0f} ms)",
+                )
+            )
         if r.state in ("ERROR", "OFF"):
             what = "motors are off" if r.state == "OFF" else f"error {r.error}, stop reason {r.stop_reason}"
             out.append(Intervention(Code.CONTROLLER_FAULT, f"controller in {r.state}: {what}"))
-        elif (self.state is State.ENGAGED and r.stop_reason != self._stop_reason_seen
-              and r.stop_reason in _FAULT_STOP_REASONS):
+        elif (
+            self.state is State.ENGAGED
+            and r.stop_reason != self._stop_reason_seen
+            and r.stop_reason in _FAULT_STOP_REASONS
+        ):
             out.append(Intervention(Code.CONTROLLER_FAULT, f"the controller stopped the arm (reason {r.stop_reason})"))
         self._stop_reason_seen = r.stop_reason
 
@@ -346,15 +403,21 @@ class Supervisor:
         # held: level, and the yaw within its deadband of the yaw at the start of the hold (wrap_angle's
         # (a + π) mod 2π − π: Python's float % is numpy's np.mod, the sign of the divisor)
         if self._hold_start_s is not None and not (
-                level and abs((yaw - self._hold_yaw_rad + math.pi) % _TWO_PI - math.pi) <= cfg.deadband_yaw_rad):
+            level and abs((yaw - self._hold_yaw_rad + math.pi) % _TWO_PI - math.pi) <= cfg.deadband_yaw_rad
+        ):
             self._hold_start_s = None
         if self._hold_start_s is None and level:
             self._hold_start_s, self._hold_yaw_rad = t_s, yaw
         if self._hold_start_s is None:
-            iv = [Intervention(Code.WAITING, f"hold the device level: roll {math.degrees(roll):+.1f}°, "
-                               f"pitch {math.degrees(pitch):+.1f}° (deadbands "
-                               f"±{math.degrees(self.config.deadband_roll_rad):g}°/"
-                               f"±{math.degrees(self.config.deadband_pitch_rad):g}°)")]
+            iv = [
+                Intervention(
+                    Code.WAITING,
+                    f"hold the device level: roll {math.degrees(roll):+.1f}°, "
+                    f"pitch {math.degrees(pitch):+.1f}° (deadbands "
+                    f"±{math.degrees(self.config.deadband_roll_rad):g}°/"
+                    f"±{math.degrees(self.config.deadband_pitch_rad):g}°)",
+                )
+            ]
             return Command(CommandKind.NONE), self._status(iv, v_in)
         held_s = t_s - self._hold_start_s
         if held_s < self.config.engage_hold_s - _TIME_EPS_S:
@@ -377,8 +440,9 @@ class Supervisor:
         if not (v[0] or v[1] or v[2] or (w is not None and (w[0] or w[1] or w[2]))):
             # no motion asked: no limit can act, and the stage would return the input (signed zeros included)
             v_out, w_out = v_in.copy(), None if w_in is None else w_in.copy()
-            return _frozen(Command, {"kind": CommandKind.VEL, "v_m_s": v_out, "omega_rad_s": w_out}), \
-                self._status((), v_in, v_out, w_out)
+            return _frozen(Command, {"kind": CommandKind.VEL, "v_m_s": v_out, "omega_rad_s": w_out}), self._status(
+                (), v_in, v_out, w_out
+            )
         robot = inp.robot
         limits = self._limits_at(np.asarray(robot.q_rad, dtype=float))
         pose = robot.tcp_pose if type(robot.tcp_pose) is np.ndarray else np.asarray(robot.tcp_pose, dtype=float)
@@ -386,8 +450,9 @@ class Supervisor:
         v_out = np.array((vx, vy, vz))
         w_out = None if w is None else np.array((wx, wy, wz))
         iv = self._interventions(acted, limits.report()) if acted else ()
-        return _frozen(Command, {"kind": CommandKind.VEL, "v_m_s": v_out, "omega_rad_s": w_out}), \
-            self._status(iv, v_in, v_out, w_out)
+        return _frozen(Command, {"kind": CommandKind.VEL, "v_m_s": v_out, "omega_rad_s": w_out}), self._status(
+            iv, v_in, v_out, w_out
+        )
 
     def _limits_at(self, q: np.ndarray) -> _core.Limits:
         """The C stage for the current config and model, holding the kinematic terms at q."""
@@ -398,8 +463,12 @@ class Supervisor:
         if self._limits_q is None or key != self._limits_q[0]:
             kc = self._kinematics_at(q)
             m = kc.measures
-            self._limits.set_kinematics(q.tolist(), None if kc.jac_inv is None else kc.jac_inv.ravel().tolist(),
-                                        [m.wrist, m.elbow, m.shoulder_m], kc.measure_grads.ravel().tolist())
+            self._limits.set_kinematics(
+                q.tolist(),
+                None if kc.jac_inv is None else kc.jac_inv.ravel().tolist(),
+                [m.wrist, m.elbow, m.shoulder_m],
+                kc.measure_grads.ravel().tolist(),
+            )
             self._limits_q = (key, kc)
         return self._limits
 
@@ -408,11 +477,18 @@ class Supervisor:
         then the singular hold, or the joint limits and the singularities."""
         cfg, iv = self.config, []
         if acted & _L_SPEED:
-            iv.append(_clamp_intervention("speed", r["speed_m_s"], cfg.speed_limit_m_s, 1e3, "mm/s",
-                                          r["speed_scale"]))
+            iv.append(_clamp_intervention("speed", r["speed_m_s"], cfg.speed_limit_m_s, 1e3, "mm/s", r["speed_scale"]))
         if acted & _L_ANGULAR:
-            iv.append(_clamp_intervention("angular speed", r["angular_speed_rad_s"], cfg.angular_speed_limit_rad_s,
-                                          180.0 / math.pi, "°/s", r["angular_scale"]))
+            iv.append(
+                _clamp_intervention(
+                    "angular speed",
+                    r["angular_speed_rad_s"],
+                    cfg.angular_speed_limit_rad_s,
+                    180.0 / math.pi,
+                    "°/s",
+                    r["angular_scale"],
+                )
+            )
         for i, axis in enumerate("xyz"):
             if acted & (_L_WALL_X << i):
                 iv.append(self._wall_intervention(i, axis, r))
@@ -435,29 +511,44 @@ class Supervisor:
         bound = float((self.config.workspace_max_m if toward_max else self.config.workspace_min_m)[i])
         wall = f"{axis} {'max' if toward_max else 'min'} {bound * 1e3:.0f} mm"
         code = Code.WORKSPACE_HALT if vmax == 0.0 else Code.WORKSPACE_SLOWDOWN
-        return Intervention(code, f"workspace wall {wall} {max(d, 0.0) * 1e3:.1f} mm away: v{axis} "
-                            f"{c * 1e3:+.0f} → {math.copysign(vmax, c) * 1e3:+.0f} mm/s", r["wall_scale"][i])
+        return Intervention(
+            code,
+            f"workspace wall {wall} {max(d, 0.0) * 1e3:.1f} mm away: v{axis} "
+            f"{c * 1e3:+.0f} → {math.copysign(vmax, c) * 1e3:+.0f} mm/s",
+            r["wall_scale"][i],
+        )
 
     def _joint_intervention(self, k: int, r: dict) -> Intervention:
         """Limit k: q_max of joint k (k < 6), q_min of joint k − 6."""
         i, limit = k % 6, (self.model.q_max if k < 6 else self.model.q_min)[k % 6]
         s, margin, closing = r["joint_scale"][k], r["joint_margin_rad"][k], r["joint_closing_rad_s"][k]
         code = Code.JOINT_LIMIT_HALT if s == 0.0 else Code.JOINT_LIMIT_SLOWDOWN
-        return Intervention(code, f"J{i + 1} {math.degrees(margin):.1f}° from its {math.degrees(limit):+.0f}° "
-                            f"limit (stop at {math.degrees(self.config.joint_margin_rad):.1f}°), closing at "
-                            f"{math.degrees(closing):.1f}°/s: speed × {s:.2f}", s)
+        return Intervention(
+            code,
+            f"J{i + 1} {math.degrees(margin):.1f}° from its {math.degrees(limit):+.0f}° "
+            f"limit (stop at {math.degrees(self.config.joint_margin_rad):.1f}°), closing at "
+            f"{math.degrees(closing):.1f}°/s: speed × {s:.2f}",
+            s,
+        )
 
     def _describe_measure(self, j: int, now: kin.SingularityMeasures) -> str:
         """Singularity j (wrist, elbow, shoulder); the wrist and elbow show the angle from the singular pose."""
         cfg = self.config
         if j == 2:
-            return (f"shoulder singularity: wrist centre {now.shoulder_m * 1e3:.0f} mm from the J1 axis "
-                    f"(stop at {cfg.shoulder_singularity_m * 1e3:.0f} mm)")
-        name, joint, m, limit_rad = (("wrist", "J5 {:.1f}° from 0°", now.wrist, cfg.wrist_singularity_rad) if j == 0
-                                     else ("elbow", "J3 {:.1f}° from 90°", now.elbow, cfg.elbow_singularity_rad))
+            return (
+                f"shoulder singularity: wrist centre {now.shoulder_m * 1e3:.0f} mm from the J1 axis "
+                f"(stop at {cfg.shoulder_singularity_m * 1e3:.0f} mm)"
+            )
+        name, joint, m, limit_rad = (
+            ("wrist", "J5 {:.1f}° from 0°", now.wrist, cfg.wrist_singularity_rad)
+            if j == 0
+            else ("elbow", "J3 {:.1f}° from 90°", now.elbow, cfg.elbow_singularity_rad)
+        )
         # the measures are |sin J5| and |cos J3|
-        return (f"{name} singularity: {joint.format(math.degrees(math.asin(min(m, 1.0))))} "
-                f"(stop at {math.degrees(limit_rad):.1f}°)")
+        return (
+            f"{name} singularity: {joint.format(math.degrees(math.asin(min(m, 1.0))))} "
+            f"(stop at {math.degrees(limit_rad):.1f}°)"
+        )
 
     def prime(self, robot: RobotStatus) -> None:
         """Compute the kinematic terms of a new robot state now (when it arrives), not in the next per-sample step.
@@ -491,8 +582,9 @@ class Supervisor:
 class Teleop:
     """The ControlLaw and the Supervisor wired as the host runs them: one ``step`` per tick (10–20 ms)."""
 
-    def __init__(self, config: TeleopConfig | None = None, mode: str | None = None,
-                 model: kin.C3Model | None = None) -> None:
+    def __init__(
+        self, config: TeleopConfig | None = None, mode: str | None = None, model: kin.C3Model | None = None
+    ) -> None:
         self.config = config if config is not None else TeleopConfig()
         self.law = ControlLaw(self.config, mode)
         self.supervisor = Supervisor(self.config, model)
@@ -520,9 +612,18 @@ class Teleop:
         """'translation' or 'orientation' (continuous mode with orientation_control)."""
         self.law.select(target)
 
-    def step(self, t_s: float, q_wxyz: ArrayLike | None, sample_t_s: float | None, *, filter_ok: bool = True,
-             attitude_std_rad: float | None = None, link_ok: bool = True, robot: RobotStatus | None = None,
-             robot_t_s: float | None = None) -> tuple[Command, SupervisorStatus]:
+    def step(
+        self,
+        t_s: float,
+        q_wxyz: ArrayLike | None,
+        sample_t_s: float | None,
+        *,
+        filter_ok: bool = True,
+        attitude_std_rad: float | None = None,
+        link_ok: bool = True,
+        robot: RobotStatus | None = None,
+        robot_t_s: float | None = None,
+    ) -> tuple[Command, SupervisorStatus]:
         """Run the law on a new sample (a sample_t_s not seen before), then the supervisor; send the Command."""
         law = self.law
         if sample_t_s is not None and sample_t_s != self._last_sample_t_s:  # a new sample
@@ -532,10 +633,20 @@ class Teleop:
                 self._at_rest = False
             self._last_sample_t_s = sample_t_s
         orientation = law.mode == "continuous" and self.config.orientation_control
-        inputs = _frozen(SupervisorInputs, {
-            "v_m_s": self._v, "omega_rad_s": self._w if orientation else None, "q_wxyz": q_wxyz,
-            "sample_t_s": sample_t_s, "filter_ok": filter_ok, "attitude_std_rad": attitude_std_rad,
-            "link_ok": link_ok, "robot": robot, "robot_t_s": robot_t_s})
+        inputs = _frozen(
+            SupervisorInputs,
+            {
+                "v_m_s": self._v,
+                "omega_rad_s": self._w if orientation else None,
+                "q_wxyz": q_wxyz,
+                "sample_t_s": sample_t_s,
+                "filter_ok": filter_ok,
+                "attitude_std_rad": attitude_std_rad,
+                "link_ok": link_ok,
+                "robot": robot,
+                "robot_t_s": robot_t_s,
+            },
+        )
         command, status = self.supervisor.step(inputs, t_s)
         if status.engaged_now:
             law.engage(q_wxyz)

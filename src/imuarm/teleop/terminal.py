@@ -37,11 +37,15 @@ def view_lines(session: TeleopSession) -> list[str]:
         lines.append(f"           hold the handheld level: {st.hold_s:.1f} s")
     lines.append(f"attitude   roll {angles[0]:+6.1f}°  pitch {angles[1]:+6.1f}°  yaw(rel) {angles[2]:+6.1f}°")
     v_in, v_out = st.v_in_m_s * 1e3, st.v_out_m_s * 1e3
-    lines.append(f"velocity   law {v_in[0]:+6.0f} {v_in[1]:+6.0f} {v_in[2]:+6.0f}  sent {v_out[0]:+6.0f} "
-                 f"{v_out[1]:+6.0f} {v_out[2]:+6.0f} mm/s")
+    lines.append(
+        f"velocity   law {v_in[0]:+6.0f} {v_in[1]:+6.0f} {v_in[2]:+6.0f}  sent {v_out[0]:+6.0f} "
+        f"{v_out[1]:+6.0f} {v_out[2]:+6.0f} mm/s"
+    )
     ls = session.link.stats
-    lines.append(f"link       ok {ls.frames_ok}  lost {ls.frames_lost}  corrupt {ls.frames_corrupt}  late {ls.frames_late}"
-                 f"   robot {'ok' if session.link_ok else 'LOST'}")
+    lines.append(
+        f"link       ok {ls.frames_ok}  lost {ls.frames_lost}  corrupt {ls.frames_corrupt}  late {ls.frames_late}"
+        f"   robot {'ok' if session.link_ok else 'LOST'}"
+    )
     if session.robot_status is not None:
         rs = session.robot_status
         p = rs.tcp_pose[:3, 3] * 1e3
@@ -67,9 +71,17 @@ def _handle_key(key: str, session: TeleopSession) -> bool:
     return True
 
 
-def run_terminal(port: str, baud: int, robot_address: str, calibration_path: str | None, mode: str,
-                 config_path: str | None, record_path: str | None, seconds: float | None = None,
-                 engage: bool = False) -> int:
+def run_terminal(
+    port: str,
+    baud: int,
+    robot_address: str,
+    calibration_path: str | None,
+    mode: str,
+    config_path: str | None,
+    record_path: str | None,
+    seconds: float | None = None,
+    engage: bool = False,
+) -> int:
     """Open the links, run the session with the view until q; the arm is stopped on every way out.
 
     Leaving, whatever failed, each step is attempted in turn: stop the arm (velocity_stream), stop the device's
@@ -79,15 +91,20 @@ def run_terminal(port: str, baud: int, robot_address: str, calibration_path: str
     failures: list[Exception] = []
     try:
         with ExitStack() as stack:
-            session = _start(stack, failures, port, baud, robot_address, calibration_path, mode, config_path,
-                             record_path)
+            session = _start(
+                stack, failures, port, baud, robot_address, calibration_path, mode, config_path, record_path
+            )
             if engage:
                 session.teleop.engage()
             _loop(session, seconds)
             if not session.link_ok:
-                failures.insert(0, ConnectionLost(
-                    f"the controller link ({robot_address}) was lost during the session; the controller stops the "
-                    "arm itself when its link drops (stop reason LINK): check the arm, then the network"))
+                failures.insert(
+                    0,
+                    ConnectionLost(
+                        f"the controller link ({robot_address}) was lost during the session; the controller stops the "
+                        "arm itself when its link drops (stop reason LINK): check the arm, then the network"
+                    ),
+                )
     except KeyboardInterrupt:
         pass  # Ctrl-C quits, as q does (the steps above ran)
     except Exception as exc:  # the first failure; the steps above still ran
@@ -99,9 +116,17 @@ def run_terminal(port: str, baud: int, robot_address: str, calibration_path: str
     return 0
 
 
-def _start(stack: ExitStack, failures: list[Exception], port: str, baud: int, robot_address: str,
-           calibration_path: str | None, mode: str, config_path: str | None,
-           record_path: str | None) -> TeleopSession:
+def _start(
+    stack: ExitStack,
+    failures: list[Exception],
+    port: str,
+    baud: int,
+    robot_address: str,
+    calibration_path: str | None,
+    mode: str,
+    config_path: str | None,
+    record_path: str | None,
+) -> TeleopSession:
     """Open the links, the recording and the arm's velocity stream; each one's way out goes onto `stack` as soon
     as it is open, as a step whose error is kept in `failures`."""
     config = TeleopConfig.from_yaml(config_path) if config_path else TeleopConfig()
@@ -113,6 +138,7 @@ def _start(stack: ExitStack, failures: list[Exception], port: str, baud: int, ro
     stack.callback(_attempt, failures, robot.close)
     if record_path:
         from imuarm.record import Recorder
+
         recorder = Recorder(record_path, source=port).attach(link)
         stack.callback(_attempt, failures, recorder.close)  # a complete file, also after a failure
     session = TeleopSession(link, robot, calibration, config, mode, rate_hz=info.rate_hz)

@@ -17,8 +17,10 @@ class SerialTransport:
     def __init__(self, port: str, baud: int = 115200) -> None:
         self.port = port
         if not os.path.exists(port) and not port.startswith(("socket://", "loop://", "rfc2217://")):
-            raise TransportError(f"serial port {port} does not exist: check the cable or adapter, and list the "
-                                 "ports with `python -m serial.tools.list_ports`")
+            raise TransportError(
+                f"serial port {port} does not exist: check the cable or adapter, and list the "
+                "ports with `python -m serial.tools.list_ports`"
+            )
         try:
             self._ser = serial.serial_for_url(port, baudrate=baud, timeout=0, exclusive=True)
         except serial.SerialException as exc:
@@ -28,7 +30,9 @@ class SerialTransport:
         code = getattr(exc, "errno", None)
         text = str(exc)
         if code == errno.EBUSY or "busy" in text.lower() or "lock" in text.lower():
-            return f"serial port {self.port} is busy: another program has it open (close it, or check `fuser {self.port}`)"
+            return (
+                f"serial port {self.port} is busy: another program has it open (close it, or check `fuser {self.port}`)"
+            )
         if code == errno.EACCES:
             return f"no permission to open {self.port}: add your user to the 'dialout' group, then log in again"
         return f"cannot open serial port {self.port}: {text}"
