@@ -59,6 +59,12 @@ if(IMUARM_FW_TESTS)
     add_test(NAME firmware.${name} COMMAND ${name})
   endforeach()
 
+  # The Cortex-M3 image's double add/subtract and conversions (boards/mps2/softfp.c) against the host's hardware.
+  add_executable(test_fw_softfp test/test_fw_softfp.c boards/mps2/softfp.c ${IMUARM_FW_DIR}/../core/test/check.c)
+  target_include_directories(test_fw_softfp PRIVATE boards/mps2 ${IMUARM_FW_DIR}/../core/test)
+  target_link_libraries(test_fw_softfp PRIVATE imuarm_core_flags)
+  add_test(NAME firmware.test_fw_softfp COMMAND test_fw_softfp)
+
   # 16-bit int: the drivers, HAL and app must compile warning-free where int is 16 bits (AVR, like PIC18).
   find_program(IMUARM_AVR_GCC avr-gcc)
   if(IMUARM_AVR_GCC)
