@@ -38,7 +38,8 @@ def images() -> dict[str, Path]:
     toolchain = FW_DIR / "boards" / "mps2" / "toolchain.cmake"
     cmake_build(MPS2_BUILD, "all", f"-DCMAKE_TOOLCHAIN_FILE={toolchain}", "-DCMAKE_BUILD_TYPE=MinSizeRel")
     out = MPS2_BUILD / "boards" / "mps2"
-    return {"firmware": out / "imuarm_fw_mps2.elf", "vectors": out / "imuarm_fw_mps2_vectors.elf"}
+    return {"firmware": out / "imuarm_fw_mps2.elf", "vectors": out / "imuarm_fw_mps2_vectors.elf",
+            "arith": out / "imuarm_fw_mps2_arith.elf"}
 
 
 def run_vectors(elf: Path, icount: bool) -> dict:
@@ -132,6 +133,38 @@ def test_the_9d_filter_on_the_mcu_gives_the_hosts_attitude_frames_bit_for_bit(ve
 def test_the_9d_filter_on_the_mcu_differs_from_the_host_only_by_libm_rounding(vectors_on_qemu):
     got, ref = as_doubles(vectors_on_qemu["9d"]), as_doubles(reference_vectors(True))
     assert np.abs(got - ref).max() <= 4.5e-16  # a few ulp of 1: the last bit of atan2/asin, never more
+
+
+ARITH_OPS = ("a+b", "a-b", "a*b", "a/b", "sqrt|a|")
+
+
+def host_arith(a: np.ndarray, b: np.ndarray) -> list[np.ndarray]:
+    """The host's (x86-64 SSE2, IEEE 754) results for the bit patterns a, b, as bit patterns."""
+    x, y = a.view(np.float64), b.view(np.float64)
+    with np.errstate(all="ignore"):
+        return [r.view(np.uint64) for r in (x + y, x - y, x * y, x / y, np.sqrt(np.abs(x)))]
+
+
+def test_the_mcus_double_arithmetic_is_correctly_rounded_like_the_hosts(images):
+    """+ - * / sqrt on 4 000 seeded pairs (boards/mps2/arith_main.c: every exponent difference 0..60, 1 - b with b
+    in [2^-44, 2^-20], subnormals, any finite patterns), recomputed here from the printed operands. With libgcc's
+    __aeabi_dsub the a+b/a-b columns differed where an effective subtraction had exponent difference 33
+    (docs/firmware.md, 'Bit-exactness'); boards/mps2/softfp.c replaces it."""
+    run = subprocess.run([QEMU, *MACHINE, "-serial", "stdio", "-semihosting-config", "enable=on,target=native",
+                          "-kernel", str(images["arith"])], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0 and "END" in run.stdout, run.stderr
+    rows = [line.split()[2:] for line in run.stdout.splitlines() if line.startswith("A ")]
+    assert len(rows) == 4000
+    bits = np.array([[int(h, 16) for h in r] for r in rows], dtype=np.uint64)
+    a, b, got = bits[:, 0], bits[:, 1], bits[:, 2:]
+    assert got[0, 1] == 0x3FEFFFFFFFE00E32  # 1.0 - 0x1.ff1ce393e769ap-33, libgcc: ...e31
+    wrong = {}
+    for k, (name, want) in enumerate(zip(ARITH_OPS, host_arith(a, b))):
+        nan = np.isnan(want.view(np.float64)) & np.isnan(got[:, k].view(np.float64))  # NaN payloads aside
+        bad = np.flatnonzero((got[:, k] != want) & ~nan)
+        if bad.size:
+            wrong[name] = (bad.size, [f"{a[i]:016x} {b[i]:016x}: {got[i, k]:016x} != {want[i]:016x}" for i in bad[:3]])
+    assert not wrong, wrong
 
 
 @pytest.mark.xfail(reason="360 of 1500 9D doubles still differ by 1 ulp (first at update 735). Not libm any more: "
