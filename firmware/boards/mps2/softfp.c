@@ -42,41 +42,68 @@ static int is_nan(uint64_t x)
 }
 
 /* sign | r * 2^(e - 1023 - 62) rounded to nearest even. r: leading 1 at bit 62, or below it only when e == 1
- * (subnormal); e: the biased exponent of bit 62, 1..0x7FE. Packing adds the exponent to the significand with its
- * hidden bit, so a rounding carry to 2^53 moves into the exponent (and from 0x7FE to infinity) by itself, and a
- * subnormal without the hidden bit gets exponent field 0. */
+ * (subnormal); e: the biased exponent of bit 62, 1..0x7FE. Adding half an ulp less one, plus the last kept bit,
+ * carries into the kept bits exactly when the dropped ones are above half or at half with that bit odd. Packing adds
+ * the exponent to the significand with its hidden bit, so a rounding carry to 2^53 moves into the exponent (and
+ * from 0x7FE to infinity) by itself, and a subnormal without the hidden bit gets exponent field 0. */
 static uint64_t round_pack(uint64_t sign, int e, uint64_t r)
 {
-    uint64_t half = (uint64_t)1u << (SF_EXTRA - 1), low = r & ((half << 1) - 1u), m = r >> SF_EXTRA;
-    if (low > half || (low == half && (m & 1u))) {
-        m++;
-    }
-    return sign | (((uint64_t)(e - 1) << 52) + m);
+    r += ((uint64_t)1u << (SF_EXTRA - 1)) - 1u + ((r >> SF_EXTRA) & 1u);
+    return sign | (((uint64_t)(e - 1) << 52) + (r >> SF_EXTRA));
 }
 
-/* a + b for operands that are not NaNs. */
-static uint64_t add_numbers(uint64_t a, uint64_t b)
+/* m >> d, 1 <= d <= 63, with bit 0 set when a nonzero bit was shifted out. On 32-bit halves: a 32-bit MCU does
+ * these shifts in a few instructions, the generic 64-bit variable shift takes three times as many. */
+static uint64_t shift_right_sticky(uint64_t m, int d)
+{
+    uint32_t hi = (uint32_t)(m >> 32), lo = (uint32_t)m, lost;
+    if (d >= 32) {
+        lost = d > 32 ? lo | (hi << (64 - d)) : lo;
+        lo = hi >> (d - 32);
+        hi = 0u;
+    } else {
+        lost = lo << (32 - d);
+        lo = (lo >> d) | (hi << (32 - d));
+        hi >>= d;
+    }
+    return ((uint64_t)hi << 32) | lo | (uint64_t)(lost != 0u);
+}
+
+/* a + b when one of them is an infinity or a NaN. */
+static uint64_t add_special(uint64_t a, uint64_t b)
+{
+    if (is_nan(a)) {
+        return a | SF_QUIET;
+    }
+    if (is_nan(b)) {
+        return b | SF_QUIET;
+    }
+    if ((a & ~SF_SIGN) == SF_INF) {
+        return (b & ~SF_SIGN) == SF_INF && ((a ^ b) & SF_SIGN) ? IMU_SF_DEFAULT_NAN : a; /* inf - inf: invalid */
+    }
+    return b;
+}
+
+static uint64_t add_core(uint64_t a, uint64_t b)
 {
     uint64_t ma, mb, r, sign;
-    int ea, eb, d;
+    int ea = (int)((a >> 52) & SF_EXP_MAX), eb = (int)((b >> 52) & SF_EXP_MAX), d;
+    if (ea == SF_EXP_MAX || eb == SF_EXP_MAX) {
+        return add_special(a, b);
+    }
     if ((a & ~SF_SIGN) < (b & ~SF_SIGN)) { /* |a| >= |b| from here on */
         uint64_t t = a;
         a = b;
         b = t;
-    }
-    if ((a & ~SF_SIGN) == SF_INF) {
-        if ((b & ~SF_SIGN) == SF_INF && ((a ^ b) & SF_SIGN)) {
-            return IMU_SF_DEFAULT_NAN; /* inf - inf: invalid */
-        }
-        return a;
+        d = ea;
+        ea = eb;
+        eb = d;
     }
     if ((b & ~SF_SIGN) == 0u) {
         /* x + 0 = x; 0 + 0 is -0 only when both are -0 (round to nearest) */
         return (a & ~SF_SIGN) == 0u ? a & b : a;
     }
     sign = a & SF_SIGN;
-    ea = (int)((a >> 52) & SF_EXP_MAX);
-    eb = (int)((b >> 52) & SF_EXP_MAX);
     ma = a & SF_FRAC;
     mb = b & SF_FRAC;
     if (ea != 0) {
@@ -95,20 +122,21 @@ static uint64_t add_numbers(uint64_t a, uint64_t b)
     if (d >= 64) {
         mb = 1u; /* b != 0: all of it is below the sticky position */
     } else if (d > 0) {
-        mb = (mb >> d) | (uint64_t)((mb << (64 - d)) != 0u);
+        mb = shift_right_sticky(mb, d);
     }
     if ((a ^ b) & SF_SIGN) {
-        int shift;
         r = ma - mb; /* >= 0: |a| >= |b| */
         if (r == 0u) {
             return 0u; /* x - x = +0 in round to nearest */
         }
-        shift = clz64(r) - 1; /* leading 1 back to bit 62 ... */
-        if (shift > ea - 1) {
-            shift = ea - 1; /* ... or as far as the exponent allows: subnormal */
+        if (!(r & (SF_SIGN >> 1))) {
+            int shift = clz64(r) - 1; /* leading 1 back to bit 62 ... */
+            if (shift > ea - 1) {
+                shift = ea - 1; /* ... or as far as the exponent allows: subnormal */
+            }
+            r <<= shift;
+            ea -= shift;
         }
-        r <<= shift;
-        ea -= shift;
     } else {
         r = ma + mb;
         if (r & SF_SIGN) { /* carry: one place right, keeping the lost bit as sticky */
@@ -124,24 +152,12 @@ static uint64_t add_numbers(uint64_t a, uint64_t b)
 
 uint64_t imu_sf_add(uint64_t a, uint64_t b)
 {
-    if (is_nan(a)) {
-        return a | SF_QUIET;
-    }
-    if (is_nan(b)) {
-        return b | SF_QUIET;
-    }
-    return add_numbers(a, b);
+    return add_core(a, b);
 }
 
 uint64_t imu_sf_sub(uint64_t a, uint64_t b)
 {
-    if (is_nan(a)) {
-        return a | SF_QUIET;
-    }
-    if (is_nan(b)) {
-        return b | SF_QUIET; /* a NaN's sign is not flipped */
-    }
-    return add_numbers(a, b ^ SF_SIGN);
+    return add_core(a, is_nan(b) ? b : b ^ SF_SIGN); /* a NaN's sign is not flipped */
 }
 
 uint64_t imu_sf_from_u32(uint32_t x)
