@@ -167,11 +167,9 @@ def test_the_mcus_double_arithmetic_is_correctly_rounded_like_the_hosts(images):
     assert not wrong, wrong
 
 
-@pytest.mark.xfail(reason="360 of 1500 9D doubles still differ by 1 ulp (first at update 735). Not libm any more: "
-                          "the filter's atan2/asin/sin/cos/exp are core/src/imu_math.c, identical on host and MCU, "
-                          "and the image links only sqrt from newlib; the cause is not found yet "
-                          "(docs/firmware.md, 'Bit-exactness')", strict=False)
 def test_the_9d_filter_on_the_mcu_equals_the_host_bit_for_bit_in_double(vectors_on_qemu):
+    """All 1500 9D quaternions to the bit: the transcendentals are core/src/imu_math.c on both targets, and the
+    image's double add/subtract is boards/mps2/softfp.c (libgcc's mis-rounded 360 updates, docs/firmware.md)."""
     assert vectors_on_qemu["9d"] == reference_vectors(True)
 
 
