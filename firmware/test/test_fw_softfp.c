@@ -161,6 +161,30 @@ static void every_exponent_difference_for_addition_and_subtraction(void)
     }
 }
 
+static void sparse_operands_put_a_lone_bit_at_every_round_and_sticky_position(void)
+{
+    /* b with two fraction bits j, k besides its hidden bit, at every exponent difference 0..63 from a: near ties
+     * decided by one bit anywhere among the shifted-out ones */
+    const uint64_t as[] = {UINT64_C(0x3FF0000000000000), UINT64_C(0x3FF0000000000001), UINT64_C(0x3FFFFFFFFFFFFFFF),
+                           UINT64_C(0x3FF8000000000000)};
+    uint32_t d;
+    for (d = 0u; d < 64u; d++) {
+        int j, k;
+        size_t i;
+        for (j = 0; j < 52; j++) {
+            for (k = 0; k <= j; k++) {
+                uint64_t b = make_double(0u, 1023u - d, (UINT64_C(1) << j) | (UINT64_C(1) << k));
+                for (i = 0; i < sizeof as / sizeof as[0]; i++) {
+                    if (!same_add_sub(as[i], b) || !same_add_sub(as[i], b | SIGN)) {
+                        printf("  exponent difference %u, bits %d %d\n", (unsigned)d, j, k);
+                        return;
+                    }
+                }
+            }
+        }
+    }
+}
+
 static void ties_round_to_even(void)
 {
     int k;
@@ -344,6 +368,8 @@ int main(void)
               random_operands_of_nearby_magnitude_match_the_hardware);
     check_run("every exponent difference 0..60, addition and subtraction",
               every_exponent_difference_for_addition_and_subtraction);
+    check_run("a lone bit at every round and sticky position",
+              sparse_operands_put_a_lone_bit_at_every_round_and_sticky_position);
     check_run("ties round to even", ties_round_to_even);
     check_run("carries into the exponent and overflow", carries_into_the_exponent_and_overflow);
     check_run("cancellation gives zero with the right sign", cancellation_gives_zero_with_the_right_sign);
