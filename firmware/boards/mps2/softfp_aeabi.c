@@ -4,9 +4,9 @@
  * mis-round an effective subtraction whose exponent difference is exactly 33: for a shift of 32..53 its Lad_x
  * collapses the subtrahend's low word into a sticky bit placed just under the bits it keeps, and the normalising
  * left shift (Lad_a) then loses the round bit. 1.0 - 0x1.ff1ce393e769ap-33 (0x3deff1ce393e769a) gives
- * 0x3fefffffffe00e31 instead of the correctly rounded 0x3fefffffffe00e32 (x86-64, exact arithmetic); for
- * subtrahends in [2^-44, 2^-20] about 4 % of those with exponent -33 are wrong, the others never. That made the 9D
- * filter's doubles differ from the host's in the last bit (docs/firmware.md, "Bit-exactness").
+ * 0x3fefffffffe00e31 instead of the correctly rounded 0x3fefffffffe00e32 (x86-64, exact arithmetic); on the
+ * arithmetic image's 4 000 pairs 24 of the 68 effective subtractions at difference 33 are wrong, nothing else. That
+ * made 360 of the 9D filter's 1 500 updates differ from the host's in the last bit (docs/firmware.md).
  *
  * All entry points of libgcc's archive member _arm_addsubdf3.o are defined here, also the conversions it holds
  * (i2d, ui2d, l2d, ul2d, f2d) and the GNU names: with one of them missing, a reference to it would pull that member
