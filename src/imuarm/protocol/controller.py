@@ -11,7 +11,8 @@ MAX_LINE = 1000
 COMMAND_PORT = 2001
 MONITOR_PORT = 2002
 SEQ_MAX = 999_999
-_NUMBER = re.compile(r"-?(\d+(\.\d{1,6})?|\.\d{1,6})")
+_NUMBER = re.compile(r"-?([0-9]+(\.[0-9]{1,6})?|\.[0-9]{1,6})")  # ASCII digits: \d also takes '٣'
+_DIGITS = re.compile(r"[0-9]+")
 
 
 class ErrCode(enum.IntEnum):
@@ -22,6 +23,7 @@ class ErrCode(enum.IntEnum):
     FIELD_COUNT = 12
     BAD_FIELD = 13
     VERSION = 14
+    HELLO_FIRST = 15
     MOTORS_OFF = 20
     ERROR_STATE = 21
     BUSY = 22
@@ -114,7 +116,8 @@ def parse_request(line: str) -> Request:
     if len(line) > MAX_LINE or not line.isascii() or not line.isprintable():
         raise ProtocolError(ErrCode.MALFORMED, "line too long or not printable ASCII")
     fields = line.split(",")
-    if len(fields) < 2 or not fields[0].isdigit() or not 1 <= int(fields[0]) <= SEQ_MAX:
+    seq = seq_value(fields[0])
+    if len(fields) < 2 or seq == 0:
         raise ProtocolError(ErrCode.MALFORMED, "expected <seq 1..999999>,<COMMAND>[,<arg>]...")
     command, args = fields[1], tuple(fields[2:])
     if command not in ARITY:
@@ -122,13 +125,24 @@ def parse_request(line: str) -> Request:
     if len(args) not in ARITY[command]:
         want = " or ".join(str(n) for n in ARITY[command])
         raise ProtocolError(ErrCode.FIELD_COUNT, f"{command} takes {want} fields, got {len(args)}")
-    return Request(int(fields[0]), command, args)
+    return Request(seq, command, args)
+
+
+def seq_value(text: str) -> int:
+    """A seq field's value: ASCII digits (leading zeros allowed) worth 1..999999, else 0.
+
+    Never raises: str.isdigit() is true for '²' and '٣', which int() refuses, and int() of thousands of digits
+    raises too; so the field is matched as ASCII digits and its length checked before it is converted.
+    """
+    if not _DIGITS.fullmatch(text):
+        return 0
+    significant = text.lstrip("0")
+    return int(significant) if 0 < len(significant) <= len(str(SEQ_MAX)) else 0
 
 
 def request_seq(line: str) -> int:
     """The seq of a line if it can be read, else 0 (how a malformed line is answered)."""
-    head = line.split(",", 1)[0]
-    return int(head) if head.isdigit() and 1 <= int(head) <= SEQ_MAX else 0
+    return seq_value(line.split(",", 1)[0])
 
 
 def number(text: str, name: str, lo: float | None = None, hi: float | None = None) -> float:
@@ -174,10 +188,10 @@ def format_err(seq: int, code: int, text: str) -> str:
 def parse_reply(line: str) -> Reply:
     """Split a reply line; raises ProtocolError(MALFORMED) when it is not one."""
     fields = line.rstrip("\r\n").split(",")
-    if len(fields) < 2 or not fields[0].isdigit() or fields[1] not in ("OK", "ERR"):
+    if len(fields) < 2 or not (fields[0] == "0" or seq_value(fields[0])) or fields[1] not in ("OK", "ERR"):
         raise ProtocolError(ErrCode.MALFORMED, f"not a reply: {line[:60]!r}")
     if fields[1] == "OK":
-        return Reply(int(fields[0]), True, tuple(fields[2:]))
-    if len(fields) < 4 or not fields[2].isdigit():
+        return Reply(seq_value(fields[0]), True, tuple(fields[2:]))
+    if len(fields) < 4 or not re.fullmatch(r"[0-9]{1,3}", fields[2]):
         raise ProtocolError(ErrCode.MALFORMED, f"ERR reply without code and text: {line[:60]!r}")
-    return Reply(int(fields[0]), False, (), int(fields[2]), ",".join(fields[3:]))
+    return Reply(seq_value(fields[0]), False, (), int(fields[2]), ",".join(fields[3:]))
