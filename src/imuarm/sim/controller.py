@@ -10,6 +10,8 @@ velocity segment, the motion log, replies to WAIT); replies collect in `outbox`.
 from __future__ import annotations
 
 import math
+import sys
+import traceback
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,7 +19,7 @@ import numpy as np
 from imuarm import kinematics as kin
 from imuarm.protocol import controller as cp
 from imuarm.protocol.controller import ErrCode, ProtocolError, fmt, number, word
-from imuarm.sim.arm import ArmSim, MotionRejected
+from imuarm.sim.arm import ROT_SPEED_MAX_RAD_S, ArmSim, MotionRejected
 
 MM = 1e-3
 T_SEG_S = 0.1  # velocity streaming segment (docs/controller-protocol.md §3)
@@ -26,6 +28,14 @@ LOG_CAPACITY = 10_000  # 100 s at 100 Hz: the RC180's global array limit; older 
 WRIST_SINGULAR_RAD = math.radians(5.0)  # streaming refuses to end a segment closer to J5 = 0
 TICK_S = 0.005  # how often the program's tasks run (World.add_task period)
 ROTATION_ACCEL_RAD_S2 = (math.radians(900.0), math.radians(900.0))  # AccelR of rotating segments
+# |ω| of VEL in Power Low: SPEL+ does not clamp SpeedR there (Power, ref. p639, names Speed, Accel, SpeedS, AccelS;
+# SpeedR takes 0.1..1000 °/s, p783), so the protocol sets its own: 10 % of the slowest wrist joint's maximum
+# (J4, J5: 553 °/s), the fraction Power Low allows SPEEDJ (docs/controller-protocol.md §6)
+LOW_ANGULAR_CAP_DEG_S = 55.0
+HIGH_ANGULAR_CAP_DEG_S = math.degrees(ROT_SPEED_MAX_RAD_S)  # what the arm's SpeedR takes
+ACCEL_MIN_MM_S2 = 0.1  # SPEED's acceleration: AccelS's own minimum (SPEL+ ref. p74)
+DECEL_MIN_MM_S2 = 1000.0  # SPEED's deceleration: the stop distances of docs/controller-protocol.md §3 assume it
+QUERIES = ("HELLO", "STATUS", "TIME")  # what a connection may send before its HELLO (docs/controller-protocol.md §2)
 REASON_OF_CODE = {
     ErrCode.JOINT_LIMIT: "LIMIT",
     ErrCode.UNREACHABLE: "LIMIT",
@@ -76,6 +86,9 @@ class ControllerProgram:
         self._waits: list[tuple[int, float]] = []  # (seq, deadline) of WAITs not answered yet
         self._after_stop = "IDLE"  # the state once the arm is at rest: IDLE, or ERROR after a fault
         self._t_s = t0_s
+        self.greeted = False  # this connection said HELLO: until then only QUERIES are served
+        self.link_settling = False  # the link dropped: Power Low and the defaults once the arm is at rest
+        self.internal_errors = 0  # requests whose handling raised (a bug): answered ERR 40, reported on stderr
         self._workspace_mm = (-700.0, 700.0, -700.0, 700.0, -200.0, 800.0)
         self._apply_settings()
         self.arm.set_workspace(np.array(self._workspace_mm[0::2]) * MM, np.array(self._workspace_mm[1::2]) * MM)
@@ -83,10 +96,18 @@ class ControllerProgram:
     # ---- requests --------------------------------------------------------------------------------------------
 
     def handle_line(self, line: str, t_s: float) -> None:
-        """Execute one request line (if it is entirely valid) and queue its reply."""
+        """Execute one request line (if it is entirely valid) and queue its reply; never raises."""
         self._t_s = t_s
         try:
+            self._handle(line, t_s)
+        except Exception as exc:  # noqa: BLE001 - a bug must not end the controller: answer, report, stay safe
+            self._internal_error(line, exc, t_s)
+
+    def _handle(self, line: str, t_s: float) -> None:
+        try:
             req = cp.parse_request(line)
+            if not self.greeted and req.command not in QUERIES:
+                raise ProtocolError(ErrCode.HELLO_FIRST, f"send HELLO first: {req.command} needs it on a connection")
         except ProtocolError as exc:
             self.outbox.append(cp.format_err(cp.request_seq(line), exc.code, str(exc)))
             return
@@ -100,6 +121,25 @@ class ControllerProgram:
             return
         if values is not None:  # None: the reply comes later (WAIT)
             self.outbox.append(cp.format_ok(req.seq, *values))
+
+    def _internal_error(self, line: str, exc: Exception, t_s: float) -> None:
+        """A request raised inside the program: stop a moving arm (code 40, reason ERROR), answer ERR 40."""
+        self.internal_errors += 1
+        if self.internal_errors == 1:
+            print(
+                f"imuarm controller: internal error on request {line[:80]!r} (a bug; please report it):",
+                file=sys.stderr,
+            )
+            traceback.print_exception(exc, file=sys.stderr)
+        else:
+            print(f"imuarm controller: internal error #{self.internal_errors}: {exc!r}", file=sys.stderr)
+        if self.state in ("MOVING", "STREAMING"):
+            try:
+                self._fault(ErrCode.FAULT, "ERROR", t_s)
+            except Exception:  # noqa: BLE001 - the arm refused even a stop: halt it (a category 0 stop)
+                self.arm.halt()
+                self.stream, self.state, self.error, self.stop_reason = None, "ERROR", int(ErrCode.FAULT), "ERROR"
+        self.outbox.append(cp.format_err(cp.request_seq(line), ErrCode.FAULT, "internal error of the controller"))
 
     def _require_motion_allowed(self, streaming_ok: bool = False) -> None:
         if self.state == "OFF":
@@ -116,6 +156,7 @@ class ControllerProgram:
     def _cmd_hello(self, req, t_s):
         if number(req.args[0], "version", 0, 999) != cp.PROTOCOL_VERSION:
             raise ProtocolError(ErrCode.VERSION, f"this controller speaks protocol {cp.PROTOCOL_VERSION}")
+        self.greeted = True
         return ("imuarm-ctrl", cp.PROTOCOL_VERSION, self.DIALECT, "C3-A601S")
 
     def _cmd_motor(self, req, t_s):
@@ -143,7 +184,11 @@ class ControllerProgram:
         return ()
 
     def _cmd_speed(self, req, t_s):
-        s = [number(a, n, 0.001, 1e6) for a, n in zip(req.args, ("speed", "accel", "decel"))]
+        s = [
+            number(req.args[0], "speed", 0.001, 1e6),
+            number(req.args[1], "accel", ACCEL_MIN_MM_S2, 1e6),
+            number(req.args[2], "decel", DECEL_MIN_MM_S2, 1e6),
+        ]
         self.arm.set_cartesian_speed(s[0] * MM, s[1] * MM, s[2] * MM)  # raises MotionRejected(33) above caps
         self.settings.speed_mm_s, self.settings.accel_mm_s2, self.settings.decel_mm_s2 = s
         return ()
@@ -201,12 +246,9 @@ class ControllerProgram:
     def _cmd_vel(self, req, t_s):
         v = np.array([number(a, "v", -5000, 5000) for a in req.args[:3]]) * MM
         w = np.radians([number(a, "w", -720, 720) for a in req.args[3:]]) if len(req.args) == 6 else np.zeros(3)
-        if np.linalg.norm(v) / MM > self.arm_speed_cap_mm_s():
-            raise ProtocolError(
-                ErrCode.SPEED_LIMIT,
-                f"|v| {np.linalg.norm(v) / MM:.1f} mm/s above the cap "
-                f"{self.arm_speed_cap_mm_s():.0f} mm/s of Power {'High' if self.settings.power_high else 'Low'}",
-            )
+        excess = self._twist_excess(v, w, self.arm.commanded_target()[:3, :3])
+        if excess:
+            raise ProtocolError(ErrCode.SPEED_LIMIT, excess)
         self._require_motion_allowed(streaming_ok=True)
         if self.state == "MOVING":
             raise ProtocolError(ErrCode.MOVING, "a point motion is running: WAIT or STOP first")
@@ -226,6 +268,32 @@ class ControllerProgram:
     def arm_speed_cap_mm_s(self) -> float:
         return 2000.0 if self.settings.power_high else 250.0
 
+    def angular_cap_deg_s(self) -> float:
+        return HIGH_ANGULAR_CAP_DEG_S if self.settings.power_high else LOW_ANGULAR_CAP_DEG_S
+
+    def _twist_excess(self, v_m_s: np.ndarray, w_rad_s: np.ndarray, r_tcp: np.ndarray) -> str:
+        """Why streaming (v, ω) from the orientation r_tcp breaks the power mode's caps, or "" if it does not.
+
+        Caps: |v| (the TCP), |ω|, and the flange. With the tool offset t (flange frame), the flange moves at
+        v_f = v − ω × (R t). Turning about the fixed axis k = ω/|ω| keeps |ω × R t| = ρ and turns ω × R t round a
+        circle normal to k, so over any run of segments max |v_f| = √(v_k² + (|v − v_k k| + ρ)²), v_k = v·k.
+        """
+        mode, cap = ("High" if self.settings.power_high else "Low"), self.arm_speed_cap_mm_s()
+        speed, w_deg = float(np.linalg.norm(v_m_s)) / MM, math.degrees(float(np.linalg.norm(w_rad_s)))
+        if speed > cap:
+            return f"|v| {speed:.1f} mm/s above the cap {cap:.0f} mm/s of Power {mode}"
+        if w_deg > self.angular_cap_deg_s() + 1e-9:
+            return f"|w| {w_deg:.1f} deg/s above the cap {self.angular_cap_deg_s():.0f} deg/s of Power {mode}"
+        if w_deg == 0.0:
+            return ""
+        k = w_rad_s / np.linalg.norm(w_rad_s)
+        rho = float(np.linalg.norm(np.cross(w_rad_s, r_tcp @ self.arm.model.tool[:3, 3])))
+        v_k = float(v_m_s @ k)
+        flange = math.hypot(v_k, float(np.linalg.norm(v_m_s - v_k * k)) + rho) / MM
+        if flange > cap + 1e-6:
+            return f"the flange would move at {flange:.1f} mm/s (the tool turning): above the cap {cap:.0f} mm/s"
+        return ""
+
     def _next_segment(self, t_s: float) -> None:
         """Queue the next `Move P_cmd CP` segment from the commanded target (never the measured pose)."""
         st = self.stream
@@ -236,6 +304,9 @@ class ControllerProgram:
             target[:3, :3] = _axis_angle(st.w_rad_s / np.linalg.norm(st.w_rad_s), angle) @ target[:3, :3]
         s = self.settings
         try:
+            excess = self._twist_excess(st.v_m_s, st.w_rad_s, self.arm.commanded_target()[:3, :3])
+            if excess:  # the VEL passed at acceptance, from an orientation one segment older than this one
+                raise MotionRejected(int(ErrCode.SPEED_LIMIT), excess)
             self._check_segment_end(target)
             # SpeedS = |v| (and SpeedR = |ω|) for this segment, so that it takes T_seg at cruise
             self.arm.set_cartesian_speed(max(np.linalg.norm(st.v_m_s), 1e-3), s.accel_mm_s2 * MM, s.decel_mm_s2 * MM)
@@ -296,11 +367,28 @@ class ControllerProgram:
             self.state, self.error = "IDLE", 0
         return ()
 
+    def connect(self, t_s: float) -> None:
+        """A new command connection: it must say HELLO before anything but a query (ERR 15)."""
+        self.greeted = False
+
     def disconnect(self, t_s: float) -> None:
-        """The command connection dropped: stop the arm (reason LINK), as the SPEL+ program does."""
+        """The command connection dropped: stop the arm (reason LINK), then Power Low once it is at rest.
+
+        As the SPEL+ program does. The motors stay on (turning them off mid-stop would be a category 0 stop), but
+        no later connection inherits Power High or a previous host's speeds: it gets what POWER,LOW gives.
+        """
         self._waits = []
+        self.greeted = False
         if self.state in ("MOVING", "STREAMING"):
             self._stop("LINK", t_s)
+        self.link_settling = True
+        self._settle_link_loss()
+
+    def _settle_link_loss(self) -> None:
+        if self.link_settling and self.state in ("IDLE", "ERROR", "OFF"):
+            self.settings = Settings(watchdog_s=self.settings.watchdog_s)  # what Power Low restores
+            self._apply_settings()
+            self.link_settling = False
 
     # ---- queries and settings --------------------------------------------------------------------------------
 
@@ -372,6 +460,7 @@ class ControllerProgram:
             self._stream_step(t_s)
         if self.state in ("MOVING", "STOPPING") and not self.arm.moving and self.arm.queue_free():
             self.state, self._after_stop = self._after_stop, "IDLE"
+        self._settle_link_loss()
         self._log_step(t_s)
         self._wait_step(t_s)
 
@@ -423,13 +512,18 @@ def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
 class ProgramLines:
     """A lock-step LineTransport to a ControllerProgram inside a World: waiting for a reply moves world time.
 
-    RobotClient over it runs exactly as over TCP, deterministically and as fast as the CPU allows.
+    RobotClient over it runs exactly as over TCP, deterministically and as fast as the CPU allows. Each one is a
+    new connection (it must say HELLO); after a lost link it opens once the arm is at rest, as the server accepts.
     """
 
-    def __init__(self, program: ControllerProgram, world) -> None:
+    def __init__(self, program: ControllerProgram, world, settle_timeout_s: float = 30.0) -> None:
         self.program = program
         self.world = world
         self.closed = False
+        t_end = world.now() + settle_timeout_s
+        while program.link_settling and world.now() < t_end:
+            world.advance(min(t_end, world.now() + TICK_S))
+        program.connect(world.now())
 
     def send(self, line: str) -> None:
         if self.closed:
