@@ -39,12 +39,19 @@ class Endpoint:
             self.q_trace.append(self.arm.state.q_rad.copy())
 
     def peer(self, port: int | None = None) -> socket.socket:
-        sock = socket.create_connection(("127.0.0.1", port or self.server.port), timeout=2.0)
+        sock = connect(port or self.server.port)
         self.run(TICK_S)  # accepted
         return sock
 
     def close(self) -> None:
         self.server.close()
+
+
+def connect(port: int) -> socket.socket:
+    """A raw loopback connection whose writes leave at once (no Nagle delay: the endpoint runs in lock-step)."""
+    sock = socket.create_connection(("127.0.0.1", port), timeout=2.0)
+    sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    return sock
 
 
 @pytest.fixture
@@ -124,11 +131,11 @@ def test_a_second_client_that_connects_and_resets_leaves_the_host_streaming(ep):
     host = greeted_host(ep)
     say(ep, host, b"3,VEL,50,0,0\r\n")
     for _ in range(3):
-        intruder = socket.create_connection(("127.0.0.1", ep.server.port), timeout=2.0)
+        intruder = connect(ep.server.port)
         _reset_on_close(intruder)  # reset before the controller accepted it and sent its ERR 22
         assert say(ep, host, b"4,VEL,50,0,0\r\n") == ["4,OK"]
     assert status(ep, host)[0] == "STREAMING"
-    polite = socket.create_connection(("127.0.0.1", ep.server.port), timeout=2.0)
+    polite = connect(ep.server.port)
     ep.run(TICK_S)
     assert replies(polite)[0].startswith("0,ERR,22,")  # a second client that listens is told why
     polite.close()
@@ -155,7 +162,7 @@ def _exhaust_descriptors() -> list[int]:
 
 def test_accept_failing_for_lack_of_descriptors_costs_that_connection_only(ep):
     host = greeted_host(ep)
-    waiting = socket.create_connection(("127.0.0.1", ep.server.monitor_port), timeout=2.0)
+    waiting = connect(ep.server.monitor_port)
     fillers = _exhaust_descriptors()
     soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
     resource.setrlimit(resource.RLIMIT_NOFILE, (fillers[-1] + 1, hard))  # no descriptor left to accept into
@@ -175,7 +182,7 @@ def test_accept_failing_for_lack_of_descriptors_costs_that_connection_only(ep):
 def test_monitor_observers_beyond_the_cap_are_closed_and_the_others_served(ep):
     observers = []
     for _ in range(11):  # one by one: a burst beyond the listen backlog is the kernel's to refuse, not ours
-        observers.append(socket.create_connection(("127.0.0.1", ep.server.monitor_port), timeout=2.0))
+        observers.append(connect(ep.server.monitor_port))
         ep.run(TICK_S)
     ep.run(0.05)
     served = [s for s in observers if s.recv(4096).startswith(b"MON,")]  # a refused one reads b"" (closed)
@@ -252,7 +259,7 @@ def test_after_a_lost_link_the_next_connection_is_served_once_the_arm_is_at_rest
     host.close()
     ep.run(TICK_S)
     assert ep.program.state == "STOPPING"
-    nxt = socket.create_connection(("127.0.0.1", ep.server.port), timeout=2.0)
+    nxt = connect(ep.server.port)
     nxt.sendall(b"1,HELLO,1\r\n")
     answered_at = None
     for _ in range(200):
