@@ -13,7 +13,7 @@ import pytest
 
 from imuarm import kinematics as kin
 from imuarm.protocol import controller as cp
-from imuarm.robot import ConnectionLost, RobotClient, RobotError
+from imuarm.robot import ConnectionLost, RobotClient, RobotError, TcpLines
 
 from .conftest import START_Q_RAD
 
@@ -253,3 +253,83 @@ def test_error_state_needs_reset_before_motion(robot):
     robot.reset()
     robot.workspace((-0.7, -0.7, -0.2), (0.7, 0.7, 0.8))
     assert robot.status().state == "IDLE"
+
+
+# ---- what a network peer can do (docs/safety.md, "What a network peer can and cannot do") -------------------------------
+
+
+def _fresh_lines(endpoint) -> TcpLines:
+    host, port = endpoint[0].rsplit(":", 1)
+    return TcpLines(host, int(port), 3.0)
+
+
+def _raw_reply(lines: TcpLines, line: str) -> cp.Reply:
+    lines.send(line)
+    text = lines.recv_line(3.0)
+    assert text is not None, f"no reply to {line!r}"
+    return cp.parse_reply(text)
+
+
+def test_a_new_connection_must_say_hello_before_it_moves_or_configures_the_arm(endpoint):
+    lines = _fresh_lines(endpoint)
+    try:
+        for n, line in enumerate(("MOTOR,ON", "VEL,10,0,0", "POWER,HIGH", "SPEED,100,1000,1000", "GOJ,0,0,0,0,-90,0")):
+            reply = _raw_reply(lines, f"{n + 1},{line}\r\n")
+            assert (reply.seq, reply.ok, reply.code) == (n + 1, False, cp.ErrCode.HELLO_FIRST), line
+        assert _raw_reply(lines, "20,STATUS\r\n").ok and _raw_reply(lines, "21,TIME\r\n").ok
+        assert _raw_reply(lines, "22,HELLO,1\r\n").ok
+        assert _raw_reply(lines, "23,SPEED,100,1000,1000\r\n").ok
+    finally:
+        lines.close()
+
+
+def test_an_over_long_line_gets_one_err_10_and_its_tail_never_runs(robot):
+    before = robot.status()
+    robot.lines.send("1" * 5000 + ",VEL,20,0,0\r\n")
+    reply = cp.parse_reply(robot.lines.recv_line(3.0))
+    assert (reply.seq, reply.ok, reply.code) == (0, False, cp.ErrCode.MALFORMED)
+    assert robot.time() > 0  # the next reply is this request's: nothing else was answered
+    time.sleep(0.3)
+    assert_unchanged(robot, before)
+    assert robot.status().stop_reason == before.stop_reason
+
+
+def test_power_low_refuses_a_wrist_turn_above_its_angular_cap(robot):
+    before = robot.status()
+    with pytest.raises(RobotError) as err:
+        robot.vel((0.0, 0.0, 0.0), np.radians((0.0, 0.0, 56.0)))
+    assert err.value.code == cp.ErrCode.SPEED_LIMIT
+    robot.tool((0.0, 0.0, 0.3))  # the TCP 300 mm from the flange: 50 °/s about x swings the flange at 262 mm/s
+    try:
+        with pytest.raises(RobotError) as err:
+            robot.vel((0.0, 0.0, 0.0), np.radians((50.0, 0.0, 0.0)))
+        assert err.value.code == cp.ErrCode.SPEED_LIMIT
+    finally:
+        robot.tool((0.0, 0.0, 0.0))
+    assert_unchanged(robot, before)
+
+
+def test_speed_refuses_a_deceleration_below_1000_mm_s2(robot):
+    with pytest.raises(RobotError) as err:
+        robot.speed(0.1, 1.0, 0.000001)
+    assert err.value.code == cp.ErrCode.BAD_FIELD
+    robot.speed(0.1, 1.0, 1.0)
+
+
+def test_a_lost_link_leaves_power_low_for_the_next_connection(endpoint):
+    first = RobotClient.connect(endpoint[0])
+    first.motor(True)
+    first.power(True)
+    first.close()
+    deadline = time.monotonic() + 5.0
+    while True:
+        try:
+            second = RobotClient.connect(endpoint[0])
+            break
+        except (RobotError, ConnectionLost):  # the controller takes a new client once it settled
+            assert time.monotonic() < deadline
+            time.sleep(0.1)
+    try:
+        assert second.status().power == "LOW"
+    finally:
+        second.close()
