@@ -247,7 +247,10 @@ SPEC_DEFAULTS = [
     ("WATCHDOG_MIN_S", r"\| `WATCHDOG` \| [\d.]+ s \| ([\d.]+)\.\."),
     ("WATCHDOG_MAX_S", r"\| `WATCHDOG` \| [\d.]+ s \| [\d.]+\.\.([\d.]+) s"),
     ("LOW_CAP_MM_S", r"`LOW`: TCP speed capped at (\d+) mm/s"),
-    ("HIGH_CAP_MM_S", r"`HIGH`: TCP (\d+) mm/s"),
+    ("HIGH_CAP_MM_S", r"`HIGH`: TCP and flange (\d+) mm/s"),
+    ("LOW_ANGULAR_CAP_DEG_S", r"`LOW`: TCP and flange \d+ mm/s, \\\|ω\\\| (\d+) °/s"),
+    ("HIGH_ANGULAR_CAP_DEG_S", r"`HIGH`: TCP and flange \d+ mm/s, \\\|ω\\\| (\d+) °/s"),
+    ("DECEL_MIN_MM_S2", r"decel ≥ (\d+) mm/s²"),
     ("DEF_SPEED_MM_S", r"\| `SPEED` \| (\d+) mm/s"),
     ("DEF_ACCEL_MM_S2", r"\| `SPEED` \| \d+ mm/s, (\d+) mm/s²"),
     ("DEF_DECEL_MM_S2", r"\| `SPEED` \| \d+ mm/s, \d+ mm/s², (\d+) mm/s²"),
@@ -341,18 +344,41 @@ def test_every_motion_statement_ends_on_the_stop_bit():
 
 
 def test_streaming_segments_chain_from_the_commanded_target():
-    body = [ln.strip() for ln in _body("NextSegment")]
+    body = [ln.strip() for ln in _body("NextSegment") if not ln.strip().startswith(("Long ", "Double "))]
     assert body[0] == "P(PT_NEXT) = P(PT_CMD)"
     assert "P(PT_CMD) = P(PT_NEXT)" in [ln.strip() for ln in _body("RunStream")]
     assert "P(PT_CMD) = CurPos" in [ln.strip() for ln in _body("RunStream")]
 
 
 def test_streaming_segments_are_checked_at_the_spec_s_wrist_limit_before_they_start():
-    assert "NextSegment = CheckLineTarget(PT_CMD, PT_NEXT, WRIST_SINGULAR_DEG)" in [
-        ln.strip() for ln in _body("NextSegment")
-    ]
+    assert "code = CheckLineTarget(PT_CMD, PT_NEXT, WRIST_SINGULAR_DEG)" in [ln.strip() for ln in _body("NextSegment")]
     body = [ln.strip() for ln in _body("RunStream")]
     assert body.index("code = NextSegment") < body.index("Call MoveSegment")
+
+
+def test_every_streamed_twist_is_checked_against_the_angular_and_flange_caps():
+    twist = "TwistRefusal(g_vCur(0), g_vCur(1), g_vCur(2), g_vCur(3), g_vCur(4), g_vCur(5), PT_CMD)"
+    assert any(twist in ln for ln in _body("NextSegment"))
+    assert sum("TwistRefusal(" in ln for ln in _body("CmdVel")) == 2
+    assert any("LOW_ANGULAR_CAP_DEG_S" in ln for ln in _body("TwistRefusal"))
+
+
+def test_a_connection_must_say_hello_before_anything_but_a_query():
+    handle = "\n".join(_body("HandleLine"))
+    assert 'g_greeted = 0 And g_cmd$ <> "HELLO" And g_cmd$ <> "STATUS" And g_cmd$ <> "TIME"' in handle
+    assert "code = E_HELLO_FIRST" in handle
+    assert "g_greeted = 1" in "\n".join(_body("CmdHello"))
+    comm = [ln.strip() for ln in _body("CommTask")]
+    assert comm.index("g_greeted = 0") < comm.index("OpenNet #201 As Server")
+
+
+def test_lines_are_framed_by_the_program_and_an_over_long_one_is_dropped_to_its_lf():
+    code = "\n".join(_body("CommTask") + _body("PollLine"))
+    assert "Line Input" not in code and "Read #201, chunk$, n" in code
+    take = "\n".join(_body("TakeLine"))
+    assert "g_rxSkip = 1" in take and "g_line$ = Chr$(TOO_LONG_MARK)" in take
+    comm = [ln.strip() for ln in _body("CommTask")]
+    assert comm.index("Call LinkLost") < comm.index("Call SettleAfterLink") < len(comm) - 1
 
 
 def test_the_watchdog_stops_streaming_with_reason_watchdog():

@@ -11,9 +11,14 @@ Global Long g_nArg
 Global Double g_num(8)
 ' the text of the ERR reply a failed check prepared (never a comma in it)
 Global String g_errText$
-' link bookkeeping: a failed send or receive, and whether the failure happened inside Line Input
+' link bookkeeping: a failed send or receive
 Global Long g_linkErr
-Global Long g_inRead
+' this connection said HELLO (1): until then only HELLO, STATUS and TIME are served (spec sec. 2, ERR 15)
+Global Long g_greeted
+' received characters not yet a whole line; 1 while an over-long line is dropped up to its LF; the line taken
+Global String g_rx$
+Global Long g_rxSkip
+Global String g_line$
 ' a WAIT waiting for the arm to come to rest: its seq ("" = none) and deadline (Tmr seconds)
 Global String g_waitSeq$
 Global Double g_waitDeadline
@@ -30,6 +35,9 @@ Function CommTask
         g_linkErr = 0
         g_waitSeq$ = ""
         g_nHeld = 0
+        g_greeted = 0
+        g_rx$ = ""
+        g_rxSkip = 0
         OpenNet #201 As Server
         WaitNet #201
         Do
@@ -41,45 +49,111 @@ Function CommTask
                 ' reply; STOP and MOTOR,OFF among them also act at once (HoldLine), so a WAIT cannot keep the
                 ' host from stopping the arm
                 Call ServiceWait
-                If g_waitSeq$ <> "" And g_nHeld <= HELD_MAX And Lof(201) > 0 Then
-                    g_inRead = 1
-                    Line Input #201, ln$
-                    If g_inRead = 1 And g_linkErr = 0 Then
-                        g_inRead = 0
+                If g_waitSeq$ <> "" And g_nHeld <= HELD_MAX Then
+                    If PollLine = 1 And g_linkErr = 0 Then
+                        ln$ = g_line$
                         Call HoldLine(ln$)
                     EndIf
-                    g_inRead = 0
                 EndIf
                 Wait 0.01
             ElseIf g_nHeld > 0 Then
                 Call HandleHeld
-            ElseIf Lof(201) > 0 Then
-                ' g_inRead tells CommErr that a failure is the line's, and CommErr clears it once it answered
-                g_inRead = 1
-                Line Input #201, ln$
-                If g_inRead = 1 And g_linkErr = 0 Then
-                    g_inRead = 0
+            ElseIf PollLine = 1 Then
+                If g_linkErr = 0 Then
+                    ln$ = g_line$
                     Call HandleLine(ln$)
                 EndIf
-                g_inRead = 0
             Else
                 Wait 0.01
             EndIf
         Loop
         Call LinkLost
         CloseNet #201
+        Call SettleAfterLink
         Wait 0.1
     Loop
 CommErr:
-    If g_inRead <> 0 And ChkNet(201) >= 0 Then
-        ' Line Input refused the line (longer than a SPEL+ string [U]): answer it, keep the link
-        g_seq$ = "0"
-        Call ReplyErr(E_MALFORMED, "line too long")
-        g_inRead = 0
-    Else
-        g_linkErr = Err
-    EndIf
+    g_linkErr = Err
     EResume Next
+Fend
+
+' Read what waits on #201 (no more than a String holds with what is kept) and take its first whole line into
+' g_line$: 1, or 0 while no line is complete. The program frames lines itself (Read, not Line Input): a line
+' longer than a String would otherwise be cut or refused by Line Input in a way the reference does not give.
+Function PollLine As Long
+    Long n, got
+    String chunk$
+    got = TakeLine
+    If got = 0 Then
+        n = ChkNet(201)
+        If n > RX_STRING_MAX - Len(g_rx$) Then
+            n = RX_STRING_MAX - Len(g_rx$)
+        EndIf
+        If n > 0 Then
+            Read #201, chunk$, n
+            g_rx$ = g_rx$ + chunk$
+            got = TakeLine
+        EndIf
+    EndIf
+    PollLine = got
+Fend
+
+' The first line of g_rx$ without its LF into g_line$: 1, else 0. Characters that pass MAX_LINE_CHARS + 1 (the
+' CR) with no LF are an over-long line: dropped up to and including its LF (g_rxSkip), however they arrive, and
+' handed on once as TOO_LONG_MARK, which ParseLine answers ERR 10 in its turn: no part of it runs (spec sec. 1).
+Function TakeLine As Long
+    Long endAt, got
+    got = 0
+    endAt = FindLF(g_rx$)
+    If g_rxSkip <> 0 And endAt = 0 Then
+        g_rx$ = ""
+    ElseIf g_rxSkip <> 0 Then
+        g_rx$ = Right$(g_rx$, Len(g_rx$) - endAt)
+        g_rxSkip = 0
+        endAt = FindLF(g_rx$)
+    EndIf
+    If g_rxSkip = 0 And endAt > 0 Then
+        g_line$ = Left$(g_rx$, endAt - 1)
+        g_rx$ = Right$(g_rx$, Len(g_rx$) - endAt)
+        got = 1
+    ElseIf g_rxSkip = 0 And Len(g_rx$) > MAX_LINE_CHARS + 1 Then
+        g_rx$ = ""
+        g_rxSkip = 1
+        g_line$ = Chr$(TOO_LONG_MARK)
+        got = 1
+    EndIf
+    TakeLine = got
+Fend
+
+' The position (from 1) of the first LF in s$, 0 if none.
+Function FindLF(s$ As String) As Long
+    Long i, at
+    at = 0
+    i = 1
+    Do While i <= Len(s$) And at = 0
+        If Asc(Mid$(s$, i, 1)) = 10 Then
+            at = i
+        EndIf
+        i = i + 1
+    Loop
+    FindLF = at
+Fend
+
+' After a lost link no client is taken until the arm is at rest (at most 10 s), then Power Low and the default
+' speeds (SetPower, as POWER,LOW): no later connection inherits Power High or the last host's settings. The
+' motors stay on: Motor Off while the arm decelerates would be a category 0 stop (spec sec. 1, safety.md).
+Function SettleAfterLink
+    Long n
+    n = 0
+    Do While (g_state = ST_MOVING Or g_state = ST_STREAMING Or g_state = ST_STOPPING) And n < 1000
+        Wait 0.01
+        n = n + 1
+    Loop
+    If g_state = ST_MOVING Or g_state = ST_STREAMING Or g_state = ST_STOPPING Then
+        Print "imuarm: the arm did not come to rest after a lost link; power mode left as it is"
+    ElseIf SetPower(False) <> 0 Then
+        Print "imuarm: Power Low after a lost link failed: ", g_errText$
+    EndIf
 Fend
 
 ' The client is gone (closed, reset, or a reply could not be sent): a moving arm stops, reason LINK.
@@ -136,6 +210,10 @@ Fend
 Function HandleLine(ln$ As String)
     Long code
     code = ParseLine(ln$)
+    If code = 0 And g_greeted = 0 And g_cmd$ <> "HELLO" And g_cmd$ <> "STATUS" And g_cmd$ <> "TIME" Then
+        g_errText$ = "send HELLO first: " + g_cmd$ + " needs it on a connection"
+        code = E_HELLO_FIRST
+    EndIf
     If code <> 0 Then
         Call ReplyErr(code, g_errText$)
     Else

@@ -121,6 +121,7 @@ Function CmdHello
     If code <> 0 Then
         Call ReplyErr(code, g_errText$)
     Else
+        g_greeted = 1
         Call ReplyOk(",imuarm-ctrl," + FmtInt$(PROTOCOL_VERSION) + ",RC180,C3-A601S")
     EndIf
 Fend
@@ -161,10 +162,17 @@ PowerErr:
 PowerDone:
 Fend
 
-' SPEED,<speed mm/s>,<accel mm/s2>,<decel mm/s2>: SpeedS and AccelS of Cartesian moves and streaming.
+' SPEED,<speed mm/s>,<accel mm/s2>,<decel mm/s2>: SpeedS and AccelS of Cartesian moves and streaming. The
+' deceleration is at least DECEL_MIN_MM_S2, which bounds every stop (STOP, watchdog, link; spec sec. 3).
 Function CmdSpeed
     Long code
-    code = NumArgs(0, 3, 0.001, 1000000)
+    code = NumArg(0, 0.001, 1000000)
+    If code = 0 Then
+        code = NumArg(1, ACCEL_MIN_MM_S2, 1000000)
+    EndIf
+    If code = 0 Then
+        code = NumArg(2, DECEL_MIN_MM_S2, 1000000)
+    EndIf
     If code = 0 Then
         code = CartesianCapRefusal(g_num(0), g_num(1), g_num(2))
     EndIf

@@ -89,6 +89,59 @@ Function CheckJointTarget As Long
     CheckJointTarget = code
 Fend
 
+' 0, or E_SPEED_LIMIT when streaming v (mm/s) and w (deg/s, base frame) from the orientation of P(pt) breaks a
+' cap of the power mode (spec sec. 3): |w| above the angular cap, or the flange faster than the TCP cap. The TCP
+' moves at v and the flange at v - w x r, r = R t (R = Rz(U) Ry(V) Rx(W), t = the TOOL offset). Turning about
+' the fixed axis k = w / |w| keeps rho = |w x r| and turns w x r round a circle normal to k, so at most
+'   |v_flange| = Sqr(vk^2 + (|v - vk k| + rho)^2),  vk = v . k.
+Function TwistRefusal(vx As Double, vy As Double, vz As Double, wx As Double, wy As Double, wz As Double, pt As Long) As Long
+    Double vcap, wcap, wmag, kx, ky, kz, cosU, sinU, cosV, sinV, cosW, sinW, armX, armY, armZ
+    Double swingX, swingY, swingZ, rho, along, perpX, perpY, perpZ, side, flange
+    Long code
+    code = 0
+    vcap = LOW_CAP_MM_S
+    wcap = LOW_ANGULAR_CAP_DEG_S
+    If g_powerHigh <> 0 Then
+        vcap = HIGH_CAP_MM_S
+        wcap = HIGH_ANGULAR_CAP_DEG_S
+    EndIf
+    wmag = Sqr(wx * wx + wy * wy + wz * wz)
+    If wmag > wcap Then
+        g_errText$ = "|w| " + Fmt3$(wmag) + " deg/s above the cap of " + Fmt3$(wcap) + " deg/s of Power " + PowerName$
+        code = E_SPEED_LIMIT
+    ElseIf wmag > 0 Then
+        cosU = Cos(DegToRad(CU(P(pt))))
+        sinU = Sin(DegToRad(CU(P(pt))))
+        cosV = Cos(DegToRad(CV(P(pt))))
+        sinV = Sin(DegToRad(CV(P(pt))))
+        cosW = Cos(DegToRad(CW(P(pt))))
+        sinW = Sin(DegToRad(CW(P(pt))))
+        ' r = R t with the columns of R that TurnNext (Motion.prg) writes out
+        armX = cosU * cosV * g_tool(0) + (cosU * sinV * sinW - sinU * cosW) * g_tool(1) + (cosU * sinV * cosW + sinU * sinW) * g_tool(2)
+        armY = sinU * cosV * g_tool(0) + (sinU * sinV * sinW + cosU * cosW) * g_tool(1) + (sinU * sinV * cosW - cosU * sinW) * g_tool(2)
+        armZ = -sinV * g_tool(0) + cosV * sinW * g_tool(1) + cosV * cosW * g_tool(2)
+        ' w x r with w in rad/s: mm/s
+        swingX = DegToRad(wy) * armZ - DegToRad(wz) * armY
+        swingY = DegToRad(wz) * armX - DegToRad(wx) * armZ
+        swingZ = DegToRad(wx) * armY - DegToRad(wy) * armX
+        rho = Sqr(swingX * swingX + swingY * swingY + swingZ * swingZ)
+        kx = wx / wmag
+        ky = wy / wmag
+        kz = wz / wmag
+        along = vx * kx + vy * ky + vz * kz
+        perpX = vx - along * kx
+        perpY = vy - along * ky
+        perpZ = vz - along * kz
+        side = Sqr(perpX * perpX + perpY * perpY + perpZ * perpZ) + rho
+        flange = Sqr(along * along + side * side)
+        If flange > vcap Then
+            g_errText$ = "the flange would move at " + Fmt3$(flange) + " mm/s (the tool turning): above the cap of Power " + PowerName$
+            code = E_SPEED_LIMIT
+        EndIf
+    EndIf
+    TwistRefusal = code
+Fend
+
 ' 0, or E_WORKSPACE when the TCP (mm) is outside the WORKSPACE box.
 Function WorkspaceRefusal(x As Double, y As Double, z As Double) As Long
     WorkspaceRefusal = 0

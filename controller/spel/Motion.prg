@@ -229,8 +229,10 @@ Function ReadVelocity
 Fend
 
 ' P(PT_NEXT) = P(PT_CMD) moved by v T_seg and turned by w T_seg about the base axes; 0 or the ERR code
-' of the limit it would cross.
+' of the limit it would cross. The twist caps are checked again here: VEL checked them from the orientation of
+' its time, which the running segment may since have turned (a changed axis of w).
 Function NextSegment As Long
+    Long code
     P(PT_NEXT) = P(PT_CMD)
     CX(P(PT_NEXT)) = CX(P(PT_CMD)) + g_vCur(0) * T_SEG_S
     CY(P(PT_NEXT)) = CY(P(PT_CMD)) + g_vCur(1) * T_SEG_S
@@ -238,7 +240,11 @@ Function NextSegment As Long
     If g_vCur(3) <> 0 Or g_vCur(4) <> 0 Or g_vCur(5) <> 0 Then
         Call TurnNext
     EndIf
-    NextSegment = CheckLineTarget(PT_CMD, PT_NEXT, WRIST_SINGULAR_DEG)
+    code = TwistRefusal(g_vCur(0), g_vCur(1), g_vCur(2), g_vCur(3), g_vCur(4), g_vCur(5), PT_CMD)
+    If code = 0 Then
+        code = CheckLineTarget(PT_CMD, PT_NEXT, WRIST_SINGULAR_DEG)
+    EndIf
+    NextSegment = code
 Fend
 
 ' Turn P(PT_NEXT)'s orientation by the angle |w| T_seg about the base-frame axis w / |w|:

@@ -17,6 +17,10 @@
 #define MAX_LINE_CHARS 250
 ' requests kept while a WAIT is pending: HELD_MAX + 1 (g_held$ in Comm.prg); beyond that reading pauses
 #define HELD_MAX 15
+' the longest String (ref. String p796): the receive buffer never holds more
+#define RX_STRING_MAX 255
+' an over-long line is handed on as this one non-printable character, which the parser answers ERR 10
+#define TOO_LONG_MARK 1
 
 ' ---- states (spec sec. 4) and stop reasons (spec sec. 2, STATUS) -----------------------------------------------------------
 #define ST_OFF 0
@@ -41,6 +45,7 @@
 #define E_FIELD_COUNT 12
 #define E_BAD_FIELD 13
 #define E_VERSION 14
+#define E_HELLO_FIRST 15
 #define E_MOTORS_OFF 20
 #define E_ERROR_STATE 21
 #define E_BUSY 22
@@ -70,6 +75,14 @@
 ' Power High: TCP speed cap
 #define HIGH_CAP_MM_S 2000
 #define LOW_ACCEL_CAP_MM_S2 2500
+' VEL's angular speed cap in Power Low (deg/s): SPEL+ does not clamp SpeedR there (ref. Power p639), so the spec's
+#define LOW_ANGULAR_CAP_DEG_S 55
+' and in Power High: the twin's SpeedR limit [U]
+#define HIGH_ANGULAR_CAP_DEG_S 720
+' SPEED's lowest acceleration: AccelS's own minimum (ref. AccelS p74)
+#define ACCEL_MIN_MM_S2 0.1
+' SPEED's lowest deceleration: the stop distances of spec sec. 3 assume it
+#define DECEL_MIN_MM_S2 1000
 #define HIGH_ACCEL_CAP_MM_S2 5000
 #define LOW_SPEEDJ_CAP_PCT 10
 #define WS_XMIN -700
@@ -151,3 +164,5 @@
 #define PT_STAT 907
 ' scratch: monitor pose (monitor task)
 #define PT_MON 908
+' scratch: the orientation a VEL starts from when not streaming (comm task)
+#define PT_TWIST 909
