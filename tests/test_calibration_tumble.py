@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from imuarm.calibration import checks
 from imuarm.calibration import file as calfile
 from imuarm.calibration import tumble as tb
 from imuarm.calibration.tables import read_table
@@ -255,6 +256,19 @@ def test_tables_merge_two_files_on_their_shared_time_column(tmp_path):
     np.testing.assert_allclose(table.gyr_rad_s[:, 0], [0.5, 1.5, 2.0])
 
 
+def test_tables_drop_rows_with_missing_values_and_say_so(tmp_path):
+    path = tmp_path / "a.csv"
+    rows = [f"{0.01 * i:.2f},0,0,9.8,0,0,0" for i in range(6)]
+    rows[2] = ",".join(["nan"] * 7)
+    path.write_text("t,acc_x,acc_y,acc_z,gyr_x,gyr_y,gyr_z\n" + "\n".join(rows) + "\n")
+    table = read_table(path)
+    np.testing.assert_allclose(table.t_s, [0.0, 0.01, 0.03, 0.04, 0.05])  # the gap stays a gap
+    assert any("dropped 1 rows" in n and "rows 3" in n for n in table.notes)
+    assert any("uneven sampling" in n for n in table.notes)
+    table = read_table(path, rate_hz=100.0)
+    np.testing.assert_allclose(table.t_s, [0.0, 0.01, 0.03, 0.04, 0.05])
+
+
 def test_tables_name_a_missing_column(tmp_path):
     path = tmp_path / "a.csv"
     path.write_text("acc_x,acc_y,acc_z,g1,g2,g3\n" + "0,0,0,0,0,0\n" * 3)
@@ -287,18 +301,135 @@ def test_automatic_segmentation_agrees_with_the_hand_made_section_list(imucal_ta
 
 
 @needs_imucal
-def test_imucal_session_calibrates_and_its_turns_come_closer_to_360_degrees(imucal_table):
+def test_imucal_session_calibrates_and_no_turn_is_a_check_without_a_known_angle(imucal_table):
     result = tb.calibrate_table(imucal_table)
     cal = result.calibration
     assert cal.residuals["acc_gravity_norm_rms_m_s2"] < 0.01 * cal.residuals["acc_gravity_norm_rms_before_m_s2"]
     assert cal.residuals["gyr_gravity_direction_rms_deg"] < 0.5 * cal.residuals["gyr_gravity_direction_rms_before_deg"]
+    assert result.turns == [] and "gyr_turn_angle_deg" not in cal.validation  # nothing to check them against
+    assert cal.residuals["static_holds"] == 13 and "13 holds, 12 turns" in result.notes[0]
+    # Six axis-aligned positions: the accelerometer's cross terms are kept nominal, and the file says so.
+    assert {"acc.matrix[0][1]", "acc.matrix[0][2]", "acc.matrix[1][2]"} <= set(cal.kept_nominal)
+    assert not set(cal.kept_nominal) & set(cal.determined)
+
+
+@needs_imucal
+def test_imucal_turns_of_a_given_angle_are_checked_leave_one_out_beside_it(imucal_table):
+    result = tb.calibrate_table(imucal_table, turn_angle_deg=360.0)
     assert [c.axis for c in result.turns] == ["x", "y", "z"]
-    # The turns are held out of the fit: an independent check. Before: −370.0°, −353.7°, −359.3°; the session
-    # turns the device about y only in two of its moves, so y stays the least well known (σ 0.6 %, 2 °/turn).
+    assert [c.expected_deg for c in result.turns] == [-360.0, -360.0, -360.0]
+    # Before: −370.0°, −353.7°, −359.3°. Each turn after, from a fit without it, is nearer −360° in sum; y is the
+    # least known axis (the session turns about y in two of its moves).
     before = np.array([c.angle_before_deg for c in result.turns]) + 360.0
     after = np.array([c.angle_after_deg for c in result.turns]) + 360.0
     assert np.sum(np.abs(after)) < 0.5 * np.sum(np.abs(before))
-    assert abs(after[0]) < 1.5 and abs(after[2]) < 1.5 and abs(after[1]) < abs(before[1])
+    assert abs(after[0]) < 1.5 and abs(after[2]) < 1.5
+    assert result.calibration.validation["gyr_turn_expected_deg"] == [-360.0, -360.0, -360.0]
+    assert any("expected -360°" in n for n in result.notes)
+
+
+def test_a_turn_is_a_full_turn_only_near_the_given_angle_about_one_axis():
+    assert tb.full_turn_axis([-371.0, 4.0, -2.0], 360.0) == 0
+    assert tb.full_turn_axis([448.0, 10.0, 3.0], 360.0) is None  # 24 % off: not the turn the user made
+    assert tb.full_turn_axis([300.0, 200.0, 0.0], 360.0) is None  # not about one axis
+    assert tb.full_turn_axis([-371.0, 4.0, -2.0], None) is None
+
+
+# --- raw counts, wrong scales, geometry, plausibility ---------------------------------------------------------
+
+
+def _as_counts(table, acc_lsb_per_g, gyr_lsb_per_deg_s, offset):
+    acc = np.round(table.acc_m_s2 / G * acc_lsb_per_g) + offset
+    gyr = np.round(np.degrees(table.gyr_rad_s) * gyr_lsb_per_deg_s) + offset
+    return acc, gyr
+
+
+@needs_imucal
+def test_unsigned_counts_with_an_offset_calibrate_like_the_signed_data(imucal_table):
+    si = tb.calibrate_table(imucal_table).calibration
+    s_acc, s_gyr = G / 256.0, math.radians(1.0) / 14.375
+    acc, gyr = _as_counts(imucal_table, 256.0, 14.375, 32768)
+    res = tb.calibrate_tumble(
+        acc * s_acc,
+        gyr * s_gyr,
+        imucal_table.t_s,
+        imucal_table.rate_hz,
+        counts_to_si=tb._si_counts(s_acc, s_gyr),
+        units=("counts", "counts"),
+    )
+    cal = res.calibration
+    # Rounding to counts (1 LSB = 0.4 % of g for the ADXL345's scale) dithered by the noise: scales agree to 0.1 %.
+    np.testing.assert_allclose(np.diag(cal.acc.matrix), np.diag(si.acc.matrix), rtol=1e-3)
+    np.testing.assert_allclose(np.diag(cal.gyr.matrix), np.diag(si.gyr.matrix), rtol=2e-3)
+    np.testing.assert_allclose(cal.acc.bias - 32768 * s_acc, si.acc.bias, atol=2 * s_acc)
+    assert sum("unsigned 16-bit" in w for w in cal.warnings) == 2
+
+
+@needs_imucal
+def test_counts_of_another_chip_with_the_default_scale_are_refused_naming_the_scale(imucal_table):
+    acc, gyr = _as_counts(imucal_table, 2048.0, 16.4, 0)  # an MPU-9250 at ±16 g, ±2000 °/s
+    s_acc, s_gyr = G / 256.0, math.radians(1.0) / 14.375  # the Sensor Stick's, assumed
+    with pytest.raises(checks.ImplausibleCalibration, match=r"accelerometer: scale.*--acc-scale 0\.0047884"):
+        tb.calibrate_tumble(
+            acc * s_acc,
+            gyr * s_gyr,
+            imucal_table.t_s,
+            imucal_table.rate_hz,
+            counts_to_si=tb._si_counts(s_acc, s_gyr),
+            units=("counts", "counts"),
+        )
+
+
+def test_plausibility_names_the_unit_and_the_columns():
+    with pytest.raises(checks.ImplausibleCalibration, match="look like g"):
+        checks.check_triad(np.eye(3) / G, np.zeros(3), checks.ACC_PRIOR, "m/s^2")
+    with pytest.raises(checks.ImplausibleCalibration, match="look like deg/s"):
+        checks.check_triad(np.eye(3) * 57.3, np.zeros(3), checks.GYR_PRIOR, "rad/s")
+    with pytest.raises(checks.ImplausibleCalibration, match="left-handed"):
+        checks.check_triad(np.diag([1.0, -1.0, 1.0]), np.zeros(3), checks.ACC_PRIOR)
+    with pytest.raises(checks.ImplausibleCalibration, match="swapped or mislabelled"):
+        checks.check_triad(np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]]), np.zeros(3), checks.ACC_PRIOR)
+    with pytest.raises(checks.ImplausibleCalibration, match="bias"):
+        checks.check_triad(np.eye(3), [0.0, 0.0, 6.0], checks.ACC_PRIOR, "m/s^2")
+    assert checks.check_triad(np.eye(3) * 1.02, [0.3, -0.2, 0.5], checks.ACC_PRIOR) == []
+
+
+def test_unobservable_parameters_are_the_ones_the_jacobian_cannot_see():
+    # Two parameters, only their sum measured (to 1e-3): neither is determined; a third measured alone is.
+    jac = np.array([[1.0, 1.0, 0.0], [0.0, 0.0, 1.0]]) / 1e-3
+    assert checks.determined(jac, np.full(3, 0.1)).tolist() == [False, False, True]
+
+
+def test_turns_about_two_axes_keep_the_third_axis_scale_nominal_and_say_which_turn_is_missing():
+    rng = np.random.default_rng(5)
+    segments = [Hold(3.0)]
+    for i in range(15):
+        axis = (1.0, 0.0, 0.0) if i % 2 else (0.0, 0.0, 1.0)  # body x and z only: never about y
+        segments += [Rotate(axis, float(rng.uniform(0.8, 2.0)) * float(rng.choice([-1, 1])), 1.5, 0.3), Hold(3.0)]
+    t, acc, gyr = _simulate(ScriptedMotion(segments), DeviceModel.default())
+    cal = tb.calibrate_tumble(acc, gyr, t, FS, G).calibration
+    assert "gyr.matrix[1][1]" in cal.kept_nominal
+    assert cal.gyr.matrix[1, 1] == 1.0 and cal.gyr.matrix_std[1, 1] == pytest.approx(checks.GYR_PRIOR.scale_tol, 0.1)
+    assert any("about its y axis as well" in w for w in cal.warnings)
+    assert np.all(cal.gyr.matrix_std < 0.1)  # every σ written is within the data sheet's range, none is enormous
+
+
+def test_a_constant_rate_turn_is_not_a_hold():
+    # 2.5 s at 50 °/s about the vertical: no variance in the accelerometer or the gyro, but 50 °/s.
+    motion = ScriptedMotion([Hold(3.0), Rotate((0, 0, 1), math.radians(125), math.radians(50), ramp_s=0.0), Hold(3.0)])
+    t, acc, gyr = _simulate(motion, DeviceModel.default())
+    det = tb.detect_static(acc, gyr, FS)
+    assert len(det.segments) == 2
+    assert all(t[b - 1] < 3.05 or t[a] > 5.45 for a, b in det.segments)
+
+
+def test_too_few_holds_are_refused_saying_how_long_to_hold():
+    motion = ScriptedMotion(
+        [Hold(3.0), Rotate((1, 0, 0), 1.5, 2.0, ramp_s=0.2), Hold(1.5), Rotate((0, 1, 0), 1.5, 2.0)]
+    )
+    t, acc, gyr = _simulate(motion, DeviceModel.default())
+    with pytest.raises(ValueError, match=r"found 1 holds.*about 2 s in each of at least 5 more positions"):
+        tb.calibrate_tumble(acc, gyr, t, FS, G)
 
 
 @needs_imucal
@@ -327,6 +458,8 @@ def test_command_line_writes_a_calibration_file_that_loads(tmp_path, capsys):
                 "102.4",
                 "--gyr-unit",
                 "deg/s",
+                "--turn-angle-deg",
+                "360",
                 "--out",
                 str(out),
                 "--report-dir",
@@ -338,4 +471,6 @@ def test_command_line_writes_a_calibration_file_that_loads(tmp_path, capsys):
     cal = calfile.load(out)
     assert cal.method == "tumble" and cal.counts_to_si["gyr_rad_s_per_lsb"] == pytest.approx(math.pi / 180)
     assert (tmp_path / "report" / "acc_gravity_norm.png").stat().st_size > 1000
-    assert "gyr_turn_angle_deg" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert "gyr_turn_angle_deg" in text and "turn about x:" in text and "expected -360°" in text
+    assert "13 holds, 12 turns" in text

@@ -124,6 +124,8 @@ _TOP_KEYS = (
     "residuals",
     "validation",
     "warnings",
+    "determined",
+    "kept_nominal",
 )
 _TOP_REQUIRED = (
     "version",
@@ -188,6 +190,8 @@ def to_dict(cal: Calibration) -> dict:
         out[k] = _plain(getattr(cal, k))
     out["residuals"], out["validation"] = _plain(cal.residuals), _plain(cal.validation)
     out["warnings"] = list(cal.warnings)
+    out["determined"] = None if cal.determined is None else list(cal.determined)
+    out["kept_nominal"] = list(cal.kept_nominal)
     return out
 
 
@@ -280,6 +284,8 @@ def from_dict(data) -> Calibration:
         residuals=data.get("residuals") or {},
         validation=data.get("validation") or {},
         warnings=data.get("warnings") or [],
+        determined=data.get("determined"),
+        kept_nominal=data.get("kept_nominal") or [],
     )
 
 
@@ -323,6 +329,8 @@ _COMMENTS = {
     "clock_offset_s": "t_controller = t_device + offset",
     "residuals": "fit residuals (rms; unit in the name)",
     "validation": "held-out residuals (rms; unit in the name)",
+    "determined": "parameters the data determined (null: not recorded)",
+    "kept_nominal": "parameters the data did not determine: nominal value, sigma = data-sheet tolerance",
 }
 
 

@@ -440,6 +440,10 @@ class Calibration:
     base_tilt_std_rad: tuple | None = None
     mounting_rotation_std_rad: np.ndarray | None = None  # 1σ of the small rotation angles about x, y, z
     clock_offset_std_s: float | None = None
+    # Which parameters the data determined (file names: "acc.matrix[0][1]", "gyr.bias[2]"; None: not recorded, as in
+    # files written before this field) and which were kept at their nominal values (σ = the data sheet's tolerance).
+    determined: list | None = None
+    kept_nominal: list = field(default_factory=list)
 
     def __post_init__(self):
         s = object.__setattr__
@@ -470,6 +474,13 @@ class Calibration:
         if not isinstance(self.warnings, (list, tuple)) or not all(isinstance(w, str) for w in self.warnings):
             raise CalibrationFileError("warnings: expected a list of texts")
         s(self, "warnings", list(self.warnings))
+        for name in ("determined", "kept_nominal"):
+            v = getattr(self, name)
+            if v is None and name == "determined":
+                continue
+            if not isinstance(v, (list, tuple)) or not all(isinstance(w, str) for w in v):
+                raise CalibrationFileError(f"{name}: expected a list of parameter names")
+            s(self, name, list(v))
 
     def _check_extrinsics(self):
         s = object.__setattr__

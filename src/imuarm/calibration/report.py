@@ -217,5 +217,7 @@ def summary_text(cal: Calibration) -> str:
         lines.append(f"clock offset: {cal.clock_offset_s:.6f} s")
     lines += _metric_lines("residuals", cal.residuals)
     lines += _metric_lines("validation (held out)", cal.validation)
+    if cal.kept_nominal:
+        lines.append(f"kept nominal (the data do not determine them): {', '.join(cal.kept_nominal)}")
     lines += [f"warning: {w}" for w in cal.warnings]
     return "\n".join(lines)

@@ -186,7 +186,10 @@ def _time_axis(t_raw, n, rate_hz, time_unit, notes, path):
     jitter = float(np.max(np.abs(dt * rate - 1.0)))
     notes.append(f"rate {rate:.6g} Hz from the time column")
     if jitter > 0.5:
-        notes.append(f"uneven sampling: the largest interval is off the median by {100 * jitter:.0f} %")
+        notes.append(
+            f"uneven sampling: steps from {float(dt.min()):.4g} to {float(dt.max()):.4g} s (median "
+            f"{float(np.median(dt)):.4g} s); the sample times are used as they are"
+        )
     return t, rate
 
 
@@ -233,9 +236,13 @@ def read_table(
         )
     gyr_factor = _scale(gyr_unit, gyr_scale, "gyr", GYR_UNITS, notes)
     gyr = gyr * gyr_factor
-    t, rate = _time_axis(t_raw, len(acc), rate_hz, time_unit, notes, path)
-    if not (np.all(np.isfinite(acc)) and np.all(np.isfinite(gyr))):
-        raise ValueError(f"{path}: the table has non-finite values")
+    keep, n_rows = _finite_rows(acc, gyr, t_raw if rate_hz is None else None, notes, path), len(acc)
+    acc, gyr = acc[keep], gyr[keep]
+    if rate_hz is None:
+        t, rate = _time_axis(t_raw[keep], len(acc), rate_hz, time_unit, notes, path)
+    else:  # the rows' own numbers keep the time of the rows after a dropped one
+        t, rate = _time_axis(None, n_rows, rate_hz, time_unit, notes, path)
+        t = t[keep]
     return ImuTable(
         t_s=t,
         acc_m_s2=acc,
@@ -246,6 +253,20 @@ def read_table(
         gyr_si_per_unit=gyr_factor,
         notes=notes,
     )
+
+
+def _finite_rows(acc, gyr, t, notes, path) -> np.ndarray:
+    """Rows whose values (and time, if used) are all finite; the others are dropped with a note naming them."""
+    ok = np.all(np.isfinite(acc), axis=1) & np.all(np.isfinite(gyr), axis=1)
+    if t is not None:
+        ok &= np.isfinite(t)
+    bad = np.flatnonzero(~ok)
+    if len(bad) == len(ok):
+        raise ValueError(f"{path}: no row has finite values in every column used")
+    if len(bad):
+        rows = ", ".join(str(int(i) + 1) for i in bad[:5]) + (", …" if len(bad) > 5 else "")
+        notes.append(f"dropped {len(bad)} rows with missing (NaN) or infinite values (data rows {rows})")
+    return np.flatnonzero(ok)
 
 
 def _merge(raw, t_acc, graw, t_gyr, gyr_columns, notes):

@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -21,9 +22,11 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from imuarm import quaternion as quat
+from imuarm.calibration import checks
 from imuarm.calibration import file as calfile
 from imuarm.calibration import model as cm
 from imuarm.calibration.model import Calibration, SensorCal
+from imuarm.calibration.session import CalibrationError
 from imuarm.calibration.tables import ImuTable, read_table
 from imuarm import chips
 
@@ -31,9 +34,16 @@ GRAVITY_DEFAULT_M_S2 = chips.STANDARD_GRAVITY_M_S2
 STATIC_WINDOW_S = 1.0
 STATIC_FACTOR = 5.0  # a window is static when its variance is below this × the recording's noise floor
 MIN_STATIC_S = 1.0
+# A hold turns slower than this (windowed mean rate less the bias): 2 °/s over the 1 s window moves gravity by 2°, far
+# above what a held position allows, while noise averages to ≈0.04 °/s in the window (ITG-3200: 0.38 °/s rms per
+# sample at 100 Hz) and a hand drifts a fraction of a degree per second.
+STATIC_MAX_RATE_DEG_S = 2.0
 EDGE_S = 1.0  # gravity directions at a transition are the means over this much of each neighbouring hold
-TURN_MIN_DEG = 270.0  # a transition turning one axis by more than this is a full turn (held out for the check)
-MAX_MISALIGNMENT_STD = 0.01  # the 9-parameter acc model is kept only if its cross terms are known to ±0.01 (0.6°)
+# A turn of the user's angle (--turn-angle-deg): within 20 % of it about one axis (3 × the ITG-3200's ±6 % scale
+# tolerance: a wrong count scale is caught by the plausibility check instead), the other axes under 20 % of it.
+TURN_TOLERANCE = 0.2
+TURN_OFF_AXIS = 0.2
+MAX_GAP_STEPS = 3.0  # a turn with a time step over 3 × the median has lost samples: its integral is not trusted
 FERRARIS_POSES = ("x_p", "x_a", "y_p", "y_a", "z_p", "z_a")
 FERRARIS_TURNS = ("x_rot", "y_rot", "z_rot")
 
@@ -50,18 +60,38 @@ class StaticDetection:
     segments: list
     acc_threshold: float  # (m/s²)², on the sum of the three axes' windowed variances
     gyr_threshold: float  # (rad/s)²
+    max_rate_rad_s: float = math.inf  # |windowed mean rate − gyro bias| allowed in a hold
+    gyr_bias_rad_s: np.ndarray | None = None  # the gyro bias the rate was measured against
+    settings_text: str = ""  # what was asked for, for the report
+    min_duration_s: float = MIN_STATIC_S
+    window_s: float = STATIC_WINDOW_S
+
+    def summary(self) -> str:
+        """One line: how many holds (and the turns between them) were found, with what settings."""
+        n = len(self.segments)
+        return f"{n} holds, {max(n - 1, 0)} turns between them ({self.settings_text})"
 
 
 def _moving_variance(x: np.ndarray, w: int) -> np.ndarray:
     """Sum over axes of the variance in a centred window of w samples (shorter at the ends)."""
+    mean, c2 = _moving_sums(x, w)
+    return np.sum(c2 - mean**2, axis=1)
+
+
+def _moving_sums(x: np.ndarray, w: int):
+    """Windowed mean and mean square (per axis) in a centred window of w samples, shorter at the ends."""
     n = len(x)
-    c1 = np.vstack([np.zeros((1, x.shape[1])), np.cumsum(x - x.mean(axis=0), axis=0)])
-    c2 = np.vstack([np.zeros((1, x.shape[1])), np.cumsum((x - x.mean(axis=0)) ** 2, axis=0)])
+    xc = x - x.mean(axis=0)
+    c1 = np.vstack([np.zeros((1, x.shape[1])), np.cumsum(xc, axis=0)])
+    c2 = np.vstack([np.zeros((1, x.shape[1])), np.cumsum(xc**2, axis=0)])
     lo = np.clip(np.arange(n) - w // 2, 0, n)
     hi = np.clip(np.arange(n) + w - w // 2, 0, n)
     cnt = (hi - lo)[:, None]
-    mean = (c1[hi] - c1[lo]) / cnt
-    return np.sum((c2[hi] - c2[lo]) / cnt - mean**2, axis=1)
+    return (c1[hi] - c1[lo]) / cnt, (c2[hi] - c2[lo]) / cnt
+
+
+def _moving_mean(x: np.ndarray, w: int) -> np.ndarray:
+    return _moving_sums(x, w)[0] + x.mean(axis=0)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -76,29 +106,42 @@ def detect_static(
     window_s: float = STATIC_WINDOW_S,
     factor: float = STATIC_FACTOR,
     min_duration_s: float = MIN_STATIC_S,
+    max_rate_deg_s: float = STATIC_MAX_RATE_DEG_S,
 ) -> StaticDetection:
     """Static parts: samples whose centred window has both the accelerometer's and the gyro's variance below
     `factor` × the noise floor (the 20th percentile of the windowed variance: a calibration session is at least a
-    fifth static). Works on any units; thresholds are returned in the input's."""
+    fifth static) *and* whose windowed mean rate, less the gyro's bias, is below max_rate_deg_s (a turn at a
+    constant rate has no variance but is no hold). The bias is the median rate over the low-variance samples (a
+    session is mostly holds). Runs shorter than min_duration_s are dropped. Variances in the input's units."""
     acc, gyr = np.asarray(acc, dtype=float), np.asarray(gyr, dtype=float)
     w = max(3, int(round(window_s * rate_hz)))
     va, vg = _moving_variance(acc, w), _moving_variance(gyr, w)
     # A floor of exactly 0 (noise-free data) would make nothing static: keep a tiny absolute one.
     ta = factor * max(float(np.percentile(va, 20)), 1e-12)
     tg = factor * max(float(np.percentile(vg, 20)), 1e-14)
-    mask = (va <= ta) & (vg <= tg)
+    quiet = (va <= ta) & (vg <= tg)
+    bias = np.median(gyr[quiet], axis=0) if quiet.any() else np.zeros(3)
+    max_rate = math.radians(max_rate_deg_s)
+    mask = quiet & (np.linalg.norm(_moving_mean(gyr, w) - bias, axis=1) <= max_rate)
     segs = [(a, b) for a, b in _runs(mask) if b - a >= min_duration_s * rate_hz]
-    return StaticDetection(mask=mask, segments=segs, acc_threshold=ta, gyr_threshold=tg)
+    text = (
+        f"a hold: ≥ {min_duration_s:g} s still in a {window_s:g} s window, i.e. held about "
+        f"{min_duration_s + window_s:g} s; variance ≤ {factor:g} × the noise floor, rate ≤ {max_rate_deg_s:g} °/s"
+    )
+    return StaticDetection(mask, segs, ta, tg, max_rate, bias, text, min_duration_s, window_s)
 
 
 # ---------------------------------------------------------------------------------------------------------------------
-# Accelerometer: gravity-norm fit.
+# Accelerometer: gravity-norm fit, from an algebraic (ellipsoid) first guess.
 
 
 def _upper(p: np.ndarray, diagonal: bool) -> np.ndarray:
     if diagonal:
         return np.diag(p[:3])
     return np.array([[p[0], p[1], p[2]], [0.0, p[3], p[4]], [0.0, 0.0, p[5]]])
+
+
+_UPPER_INDEX = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]  # the elements of U in p[:6]
 
 
 def _acc_unpack(p, diagonal):
@@ -132,40 +175,232 @@ def _ls_covariance(res, n_eff: int) -> np.ndarray:
     return s2 * np.linalg.pinv(j.T @ j)
 
 
-def fit_accelerometer(means, gravity_m_s2: float = GRAVITY_DEFAULT_M_S2, model: str = "auto"):
-    """Gravity-norm fit over static means (M×3, M ≥ 9): (SensorCal, warnings).
+def ellipsoid_guess(means, g: float, diagonal: bool):
+    """Algebraic first guess of U (K⁻¹, upper-triangular or diagonal) and b from the holds' means m_k, which lie on
+    the ellipsoid (m − b)ᵀ A (m − b) = g², A = UᵀU: linear least squares of yᵀAy + lᵀy = 1 in the centred and
+    scaled y = (m − m̄)/s (the origin is inside: any offset, unsigned counts included), then b = m̄ − s·A⁻¹l/2,
+    A scaled to g, U = chol(A)ᵀ. Returns None when the means are not on an ellipsoid (A not positive definite)."""
+    m = np.asarray(means, dtype=float)
+    centre = m.mean(axis=0)
+    s = float(np.sqrt(np.mean(np.sum((m - centre) ** 2, axis=1)))) or 1.0
+    y = (m - centre) / s
+    x, yy, z = y.T
+    quad = [x * x, yy * yy, z * z] + ([] if diagonal else [2 * x * yy, 2 * x * z, 2 * yy * z])
+    d = np.column_stack(quad + [x, yy, z])
+    coef, *_ = np.linalg.lstsq(d, np.ones(len(y)), rcond=None)
+    a = np.diag(coef[:3])
+    if not diagonal:
+        a[0, 1] = a[1, 0] = coef[3]
+        a[0, 2] = a[2, 0] = coef[4]
+        a[1, 2] = a[2, 1] = coef[5]
+    lin = coef[-3:]
+    try:
+        c = -0.5 * np.linalg.solve(a, lin)  # centre in y
+        rhs = 1.0 + c @ a @ c
+        a_m = a * (g * g / rhs) / (s * s)  # in the units of m
+        u = np.linalg.cholesky(a_m).T  # A = UᵀU, U upper
+    except np.linalg.LinAlgError:
+        return None
+    if not rhs > 0:
+        return None
+    return u, centre + s * c
 
-    model 'upper' (9 parameters: K⁻¹ upper-triangular, bias), 'diagonal' (6: scale, bias) or 'auto' (upper, unless
-    its cross terms come out with σ > 0.01, i.e. the positions do not constrain them: then diagonal + a warning).
-    """
+
+@dataclass(frozen=True)
+class AccFitResult:
+    """The gravity-norm fit: the SensorCal, what it says (warnings), which parameters were fitted, χ²/dof."""
+
+    cal: SensorCal
+    warnings: list
+    kept_nominal: list
+    determined: list
+    chi2: float
+    rms_m_s2: float
+
+
+def _hold_sigma(means, u_fit, b_fit, mean_cov, residual, n_par):
+    """σ of each hold's norm residual: √(nᵀ Σ_k n) with n the residual's gradient (U ū, ū the unit calibrated force)
+    and Σ_k the covariance of the hold's mean (full 3×3: correlated axes); without Σ_k, the residuals' rms."""
+    if mean_cov is None:
+        dof = max(len(means) - n_par, 1)
+        return np.full(len(means), max(float(np.sqrt(np.sum(residual**2) / dof)), 1e-9))
+    f = (means - b_fit) @ u_fit.T
+    grad = (f / np.linalg.norm(f, axis=1, keepdims=True)) @ u_fit
+    return np.sqrt(np.maximum(np.einsum("ki,kij,kj->k", grad, mean_cov, grad), 1e-18))
+
+
+def _acc_names(diagonal: bool) -> list[str]:
+    idx = [(i, i) for i in range(3)] if diagonal else _UPPER_INDEX
+    return checks.parameter_names("acc", "matrix", idx) + checks.parameter_names("acc", "bias", range(3))
+
+
+def _acc_fit_free(means, g, diagonal, p_nominal, free, p0, sigma):
+    """LM on the free parameters (the others at their nominal values), residuals whitened by σ per hold."""
+
+    def full(q):
+        p = p_nominal.copy()
+        p[free] = q
+        return p
+
+    res = least_squares(
+        lambda q: _acc_residual(full(q), means, g, diagonal) / sigma, p0[free], method="lm", x_scale="jac"
+    )
+    return full(res.x), res
+
+
+def fit_accelerometer_full(
+    means, gravity_m_s2: float = GRAVITY_DEFAULT_M_S2, model: str = "auto", mean_cov=None
+) -> AccFitResult:
+    """Gravity-norm fit over static means (M×3): algebraic first guess, then which parameters the holds determine
+    (checks.determined against the ADXL345's tolerances), then Levenberg–Marquardt on those; the others stay
+    nominal (U = I, b = 0) with σ = the tolerance. mean_cov: (M, 3, 3) covariances of the means (noise, with the
+    axes' correlation); σ are then scaled by √(χ²/dof) when the residuals say the noise model is optimistic.
+
+    model 'upper' (K⁻¹ upper-triangular, 9 parameters), 'diagonal' (6) or 'auto' (upper with ≥ 10 holds, and
+    diagonal when its cross terms are not determined, with a warning)."""
     means = np.asarray(means, dtype=float)
-    warnings = []
+    g = gravity_m_s2
     if model == "auto":
-        cal, w = fit_accelerometer(means, gravity_m_s2, "upper") if len(means) >= 10 else (None, [])
-        off = None if cal is None else cal.matrix_std[np.triu_indices(3, 1)]
-        if cal is not None and np.max(off) <= MAX_MISALIGNMENT_STD:
-            return cal, w
-        warnings.append(
-            f"accelerometer: {len(means)} positions do not determine the cross-axis terms (σ up to "
-            f"{np.max(off) if off is not None else math.inf:.2g}); fitted scale and bias only: hold the "
-            "device in more, and tilted, positions for misalignment"
-        )
-        model = "diagonal"
+        if len(means) >= 10:
+            out = fit_accelerometer_full(means, g, "upper", mean_cov)
+            if not any(_is_cross(n) for n in out.kept_nominal):
+                return out
+        nd = len(means)
+        warnings = [
+            f"accelerometer: {nd} positions do not determine the cross-axis terms; fitted scale and bias only: "
+            f"hold the device in at least {max(10 - nd, 3)} more positions, tilted between its axes, for misalignment"
+        ]
+        out = fit_accelerometer_full(means, g, "diagonal", mean_cov)
+        return dataclasses.replace(out, warnings=warnings + out.warnings)
     diagonal = model == "diagonal"
     n_par = 6 if diagonal else 9
-    if len(means) < n_par:
+    if len(means) < 6:
         raise ValueError(
-            f"static positions: {len(means)} found, the {model} accelerometer model needs at least "
-            f"{n_par} (imu_tk asks for 12 or more)"
+            f"static positions: {len(means)} found, the accelerometer needs at least 6 (imu_tk asks for 12 or more): "
+            "hold the device still for about 2 s in each of at least "
+            f"{6 - len(means)} more positions (each axis up and down)"
         )
-    p0 = np.concatenate([[1.0, 1.0, 1.0] if diagonal else [1.0, 0, 0, 1.0, 0, 1.0], np.zeros(3)])
-    res = least_squares(_acc_residual, p0, args=(means, gravity_m_s2, diagonal), method="lm", x_scale="jac")
-    cov = _ls_covariance(res, len(means))
-    k_of = lambda p: np.linalg.inv(_acc_unpack(p, diagonal)[0])  # noqa: E731  (K = U⁻¹)
-    k = k_of(res.x)
-    k_std = np.sqrt(np.maximum(np.diag(_propagate(k_of, res.x, cov)), 0)).reshape(3, 3)
+    if len(means) < n_par:
+        raise ValueError(f"static positions: {len(means)} found, the {model} accelerometer model needs {n_par}")
+    # The general ellipsoid needs tilted holds; from axis-aligned ones its cross terms are noise (A may come out
+    # indefinite): then the axis-aligned ellipsoid is the first guess.
+    guess = ellipsoid_guess(means, g, diagonal) or (None if diagonal else ellipsoid_guess(means, g, True))
+    if guess is None:
+        raise checks.ImplausibleCalibration(
+            "accelerometer: the holds' means do not lie on an ellipsoid (no gravity norm fits them): the holds "
+            "are not static, or the accelerometer columns or unit are wrong"
+        )
+    u0, b0 = guess
+    p0 = np.concatenate([np.diag(u0) if diagonal else [u0[i, j] for i, j in _UPPER_INDEX], b0])
+    p_nom = np.concatenate([[1.0, 1.0, 1.0] if diagonal else [1.0, 0, 0, 1.0, 0, 1.0], np.zeros(3)])
+    diag_idx = [0, 1, 2] if diagonal else [0, 3, 5]
+    prior = np.full(n_par, checks.ACC_PRIOR.cross_tol)
+    prior[diag_idx] = checks.ACC_PRIOR.scale_tol
+    prior[-3:] = checks.ACC_PRIOR.bias_tol
+    free = np.ones(n_par, dtype=bool)
+    p = p0
+    for it in range(4):  # fit, decide at the fit, fix what the holds do not determine, fit again
+        u_p, b_p = _acc_unpack(p, diagonal)
+        r = _acc_residual(p, means, g, diagonal)
+        sigma = _hold_sigma(means, u_p, b_p, mean_cov, r, int(free.sum()))
+        if it > 0:
+            chi2 = float(np.sum((r / sigma) ** 2) / max(len(means) - int(free.sum()), 1))
+            jac = _numeric_jac(lambda q: _acc_residual(q, means, g, diagonal), p)
+            now = checks.determined(jac / (sigma * math.sqrt(max(chi2, 1)))[:, None], prior) & free
+            if np.array_equal(now, free):
+                break
+            free = now
+            if not free.any():
+                p = p_nom.copy()
+                break
+        p, _res = _acc_fit_free(means, g, diagonal, p_nom, free, np.where(free, p, p_nom), sigma)
+    u_p, b_p = _acc_unpack(p, diagonal)
+    r = _acc_residual(p, means, g, diagonal)
+    sigma = _hold_sigma(means, u_p, b_p, mean_cov, r, int(free.sum()))
+    dof = max(len(means) - int(free.sum()), 1)
+    chi2 = float(np.sum((r / sigma) ** 2) / dof)
+    jac = _numeric_jac(lambda q: _acc_residual(q, means, g, diagonal), p)[:, free] / sigma[:, None]
+    cov = np.zeros((n_par, n_par))
+    cov[np.ix_(free, free)] = np.linalg.inv(jac.T @ jac) * max(1.0, chi2)
+    cov[~free, ~free] = prior[~free] ** 2
+    k_of = lambda q: np.linalg.inv(_acc_unpack(q, diagonal)[0])  # noqa: E731  (K = U⁻¹)
+    k = k_of(p)
+    k_std = np.sqrt(np.maximum(np.diag(_propagate(k_of, p, cov)), 0)).reshape(3, 3)
     b_std = np.sqrt(np.maximum(np.diag(cov)[-3:], 0))
-    return SensorCal(bias=res.x[-3:], matrix=k, bias_std=b_std, matrix_std=k_std), warnings
+    names = _acc_names(diagonal)
+    missing = [n for n, f in zip(names, free) if not f]
+    kept = list(missing)
+    if diagonal:  # the upper cross terms are nominal (0) too, known to the data sheet's tolerance
+        for i, j in ((0, 1), (0, 2), (1, 2)):
+            k_std[i, j] = checks.ACC_PRIOR.cross_tol
+        kept = checks.parameter_names("acc", "matrix", [(0, 1), (0, 2), (1, 2)]) + kept
+    warnings = [_acc_missing_text(missing, means, b_p, u_p)] if missing else []
+    cal = SensorCal(bias=p[-3:], matrix=k, bias_std=b_std, matrix_std=k_std)
+    return AccFitResult(cal, warnings, kept, [n for n, f in zip(names, free) if f], chi2, _rms(r))
+
+
+def _acc_missing_text(kept, means, b, u) -> str:
+    """What motion the accelerometer lacks, from the parameters it could not determine."""
+    f = (means - b) @ u.T
+    f /= np.linalg.norm(f, axis=1, keepdims=True)
+    advice = []
+    for i, ax in enumerate("xyz"):
+        if f"acc.matrix[{i}][{i}]" in kept or f"acc.bias[{i}]" in kept:
+            ups, downs = int(np.sum(f[:, i] > 0.7)), int(np.sum(f[:, i] < -0.7))
+            advice.append(f"{ax} up ({ups} holds now) and {ax} down ({downs})")
+    text = f"accelerometer: kept nominal, not determined by the holds: {', '.join(kept)}"
+    if advice:
+        text += "; hold the device with " + ", and with ".join(advice)
+    if any(_is_cross(n) for n in kept):
+        text += "; for the cross terms hold it in more positions tilted between its axes"
+    return text
+
+
+def _is_cross(name: str) -> bool:
+    """'acc.matrix[0][1]' → True (an off-diagonal element), 'acc.matrix[1][1]', 'acc.bias[0]' → False."""
+    idx = name.replace("]", "").split("[")[1:]
+    return ".matrix" in name and len(idx) == 2 and idx[0] != idx[1]
+
+
+def _numeric_jac(fun, p) -> np.ndarray:
+    f0 = np.asarray(fun(p))
+    jac = np.empty((f0.size, p.size))
+    for i in range(p.size):
+        h = 1e-6 * max(1.0, abs(p[i]))
+        dp = np.zeros_like(p)
+        dp[i] = h
+        jac[:, i] = (np.asarray(fun(p + dp)) - np.asarray(fun(p - dp))) / (2 * h)
+    return jac
+
+
+def fit_accelerometer(means, gravity_m_s2: float = GRAVITY_DEFAULT_M_S2, model: str = "auto", mean_cov=None):
+    """fit_accelerometer_full's (SensorCal, warnings)."""
+    out = fit_accelerometer_full(means, gravity_m_s2, model, mean_cov)
+    return out.cal, out.warnings
+
+
+def hold_mean_covariances(x, segments, block: int = 10) -> np.ndarray:
+    """(M, 3, 3) covariances of the holds' means: the pooled sample covariance (cross-axis terms included: real
+    chips' x–y noise is correlated) × the block-mean factor (samples are correlated by the low-pass and the hand:
+    variance of means of `block` samples against single samples, ≥ 1, per axis) / n."""
+    x = np.asarray(x, dtype=float)
+    scatter, dof, bscatter, bdof = np.zeros((3, 3)), 0, np.zeros(3), 0
+    for a, b in segments:
+        d = x[a:b] - x[a:b].mean(axis=0)
+        scatter += d.T @ d
+        dof += b - a - 1
+        k = (b - a) // block
+        if k >= 2:
+            bm = x[a : a + k * block].reshape(k, block, 3).mean(axis=1)
+            bd = bm - bm.mean(axis=0)
+            bscatter += np.sum(bd * bd, axis=0)
+            bdof += k - 1
+    cov = scatter / max(dof, 1)
+    var = np.diag(cov)
+    factor = np.maximum(1.0, (bscatter / max(bdof, 1)) * block / np.maximum(var, 1e-300)) if bdof else np.ones(3)
+    f = np.sqrt(factor)
+    cov = cov * f[:, None] * f[None, :]
+    return np.array([cov / (b - a) for a, b in segments])
 
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -183,30 +418,46 @@ class Transition:
     u_end: np.ndarray  # at the start of hold i+1
     bias_start: np.ndarray  # gyro mean (nominal SI) over hold i
     bias_end: np.ndarray
-    turn_axis: int | None = None  # set when one axis turns by more than TURN_MIN_DEG (a full turn)
+    turn_axis: int | None = None  # set when it is a turn of the expected angle about one axis
     turn_deg_before: float | None = None  # its integrated angle with the bias removed only
+    max_step_s: float = 0.0  # the longest time step inside it
 
 
 def _unit(v):
     return v / np.linalg.norm(v)
 
 
-def transitions(acc_cal, gyr, t_s, segments, rate_hz, edge_s: float = EDGE_S) -> list[Transition]:
-    """The motions between consecutive static segments, with their end gravity directions and gyro biases."""
+def full_turn_axis(angles_deg, expected_deg: float | None) -> int | None:
+    """The axis of a turn of the expected angle: one axis turned |expected| within TURN_TOLERANCE (the gyro's scale
+    tolerance, 6 %, three times, rounded up), the two others by less than TURN_OFF_AXIS of it; else None. Without
+    an expected angle nothing is a full turn (an angle is a check only against a known one)."""
+    if expected_deg is None:
+        return None
+    a = np.abs(np.asarray(angles_deg, dtype=float))
+    axis = int(np.argmax(a))
+    others = np.delete(a, axis)
+    ok = abs(a[axis] - abs(expected_deg)) <= TURN_TOLERANCE * abs(expected_deg) and np.all(
+        others <= TURN_OFF_AXIS * a[axis]
+    )
+    return axis if ok else None
+
+
+def transitions(
+    acc_cal, gyr, t_s, segments, rate_hz, edge_s: float = EDGE_S, turn_angle_deg: float | None = None
+) -> list[Transition]:
+    """The motions between consecutive static segments, with their end gravity directions and gyro biases; those
+    that turn one axis by turn_angle_deg (if given) are marked (turn_axis)."""
     edge = max(1, int(round(edge_s * rate_hz)))
     out = []
     for i, ((a0, a1), (b0, b1)) in enumerate(zip(segments[:-1], segments[1:])):
         u0 = _unit(acc_cal[max(a0, a1 - edge) : a1].mean(axis=0))
         u1 = _unit(acc_cal[b0 : min(b1, b0 + edge)].mean(axis=0))
-        tr = Transition(i, a1 - 1, b0, u0, u1, gyr[a0:a1].mean(axis=0), gyr[b0:b1].mean(axis=0))
+        step = float(np.max(np.diff(t_s[a1 - 1 : b0 + 1])))
+        tr = Transition(i, a1 - 1, b0, u0, u1, gyr[a0:a1].mean(axis=0), gyr[b0:b1].mean(axis=0), max_step_s=step)
         angles = np.degrees(_rate_integral(gyr, t_s, tr, np.eye(3)))
-        axis = int(np.argmax(np.abs(angles)))
-        if abs(angles[axis]) > TURN_MIN_DEG:
-            tr = Transition(
-                *[getattr(tr, f) for f in ("index", "start", "end", "u_start", "u_end", "bias_start", "bias_end")],
-                turn_axis=axis,
-                turn_deg_before=float(angles[axis]),
-            )
+        axis = full_turn_axis(angles, turn_angle_deg)
+        if axis is not None:
+            tr = dataclasses.replace(tr, turn_axis=axis, turn_deg_before=float(angles[axis]))
         out.append(tr)
     return out
 
@@ -252,36 +503,119 @@ def _gyro_residual(p, gyr, t_s, trans, diagonal, turns=(), turn_rad=None):
     for tr in turns:
         angle = _rate_integral(gyr, t_s, tr, t_corr)[tr.turn_axis]
         out.append([angle - math.copysign(turn_rad, tr.turn_deg_before)])
-    return np.concatenate(out)
+    return np.concatenate(out) if out else np.zeros(0)
 
 
-def fit_gyro(gyr, t_s, trans: list[Transition], model: str = "auto", turns=(), turn_angle_deg: float | None = None):
-    """Fit T = K_g⁻¹ (9 parameters 'full', or 3 'diagonal') to the transitions: (K_g, σ(K_g), least-squares result).
+@dataclass(frozen=True)
+class GyroFitResult:
+    """The turn fit: K_g, its σ, which elements the turns determined (the others nominal), and the LM result."""
 
-    The bias is not fitted: it comes from the static parts (each transition uses its own neighbours' means).
-    With turn_angle_deg, the full turns in `turns` are constrained to that angle too (sign from the data).
-    'auto' is full with at least 8 transitions, else diagonal.
-    """
+    matrix: np.ndarray
+    matrix_std: np.ndarray
+    kept_nominal: list
+    determined: list
+    result: object
+    warnings: list
+
+
+def _gyro_scale_guess(gyr, t_s, trans, diagonal, turns, turn_rad) -> np.ndarray:
+    """First guess of T = s·I: the common scale s on a log grid over a factor of 30 each way (a wrong count scale
+    or unit makes the turns wrap, which the local fit cannot undo), refined around the best point."""
+
+    def cost(sc):
+        p = np.full(3, sc) if diagonal else (sc * np.eye(3)).ravel()
+        return float(np.sum(_gyro_residual(p, gyr, t_s, trans, diagonal, turns, turn_rad) ** 2)), p
+
+    grid = np.exp(np.linspace(math.log(1 / 30), math.log(30), 41))
+    costs = [cost(sc)[0] for sc in grid]
+    i = int(np.argmin(costs))
+    fine = grid[i] * np.exp(np.linspace(-0.09, 0.09, 13))
+    return min((cost(sc) for sc in fine), key=lambda c: c[0])[1]
+
+
+def fit_gyro_full(
+    gyr, t_s, trans: list[Transition], model: str = "auto", turns=(), turn_angle_deg: float | None = None
+) -> GyroFitResult:
+    """Fit T = K_g⁻¹ (9 parameters 'full', or 3 'diagonal'; 'auto': full) to the transitions, from a first guess of
+    the common scale; the elements the turns do not determine (checks.determined against the ITG-3200's
+    tolerances) stay nominal with σ = the tolerance. The bias is not fitted: it comes from the static parts.
+    With turn_angle_deg, the full turns in `turns` are constrained to that angle too (sign from the data)."""
     if model == "auto":
-        model = "full" if len(trans) >= 8 else "diagonal"
+        model = "full"
     diagonal = model == "diagonal"
     n_par = 3 if diagonal else 9
     turns = list(turns) if turn_angle_deg is not None else []
     n_eq = 2 * len(trans) + len(turns)  # 2 independent components per unit-vector residual, 1 per turn
-    if n_eq < n_par + 1:
+    if n_eq < 4:
         raise ValueError(
-            f"transitions: {len(trans)} turns between static positions are too few for the {model} "
-            f"gyro model ({n_par} parameters, 2 equations per turn)"
+            f"transitions: {len(trans)} turns between static positions are too few for the gyro "
+            "(2 equations per turn): turn the device between at least 2 more holds"
         )
-    p0 = np.ones(3) if diagonal else np.eye(3).ravel()
     turn_rad = None if turn_angle_deg is None else math.radians(abs(turn_angle_deg))
-    res = least_squares(
-        _gyro_residual, p0, args=(gyr, t_s, trans, diagonal, turns, turn_rad), method="lm", x_scale="jac"
-    )
-    cov = _ls_covariance(res, n_eq)
-    k_of = lambda p: np.linalg.inv(np.diag(p) if diagonal else p.reshape(3, 3))  # noqa: E731
-    k_std = np.sqrt(np.maximum(np.diag(_propagate(k_of, res.x, cov)), 0)).reshape(3, 3)
-    return k_of(res.x), k_std, res
+    args = (gyr, t_s, trans, diagonal, turns, turn_rad)
+    p_nom = np.ones(3) if diagonal else np.eye(3).ravel()
+    p = _gyro_scale_guess(*args)
+    prior = np.full(3, checks.GYR_PRIOR.scale_tol) if diagonal else checks.matrix_prior(checks.GYR_PRIOR)
+    # Fit everything from the guess, then decide at the fit (the residuals' s there is the noise, not the guess's
+    # error), fix what the turns do not determine and fit again; LM's damping leaves unseen directions near the guess.
+    free = np.ones(n_par, dtype=bool)
+    res = None
+    for it in range(4):
+        if it > 0:
+            r = _gyro_residual(p, *args)
+            s = max(float(np.sqrt(np.sum(r**2) / max(n_eq - int(free.sum()), 1))), 1e-9)
+            now = checks.determined(_numeric_jac(lambda q: _gyro_residual(q, *args), p) / s, prior) & free
+            if np.array_equal(now, free):
+                break
+            free = now
+            if not free.any():
+                p = p_nom.copy()
+                break
+        res = least_squares(
+            lambda q, free=free: _gyro_residual(_scatter(q, free, p_nom), *args),
+            p[free],
+            method="lm",
+            x_scale="jac",
+        )
+        p = _scatter(res.x, free, p_nom)
+    r = _gyro_residual(p, *args)
+    s2 = float(np.sum(r**2)) / max(n_eq - int(free.sum()), 1)
+    jac = _numeric_jac(lambda q: _gyro_residual(q, *args), p)[:, free]
+    cov = np.zeros((n_par, n_par))
+    if free.any():
+        cov[np.ix_(free, free)] = s2 * np.linalg.inv(jac.T @ jac)
+    cov[~free, ~free] = prior[~free] ** 2
+    k_of = lambda q: np.linalg.inv(np.diag(q) if diagonal else q.reshape(3, 3))  # noqa: E731
+    k_std = np.sqrt(np.maximum(np.diag(_propagate(k_of, p, cov)), 0)).reshape(3, 3)
+    idx = [(i, i) for i in range(3)] if diagonal else [(i, j) for i in range(3) for j in range(3)]
+    names = checks.parameter_names("gyr", "matrix", idx)
+    kept = [n for n, f in zip(names, free) if not f]
+    warnings = [_gyr_missing_text(kept, [ix for ix, f in zip(idx, free) if not f])] if kept else []
+    return GyroFitResult(k_of(p), k_std, kept, [n for n, f in zip(names, free) if f], res, warnings)
+
+
+def _scatter(q, free, nominal):
+    p = nominal.copy()
+    p[free] = q
+    return p
+
+
+def _gyr_missing_text(kept, idx) -> str:
+    """What motion the gyro lacks: a scale → turns about that axis; only cross terms → turns about tilted axes."""
+    scales = sorted({"xyz"[i] for i, j in idx if i == j})
+    text = f"gyro: kept nominal, not determined by the turns: {', '.join(kept)}; "
+    if scales:
+        return text + (
+            f"turn the device about its {' and '.join(scales)} axis as well, with that axis horizontal (a turn "
+            "about the vertical leaves gravity where it was and tells nothing)"
+        )
+    return text + "for the cross terms turn it about axes between its own (tilted), from varied positions"
+
+
+def fit_gyro(gyr, t_s, trans: list[Transition], model: str = "auto", turns=(), turn_angle_deg: float | None = None):
+    """fit_gyro_full's (K_g, σ(K_g), least-squares result)."""
+    out = fit_gyro_full(gyr, t_s, trans, model, turns, turn_angle_deg)
+    return out.matrix, out.matrix_std, out.result
 
 
 def _direction_errors_deg(gyr, t_s, trans, t_corr) -> np.ndarray:
@@ -300,13 +634,15 @@ def _direction_errors_deg(gyr, t_s, trans, t_corr) -> np.ndarray:
 
 @dataclass(frozen=True)
 class TurnCheck:
-    """One full turn found between two holds: its integrated angle about `axis` before and after calibration."""
+    """One full turn of a known angle: its integrated angle about `axis` before and after calibration (the latter
+    from a fit without it), and the angle it should have."""
 
     axis: str
     start: int
     end: int
     angle_before_deg: float  # nominal scale, static bias removed
-    angle_after_deg: float  # calibrated
+    angle_after_deg: float  # calibrated, leave-one-out
+    expected_deg: float = math.nan  # ± the given angle, sign from the data
 
 
 @dataclass(frozen=True)
@@ -322,6 +658,7 @@ class TumbleResult:
     direction_before_deg: np.ndarray  # per fitted transition
     direction_after_deg: np.ndarray
     turns: list = field(default_factory=list)
+    notes: list = field(default_factory=list)  # what was found and done, for the summary
 
 
 def _gyro_bias(gyr, segments):
@@ -333,18 +670,27 @@ def _gyro_bias(gyr, segments):
     return bias, std
 
 
-def _turn_checks(gyr, t_s, fit_trans, turns, k_gyr, gyr_model, turn_angle_deg) -> list[TurnCheck]:
-    """Each full turn's angle after calibration, from a fit that did not use it: all turns are held out without
-    turn_angle_deg; with it, turn i is checked against a fit with the other turns (leave-one-out)."""
+def _turn_checks(gyr, t_s, fit_trans, turns, gyr_model, turn_angle_deg) -> list[TurnCheck]:
+    """Each full turn's angle after calibration from a fit with the other turns (leave-one-out), beside ±θ."""
     out = []
     for i, tr in enumerate(turns):
-        k = k_gyr
-        if turn_angle_deg is not None:
-            others = turns[:i] + turns[i + 1 :]
-            k = fit_gyro(gyr, t_s, fit_trans, gyr_model, others, turn_angle_deg)[0]
+        others = turns[:i] + turns[i + 1 :]
+        k = fit_gyro_full(gyr, t_s, fit_trans, gyr_model, others, turn_angle_deg).matrix
         after = np.degrees(_rate_integral(gyr, t_s, tr, np.linalg.inv(k)))[tr.turn_axis]
-        out.append(TurnCheck("xyz"[tr.turn_axis], tr.start, tr.end, tr.turn_deg_before, float(after)))
+        expected = math.copysign(abs(turn_angle_deg), tr.turn_deg_before)
+        out.append(TurnCheck("xyz"[tr.turn_axis], tr.start, tr.end, tr.turn_deg_before, float(after), expected))
     return out
+
+
+def _detection_error(det: StaticDetection, rate_hz: float, need: int) -> ValueError:
+    """What the static detector found and what to do, when it found too few holds."""
+    short = sum(1 for a, b in _runs(det.mask) if 0.25 * rate_hz <= b - a < det.min_duration_s * rate_hz)
+    return ValueError(
+        f"static positions: found {det.summary()}, and {short} still parts shorter than {det.min_duration_s:g} s; "
+        f"the accelerometer needs at least {need} holds. Hold the device still for about "
+        f"{det.min_duration_s + det.window_s:g} s in each of at least {need - len(det.segments)} more positions "
+        "(or lower --min-hold-s)"
+    )
 
 
 def calibrate_tumble(
@@ -359,55 +705,101 @@ def calibrate_tumble(
     device_id: int | None = None,
     detection: StaticDetection | None = None,
     turn_angle_deg: float | None = None,
+    units: tuple = ("m/s^2", "rad/s"),
+    min_hold_s: float = MIN_STATIC_S,
+    static_factor: float = STATIC_FACTOR,
+    max_rate_deg_s: float = STATIC_MAX_RATE_DEG_S,
+    notes: list | None = None,
 ) -> TumbleResult:
     """imu_tk-style calibration of hand-held data (acc m/s², gyr rad/s at nominal scale; N×3, times t_s).
 
-    Full turns (one axis > 270°) are held out of the gyro fit and reported as a check, unless turn_angle_deg
-    says how far they went (e.g. 360): then they join the fit and each is checked leave-one-out.
-    """
+    Turns of a known angle (turn_angle_deg, e.g. 360, about one axis) are fitted to it and each is checked
+    against a fit without it; without turn_angle_deg no turn is a check. The result is checked against physics
+    and the data sheets (checks.check_triad): ImplausibleCalibration names the likely cause. units: the table's
+    (acc, gyr) units, for those messages; notes: the table reader's, carried into warnings."""
     acc, gyr, t_s = (np.asarray(x, dtype=float) for x in (acc, gyr, t_s))
-    det = detection if detection is not None else detect_static(acc, gyr, rate_hz)
+    c2s = counts_to_si or _si_counts(1.0, 1.0)
+    det = (
+        detection
+        if detection is not None
+        else detect_static(
+            acc, gyr, rate_hz, factor=static_factor, min_duration_s=min_hold_s, max_rate_deg_s=max_rate_deg_s
+        )
+    )
     segs = det.segments
-    means = np.array([acc[a:b].mean(axis=0) for a, b in segs]) if segs else np.zeros((0, 3))
-    acc_cal, warnings = fit_accelerometer(means, gravity_m_s2, acc_model)
-    trans = transitions(acc_cal.apply(acc), gyr, t_s, segs, rate_hz)
+    if len(segs) < 6:
+        raise _detection_error(det, rate_hz, 6)
+    warnings = [n for n in (notes or []) if "nominal data-sheet scale" in n or "dropped" in n or "uneven" in n]
+    means = np.array([acc[a:b].mean(axis=0) for a, b in segs])
+    acc_fit = fit_accelerometer_full(means, gravity_m_s2, acc_model, hold_mean_covariances(acc, segs))
+    acc_cal = acc_fit.cal
+    warnings += acc_fit.warnings
+    warnings += checks.check_triad(acc_cal.matrix, acc_cal.bias, checks.ACC_PRIOR, units[0], c2s["acc_m_s2_per_lsb"])
+    trans = transitions(acc_cal.apply(acc), gyr, t_s, segs, rate_hz, turn_angle_deg=turn_angle_deg)
+    dt_med = float(np.median(np.diff(t_s)))
+    gapped = [tr for tr in trans if tr.max_step_s > MAX_GAP_STEPS * dt_med]
+    if gapped:
+        warnings.append(
+            f"{len(gapped)} turns have gaps in time (up to {max(tr.max_step_s for tr in gapped):.3g} s, the median "
+            f"step {dt_med:.3g} s): left out of the gyro fit (samples were lost)"
+        )
+    trans = [tr for tr in trans if tr not in gapped]
     fit_trans = [tr for tr in trans if tr.turn_axis is None]
     turns = [tr for tr in trans if tr.turn_axis is not None]
-    if gyr_model == "auto":
-        gyr_model = "full" if len(fit_trans) >= 8 else "diagonal"
-    k_gyr, k_gyr_std, _ = fit_gyro(gyr, t_s, fit_trans, gyr_model, turns, turn_angle_deg)
+    gfit = fit_gyro_full(gyr, t_s, fit_trans, gyr_model, turns, turn_angle_deg)
+    k_gyr = gfit.matrix
+    warnings += gfit.warnings
     bias, bias_std = _gyro_bias(gyr, segs)
-    gyr_cal = SensorCal(bias=bias, matrix=k_gyr, bias_std=bias_std, matrix_std=k_gyr_std)
+    warnings += checks.check_triad(k_gyr, bias, checks.GYR_PRIOR, units[1], c2s["gyr_rad_s_per_lsb"])
+    gyr_cal = SensorCal(bias=bias, matrix=k_gyr, bias_std=bias_std, matrix_std=gfit.matrix_std)
     norm_before = np.linalg.norm(means, axis=1) - gravity_m_s2
     norm_after = np.linalg.norm(acc_cal.apply(means), axis=1) - gravity_m_s2
     dir_before = _direction_errors_deg(gyr, t_s, fit_trans, np.eye(3))
     dir_after = _direction_errors_deg(gyr, t_s, fit_trans, np.linalg.inv(k_gyr))
-    checks = _turn_checks(gyr, t_s, fit_trans, turns, k_gyr, gyr_model, turn_angle_deg)
+    checks_ = _turn_checks(gyr, t_s, fit_trans, turns, gyr_model, turn_angle_deg) if turns else []
+    if turn_angle_deg is not None and not turns:
+        warnings.append(
+            f"no turn of {abs(turn_angle_deg):g}° (± {100 * TURN_TOLERANCE:.0f} %) about one axis was found: "
+            "--turn-angle-deg checked nothing"
+        )
     if len(segs) < 12:
         warnings.append(f"{len(segs)} static positions found; imu_tk recommends 12 or more, in varied orientations")
     residuals = {
         "acc_gravity_norm_rms_before_m_s2": _rms(norm_before),
         "acc_gravity_norm_rms_m_s2": _rms(norm_after),
+        "acc_gravity_norm_chi2": acc_fit.chi2,
         "gyr_gravity_direction_rms_before_deg": _rms(dir_before),
         "gyr_gravity_direction_rms_deg": _rms(dir_after),
+        "static_holds": float(len(segs)),
+        "turns_fitted": float(len(fit_trans) + len(turns)),
     }
     validation = {}
-    if checks:
-        validation["gyr_turn_angle_before_deg"] = [c.angle_before_deg for c in checks]
-        validation["gyr_turn_angle_deg"] = [c.angle_after_deg for c in checks]
+    if checks_:
+        validation["gyr_turn_angle_before_deg"] = [c.angle_before_deg for c in checks_]
+        validation["gyr_turn_angle_deg"] = [c.angle_after_deg for c in checks_]
+        validation["gyr_turn_expected_deg"] = [c.expected_deg for c in checks_]
+    kept = acc_fit.kept_nominal + gfit.kept_nominal
     cal = Calibration(
         version=cm.FORMAT_VERSION,
         device_id=device_id,
         created_utc=cm.utc_now_text(),
         method="tumble",
-        counts_to_si=counts_to_si or _si_counts(1.0, 1.0),
+        counts_to_si=c2s,
         acc=acc_cal,
         gyr=gyr_cal,
         residuals=residuals,
         validation=validation,
         warnings=warnings,
+        determined=acc_fit.determined + gfit.determined + checks.parameter_names("gyr", "bias", range(3)),
+        kept_nominal=kept,
     )
-    return TumbleResult(cal, det, means, norm_before, norm_after, trans, dir_before, dir_after, checks)
+    summary = [f"found {det.summary()}; {len(fit_trans) + len(turns)} turns fitted"]
+    summary += [
+        f"turn about {c.axis}: {c.angle_after_deg:+.1f}° calibrated (fit without it), expected {c.expected_deg:+.0f}°, "
+        f"{c.angle_before_deg:+.1f}° at the nominal scale"
+        for c in checks_
+    ]
+    return TumbleResult(cal, det, means, norm_before, norm_after, trans, dir_before, dir_after, checks_, summary)
 
 
 def _rms(x) -> float:
@@ -550,13 +942,43 @@ def add_table_arguments(p) -> list[argparse.Action]:
         p.add_argument("--rate-hz", type=float, default=None, help="sample rate (default: from the time column)"),
         p.add_argument("--acc-unit", default="m/s^2", choices=("m/s^2", "g", "counts")),
         p.add_argument("--gyr-unit", default="rad/s", choices=("rad/s", "deg/s", "counts")),
-        p.add_argument("--acc-scale", type=float, default=None, help="m/s^2 per count (counts only)"),
-        p.add_argument("--gyr-scale", type=float, default=None, help="rad/s per count (counts only)"),
+        p.add_argument(
+            "--acc-scale",
+            type=float,
+            default=None,
+            help="m/s^2 per count (counts only; default the ADXL345's 9.80665/256, with a warning)",
+        ),
+        p.add_argument(
+            "--gyr-scale",
+            type=float,
+            default=None,
+            help="rad/s per count (counts only; default the ITG-3200's (pi/180)/14.375, with a warning)",
+        ),
         p.add_argument(
             "--turn-angle-deg",
             type=float,
             default=None,
-            help="the full turns' angle (e.g. 360): fit them too (default: hold them out as a check)",
+            help="the angle of the turns made about one axis (e.g. 360): they are fitted to it and each is checked "
+            "against a fit without it, printed beside it (default: no turn is taken as known)",
+        ),
+        p.add_argument(
+            "--min-hold-s",
+            type=float,
+            default=MIN_STATIC_S,
+            help=f"shortest still part that counts as a hold, s (default {MIN_STATIC_S:g}; with the "
+            f"{STATIC_WINDOW_S:g} s window a position must be held about {MIN_STATIC_S + STATIC_WINDOW_S:g} s)",
+        ),
+        p.add_argument(
+            "--static-factor",
+            type=float,
+            default=STATIC_FACTOR,
+            help=f"a hold's windowed variance is below this x the recording's noise floor (default {STATIC_FACTOR:g})",
+        ),
+        p.add_argument(
+            "--max-hold-rate-deg-s",
+            type=float,
+            default=STATIC_MAX_RATE_DEG_S,
+            help=f"a hold turns slower than this, deg/s, less the gyro bias (default {STATIC_MAX_RATE_DEG_S:g})",
         ),
         p.add_argument("--sections", default=None, help="Ferraris section list (JSON): exact Ferraris solve instead"),
         p.add_argument("--expected-angle-deg", type=float, default=-360.0, help="Ferraris turn angle (with sign)"),
@@ -619,8 +1041,17 @@ def run(args) -> tuple[Calibration, TumbleResult | None]:
             counts_to_si=counts,
             device_id=args.device_id,
             turn_angle_deg=args.turn_angle_deg,
+            units=(args.acc_unit, args.gyr_unit),
+            min_hold_s=args.min_hold_s,
+            static_factor=args.static_factor,
+            max_rate_deg_s=args.max_hold_rate_deg_s,
+            notes=table.notes,
         )
         cal = result.calibration
+    for note in table.notes:
+        print(f"input: {note}")
+    for note in [] if result is None else result.notes:
+        print(note)
     print(report.summary_text(cal))
     if args.out:
         calfile.save(cal, args.out)
@@ -636,7 +1067,7 @@ def main(argv=None) -> int:
     add_arguments(p)
     try:
         run(p.parse_args(argv))
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, CalibrationError) as exc:
         print(f"error: {exc}")
         return 2
     return 0
