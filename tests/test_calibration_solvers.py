@@ -12,9 +12,12 @@ import pytest
 
 from imuarm.calibration import file as calfile
 from imuarm.calibration import plans
+from imuarm.calibration import solve_full as solve_full_module
 from imuarm.calibration.cli import solve_recording, solve_session
 from imuarm.calibration.plans import DEG, Plan, Static, sweep_block, with_joint
 from imuarm.calibration.routine import run_plan
+from imuarm.calibration.session import CalibrationError
+from imuarm.calibration.solve_full import FullSettings
 from imuarm.calibration.solve_seed import SeedSettings, seed_numbers
 from imuarm.record import Recorder
 from imuarm import chips
@@ -204,3 +207,27 @@ def test_a_linear_gyro_shows_no_significant_asymmetry_or_rate_dependence(full_so
     _model, _tilt, sol = full_solution
     r = sol.calibration.residuals
     assert np.all(np.abs(r["gyr_asymmetry_ppm"]) <= 4 * np.array(r["gyr_asymmetry_std_ppm"]))
+
+
+def test_the_full_method_refuses_four_gravity_directions_saying_what_is_missing(full_solution):
+    _model, _tilt, sol = full_solution
+    st = sol.full.stats
+    # +z, −z, +x, −x, each three times (12 poses, later ones 1 s later): 14 parameters from 4 directions
+    first4 = np.flatnonzero(st.static & ~st.holdout)[:4]
+    idx = np.concatenate([first4] * 3)
+    ws = solve_full_module.WindowStats(
+        [st.windows[i] for i in idx], *(getattr(st, f)[idx] for f in solve_full_module.WindowStats._ARRAYS)
+    )
+    ws.t_s = np.sort(ws.t_s) + np.arange(len(idx))
+    with pytest.raises(CalibrationError, match=r"does not determine the accelerometer.*4 distinct directions"):
+        solve_full_module.fit_accelerometer(ws, FullSettings(), float(np.mean(ws.temp_c)), False)
+
+
+def test_the_full_method_refuses_a_session_without_turns_about_one_axis(full_solution):
+    _model, _tilt, sol = full_solution
+    st = sol.full.stats
+    keep = np.array([w.kind == "static" or (w.kind == "sweep" and w.axis[1] != "z") for w in st.windows])
+    ws = st.subset(keep & ~st.holdout)
+    f = np.tile([0.0, 0.0, 9.8], (len(ws.t_s), 1))
+    with pytest.raises(CalibrationError, match="about the flange's z axis.*a sweep about z"):
+        solve_full_module.fit_gyro(ws, f, FullSettings(gyr_walk_rad_s_sqrt_s=4e-5), 25.0, False, False)

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
+from imuarm.calibration import checks
 from imuarm.calibration import model as cm
 from imuarm.calibration.model import Calibration, MagCal, SensorCal
 from imuarm.calibration.noise import YAW_VARIANCE_DEFAULT_RAD2, noise_from_arrays
@@ -361,6 +362,7 @@ def fit_accelerometer(ws: WindowStats, settings: FullSettings, t_ref_c: float, f
             ]
         )
         fit = _solve_acc(m, ws, q, fit.x)
+    _require_acc_determined(fit.jac, m, ws)
     cov, chi2 = _cov(fit.jac, fit.fun)
     tilt, k, b, c, r, w = m.unpack(fit.x)
     cov_main = np.zeros((20, 20))
@@ -368,6 +370,44 @@ def fit_accelerometer(ws: WindowStats, settings: FullSettings, t_ref_c: float, f
     cov_main[np.ix_(idx, idx)] = cov[: m.i_w, : m.i_w]
     res = m.predict(fit.x) - ws.acc
     return AccFit(tilt, k, b, c, r, w, ws.t_s, q, cov_main, chi2, float(np.sqrt(np.mean(res[ws.static] ** 2))), t_ref_c)
+
+
+# A-priori spreads of the accelerometer's main parameters [roll, pitch, K (9), b (3)]: an arm's base is level to
+# about 1°; K's diagonal the ADXL345's ±10 %, off it the device's rotation on the plate (a few degrees: 0.1); b its
+# zero offset (checks.ACC_PRIOR).
+_ACC_MAIN_PRIOR = np.concatenate(
+    [
+        [math.radians(1.0)] * 2,
+        np.where(np.eye(3).ravel() > 0, checks.ACC_PRIOR.scale_tol, 0.1),
+        [checks.ACC_PRIOR.bias_tol] * 3,
+    ]
+)
+
+
+def _distinct_directions(dirs: np.ndarray, min_angle_deg: float = 10.0) -> int:
+    """How many of the unit vectors differ from every one counted before by more than min_angle_deg."""
+    kept = []
+    for d in dirs:
+        if all(float(d @ k) < math.cos(math.radians(min_angle_deg)) for k in kept):
+            kept.append(d)
+    return len(kept)
+
+
+def _require_acc_determined(jac: np.ndarray, m: "_AccModel", ws: WindowStats) -> None:
+    """Refuse, saying what is missing, unless the windows determine the tilt, K and b (checks.determined)."""
+    prior = np.full(jac.shape[1], np.inf)
+    prior[:14] = _ACC_MAIN_PRIOR
+    ok = checks.determined(jac, prior)[:14]
+    if ok.all():
+        return
+    up = np.einsum("wji,j->wi", ws.r_mean[ws.static], E_Z)
+    n_dir = _distinct_directions(up)
+    names = ["roll", "pitch"] + [f"K[{i}][{j}]" for i in range(3) for j in range(3)] + ["b[0]", "b[1]", "b[2]"]
+    raise CalibrationError(
+        f"the session does not determine the accelerometer ({', '.join(n for n, o in zip(names, ok) if not o)}): its "
+        f"static poses point gravity along {n_dir} distinct directions (10° apart); the fit needs at least 6 spread "
+        "over the sphere, each axis up and down and some between the axes (the full plan has 26)"
+    )
 
 
 def _solve_acc(m: _AccModel, ws: WindowStats, q: np.ndarray, p0: np.ndarray):
@@ -504,6 +544,15 @@ def _gyro_axis(ws: WindowStats, x_fix: np.ndarray, a: int, q: float):
     a_mat = np.vstack([top, prior])
     y = np.concatenate([ws.gyr[:, a] / sig, np.zeros(d.shape[0] + 1)])
     sol, *_ = np.linalg.lstsq(a_mat, y, rcond=None)
+    prior = np.full(a_mat.shape[1], np.inf)
+    prior[:3] = checks.matrix_prior(checks.GYR_PRIOR).reshape(3, 3)[a]
+    ok = checks.determined(a_mat, prior)[:3]
+    if not ok.all():
+        missing = " and ".join("xyz"[j] for j in range(3) if not ok[j])
+        raise CalibrationError(
+            f"the session does not determine the gyro's response to turns about the flange's {missing} axis: no "
+            f"sweep or move turns the device about it; the plan needs a sweep about {missing} as well"
+        )
     cov, chi2 = _cov(a_mat, a_mat @ sol - y)
     return sol, cov, chi2
 

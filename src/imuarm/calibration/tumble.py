@@ -516,6 +516,7 @@ class GyroFitResult:
     determined: list
     result: object
     warnings: list
+    start: tuple | None = None  # (T, free mask) of the fit, to refit from (fit_gyro_full(start=…))
 
 
 def _gyro_scale_guess(gyr, t_s, trans, diagonal, turns, turn_rad) -> np.ndarray:
@@ -534,7 +535,7 @@ def _gyro_scale_guess(gyr, t_s, trans, diagonal, turns, turn_rad) -> np.ndarray:
 
 
 def fit_gyro_full(
-    gyr, t_s, trans: list[Transition], model: str = "auto", turns=(), turn_angle_deg: float | None = None
+    gyr, t_s, trans: list[Transition], model: str = "auto", turns=(), turn_angle_deg: float | None = None, start=None
 ) -> GyroFitResult:
     """Fit T = K_g⁻¹ (9 parameters 'full', or 3 'diagonal'; 'auto': full) to the transitions, from a first guess of
     the common scale; the elements the turns do not determine (checks.determined against the ITG-3200's
@@ -554,8 +555,13 @@ def fit_gyro_full(
     turn_rad = None if turn_angle_deg is None else math.radians(abs(turn_angle_deg))
     args = (gyr, t_s, trans, diagonal, turns, turn_rad)
     p_nom = np.ones(3) if diagonal else np.eye(3).ravel()
-    p = _gyro_scale_guess(*args)
+    p = _gyro_scale_guess(*args) if start is None else np.asarray(start[0], dtype=float)
     prior = np.full(3, checks.GYR_PRIOR.scale_tol) if diagonal else checks.matrix_prior(checks.GYR_PRIOR)
+    if start is not None:  # a given start and mask (start = (T, free)): one fit, no decisions
+        free = np.asarray(start[1], dtype=bool)
+        res = least_squares(lambda q: _gyro_residual(_scatter(q, free, p_nom), *args), p[free], method="lm")
+        k = np.linalg.inv(_scatter(res.x, free, p_nom).reshape(3, 3) if not diagonal else np.diag(res.x))
+        return GyroFitResult(k, np.zeros((3, 3)), [], [], res, [])
     # Fit everything from the guess, then decide at the fit (the residuals' s there is the noise, not the guess's
     # error), fix what the turns do not determine and fit again; LM's damping leaves unseen directions near the guess.
     free = np.ones(n_par, dtype=bool)
@@ -591,7 +597,7 @@ def fit_gyro_full(
     names = checks.parameter_names("gyr", "matrix", idx)
     kept = [n for n, f in zip(names, free) if not f]
     warnings = [_gyr_missing_text(kept, [ix for ix, f in zip(idx, free) if not f])] if kept else []
-    return GyroFitResult(k_of(p), k_std, kept, [n for n, f in zip(names, free) if f], res, warnings)
+    return GyroFitResult(k_of(p), k_std, kept, [n for n, f in zip(names, free) if f], res, warnings, (p, free))
 
 
 def _scatter(q, free, nominal):
@@ -682,6 +688,28 @@ def _turn_checks(gyr, t_s, fit_trans, turns, gyr_model, turn_angle_deg) -> list[
     return out
 
 
+def _acc_error_in_gyro(acc_cal, acc, gyr, t_s, segs, rate_hz, gfit, fit_trans) -> np.ndarray:
+    """σ of K_g from the accelerometer's uncertainty: the turns compare gravity directions of the calibrated
+    accelerometer, so each of its parameters, moved by its σ, moves K_g; the sum of squares of those moves (the
+    accelerometer's parameters taken as independent). Turns of a known angle are left out (they do not use it)."""
+    if not fit_trans or gfit.start is None:
+        return np.zeros((3, 3))
+    var = np.zeros((3, 3))
+    moves = [("bias", (i,), acc_cal.bias_std[i]) for i in range(3)]
+    moves += [("matrix", (i, j), acc_cal.matrix_std[i, j]) for i in range(3) for j in range(i, 3)]
+    index = {tr.index for tr in fit_trans}
+    for what, ix, sd in moves:
+        if not sd > 0:
+            continue
+        arr = np.array(getattr(acc_cal, what))
+        arr[ix] += sd
+        moved = dataclasses.replace(acc_cal, **{what: arr})
+        trans = [tr for tr in transitions(moved.apply(acc), gyr, t_s, segs, rate_hz) if tr.index in index]
+        k = fit_gyro_full(gyr, t_s, trans, start=gfit.start).matrix
+        var += (k - gfit.matrix) ** 2
+    return np.sqrt(var)
+
+
 def _detection_error(det: StaticDetection, rate_hz: float, need: int) -> ValueError:
     """What the static detector found and what to do, when it found too few holds."""
     short = sum(1 for a, b in _runs(det.mask) if 0.25 * rate_hz <= b - a < det.min_duration_s * rate_hz)
@@ -749,9 +777,10 @@ def calibrate_tumble(
     gfit = fit_gyro_full(gyr, t_s, fit_trans, gyr_model, turns, turn_angle_deg)
     k_gyr = gfit.matrix
     warnings += gfit.warnings
+    k_gyr_std = np.hypot(gfit.matrix_std, _acc_error_in_gyro(acc_cal, acc, gyr, t_s, segs, rate_hz, gfit, fit_trans))
     bias, bias_std = _gyro_bias(gyr, segs)
     warnings += checks.check_triad(k_gyr, bias, checks.GYR_PRIOR, units[1], c2s["gyr_rad_s_per_lsb"])
-    gyr_cal = SensorCal(bias=bias, matrix=k_gyr, bias_std=bias_std, matrix_std=gfit.matrix_std)
+    gyr_cal = SensorCal(bias=bias, matrix=k_gyr, bias_std=bias_std, matrix_std=k_gyr_std)
     norm_before = np.linalg.norm(means, axis=1) - gravity_m_s2
     norm_after = np.linalg.norm(acc_cal.apply(means), axis=1) - gravity_m_s2
     dir_before = _direction_errors_deg(gyr, t_s, fit_trans, np.eye(3))
