@@ -211,3 +211,46 @@ def test_segmentation_refuses_a_device_that_moved_on_the_plate_during_a_static_p
     session = run_plan(cell.robot(), cell.device_link(), plan, progress=hand_takes_it)
     with pytest.raises(CalibrationError, match="segment 2 \\(B\\): the device moved during the static pose"):
         segment_session(session)
+
+
+# ---- fail fast: the routine stops at the first segment that cannot be right ------------------------------------
+
+
+def test_the_routine_stops_after_the_first_two_poses_when_the_handheld_is_not_on_the_flange():
+    cell = SimCell.create(seed=5)  # the handheld lies on the table: it does not move with the arm
+    done = []
+    with pytest.raises(
+        CalibrationError,
+        match=r"segment 1 \(-z up\).*turned the flange's vertical by 180\.0°.*"
+        r"does not move with the arm\. Is it mounted on the flange",
+    ):
+        run_plan(cell.robot(), cell.device_link(), plans.full_plan(), progress=done.append)
+    assert [p.name for p in done] == ["+z up", "-z up"]  # not the other 110 segments (ten minutes)
+    assert cell.world.now() < 30.0
+
+
+def test_the_routine_stops_at_a_sweep_the_gyro_does_not_see():
+    cell = SimCell.create(seed=6)
+    with pytest.raises(
+        CalibrationError,
+        match=r"segment 1 \(sweep about Z\): the gyro turned at 0\.\d\d °/s.*the arm "
+        r"at 30\.00 °/s: the handheld does not turn with the arm",
+    ):
+        run_plan(cell.robot(), cell.device_link(), plans.seed_plan())
+
+
+def test_a_stopped_calibration_keeps_its_recording_and_says_where(tmp_path):
+    from imuarm.calibration.cli import run_calibration
+    from imuarm.record import read_samples
+
+    cell = SimCell.create(seed=5)
+    out = tmp_path / "cal.yaml"
+    with pytest.raises(CalibrationError, match="recording so far is kept in .*cal.mcap"):
+        run_calibration(cell.robot(), cell.device_link(), "full", out, progress=None)
+    assert not out.exists()
+    assert len(read_samples(tmp_path / "cal.mcap")) > 1000  # the two poses' 15 s at 100 Hz
+
+
+def test_a_mounted_handheld_passes_the_live_checks_of_every_segment(recorded):
+    _cell, session, _path = recorded  # the small seed plan ran to its end on the flange
+    assert len(session.segments) == len(session.plan.segments)

@@ -261,3 +261,39 @@ def test_calibrate_tumble_reads_a_table_named_tumble(tmp_path, monkeypatch, caps
         == 0
     )
     assert calfile.load(tmp_path / "cal.yaml").method == "tumble"
+
+
+def test_calibrate_seed_against_imuarm_sim_with_the_handheld_on_the_flange(tmp_path):
+    import numpy as np
+
+    from imuarm.calibration import file as calfile
+
+    port = tmp_path / "dev"
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "imuarm.cli", "sim", "--mount", "flange", "--port", "0", "--monitor-port", "0"]
+        + ["--link", str(port), "--seed", "4", "--speed", "2", "--seconds", "150"],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        sim.stdout.readline()
+        address = sim.stdout.readline().split(" on ")[1].split(" ")[0]
+        assert sim.stdout.readline().strip() == "the handheld is on the flange"
+        out = tmp_path / "cal.yaml"
+        done = subprocess.run(
+            [sys.executable, "-m", "imuarm.cli", "calibrate", "--port", str(port), "--robot", address]
+            + ["--plan", "seed", "--out", str(out)],
+            capture_output=True,
+            text=True,
+            timeout=140,
+            stdin=subprocess.DEVNULL,
+        )
+    finally:
+        sim.terminate()
+        sim.wait(timeout=10)
+    assert done.returncode == 0, done.stderr
+    cal = calfile.load(out)
+    assert cal.method == "seed"
+    # the seed method on the simulator's device: its gains within the ITG-3200's and ADXL345's few % of nominal
+    assert np.all(np.abs(np.diag(cal.gyr.matrix) - 1.0) < 0.1) and np.all(np.abs(np.diag(cal.acc.matrix) - 1.0) < 0.2)
+    assert (tmp_path / "cal.mcap").exists()

@@ -237,6 +237,7 @@ def cmd_sim_cell(args) -> int:
         host=args.host,
         port=args.port,
         monitor_port=args.monitor_port,
+        mount=args.mount,
     )
     return 0
 
@@ -316,6 +317,13 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--host", default="127.0.0.1", help="address of the controller's ports (default loopback)")
     q.add_argument("--port", type=int, default=2001, help="controller command port")
     q.add_argument("--monitor-port", type=int, default=2002, help="controller monitor port")
+    q.add_argument(
+        "--mount",
+        choices=("table", "flange"),
+        default="table",
+        help="where the handheld is: lying on the table (default; teleoperation) or fixed on the flange "
+        "(for imuarm calibrate)",
+    )
     q.set_defaults(func=cmd_sim_cell)
     simsub = q.add_subparsers(dest="sim_command")
     d = simsub.add_parser("device", help="serve the virtual handheld alone on a pseudo-terminal")

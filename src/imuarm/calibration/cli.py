@@ -75,9 +75,12 @@ def run_calibration(
 
     plan = get_plan(plan)
     rec_path = Path(recording_path) if recording_path is not None else Path(out_path).with_suffix(".mcap")
-    with Recorder(rec_path, source=f"imuarm calibrate --plan {plan.name}") as rec:
-        rec.attach(link)
-        session = run_plan(robot, link, plan, recorder=rec, progress=progress)
+    try:
+        with Recorder(rec_path, source=f"imuarm calibrate --plan {plan.name}") as rec:
+            rec.attach(link)
+            session = run_plan(robot, link, plan, recorder=rec, progress=progress)
+    except CalibrationError as exc:
+        raise CalibrationError(f"{exc}; the recording so far is kept in {rec_path}") from None
     sol = solve_session(session, full_settings=full_settings)
     calfile.save(sol.calibration, out_path)
     if report_dir is not None:

@@ -6,15 +6,22 @@ lock-step, reading is what moves simulated time), and it asks the controller for
 
 Per segment: move or sweep, wait until the arm is at rest, hold still for the dwell, then fetch the new motion-log
 entries (the controller keeps only the last 10 000, 100 s) and a TIME pair, record all of it, report progress.
+
+Fail fast: each segment is checked as soon as it is recorded (`check_segment`): a static pose's accelerometer must have
+turned with the arm since the previous static pose, a sweep's gyro must show the commanded rate. The first segment
+that cannot be right stops the routine with a CalibrationError (the recording made so far is kept by the caller).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
+from imuarm import chips
+from imuarm import kinematics as kin
 from imuarm.calibration.plans import Plan, Static, Sweep, ptp_time_s, sweep_time_s
 from imuarm.calibration.session import CalibrationError, Samples, SegmentRecord, Session, SessionRecorder
 from imuarm.device import DeviceLink
@@ -26,6 +33,15 @@ LOGGET_CHUNK = 12  # entries per LOGGET (the protocol's maximum)
 DRAIN_EVERY = 8  # LOGGET requests between two reads of the device link
 SAME_JOINTS_RAD = 1e-6  # a static pose this close to where the arm is needs no move
 WAIT_MARGIN_S = 10.0  # an arm motion may take this much longer than planned before the routine gives up
+# Fail-fast thresholds (docs/calibration.md "Fail fast"). The angle between two static poses' gravity directions, as the
+# raw accelerometer sees it, against the angle the arm turned the flange's vertical: the ADXL345's zero-g offsets
+# (±150 mg x/y, ±250 mg z) and sensitivity spread (±10 %) move one direction by up to ~15°, so two by up to ~30°;
+# 45° leaves margin, and only pairs the arm turned by at least 60° are judged (a device that stayed put reads ~0°).
+MIN_TURN_CHECKED_RAD = math.radians(60.0)
+TURN_TOLERANCE_RAD = math.radians(45.0)
+SETTLED_FRACTION = 0.7  # a static pose is judged on the last 70 % of its dwell (after the arrival's ringing)
+SWEEP_MIDDLE_FRACTION = 0.5  # a sweep is judged on the middle half of its samples (the ramps are at the ends)
+SWEEP_RATE_MISMATCH = 0.15  # |gyro − rest bias| within 15 % of the commanded rate (as segment.py's final check)
 
 
 @dataclass(frozen=True)
@@ -65,6 +81,8 @@ class _Run:
         self.q_cmd: np.ndarray | None = None
         self.device: dict = {}
         self.samples_written = 0
+        self.rows = (0, 0)  # the samples (indices into self.samples) the last segment's check looks at
+        self.last_static: tuple | None = None  # (index, Static, mean raw acc, mean raw gyro) of the previous pose
 
     def flush_samples(self) -> None:
         """Record the samples collected since the last flush (as one array chunk)."""
@@ -177,7 +195,9 @@ def _static(run: _Run, i: int, seg: Static) -> None:
         run.robot.go_joints(target)
         run.wait_idle(ptp_time_s(run.q_cmd, target, run.plan.speedj_pct), f"the move to pose {i} ({seg.name})")
         run.q_cmd = target
+    first = len(run.samples)
     run.collect(seg.dwell_s)
+    run.rows = (first, len(run.samples))
 
 
 def _sweep(run: _Run, i: int, seg: Sweep) -> tuple:
@@ -186,7 +206,9 @@ def _sweep(run: _Run, i: int, seg: Sweep) -> tuple:
         run.robot.go_joints(start)
         run.wait_idle(ptp_time_s(run.q_cmd, start, run.plan.speedj_pct), f"the move to the start of sweep {i}")
     window = run.robot.sweep(seg.joint, seg.rate_rad_s, seg.angle_rad)
+    first = len(run.samples)
     run.wait_idle(sweep_time_s(seg, run.plan.speedj_pct), f"sweep {i} ({seg.name})")
+    run.rows = (first, len(run.samples))
     run.q_cmd = np.asarray(seg.q_end_rad, dtype=float)
     return window
 
@@ -216,6 +238,11 @@ def run_plan(
         remaining = max(0.0, remaining - _planned_s(plan, seg, q_before))
         if progress is not None:
             progress(Progress(i, total, seg.name, seg.kind, run.now() - t0, remaining))
+        try:
+            check_segment(run, i, seg)
+        except CalibrationError:
+            _stop_quietly(run)
+            raise
     link.stop_stream()
     robot.log_stop()
     run.fetch_log()
@@ -231,6 +258,78 @@ def run_plan(
         device={k: (int(v) if isinstance(v, (int, np.integer)) else v) for k, v in run.device.items()},
         robot=list(robot.info),
     )
+
+
+# ---------------------------------------------------------------------------------------------------------------------
+# Fail fast: a segment that cannot be right stops the routine at once.
+
+
+def _angle(u: np.ndarray, v: np.ndarray) -> float:
+    c = float(u @ v) / max(float(np.linalg.norm(u) * np.linalg.norm(v)), 1e-300)
+    return math.acos(max(-1.0, min(1.0, c)))
+
+
+def _counts(run: _Run, rows: tuple, field: str) -> np.ndarray:
+    a, b = rows
+    return np.array([getattr(s, field) for s in run.samples[a:b]], dtype=float).reshape(-1, 3)
+
+
+def check_segment(run: _Run, i: int, seg) -> None:
+    """Stop (CalibrationError) at a segment that cannot be right: a static pose whose accelerometer did not turn with
+    the arm since the previous pose, or a sweep whose gyro did not turn at the commanded rate."""
+    a, b = run.rows
+    if b - a < 10:
+        raise CalibrationError(
+            f"segment {i} ({seg.name}): only {b - a} device samples arrived during it: is the handheld streaming "
+            "(radio range, baud rate)?"
+        )
+    if isinstance(seg, Static):
+        _check_static_turned(run, i, seg)
+    elif run.last_static is not None:
+        _check_sweep_rate(run, i, seg)
+
+
+def _check_static_turned(run: _Run, i: int, seg: Static) -> None:
+    a, b = run.rows
+    rows = (b - int(SETTLED_FRACTION * (b - a)), b)
+    acc, gyr = _counts(run, rows, "acc").mean(axis=0), _counts(run, rows, "gyr").mean(axis=0)
+    prev, run.last_static = run.last_static, (i, seg, acc, gyr)
+    if prev is None:
+        return
+    j, pseg, pacc, _ = prev
+    up = [kin.fk(np.asarray(q, dtype=float))[:3, :3].T @ np.array([0.0, 0.0, 1.0]) for q in (pseg.q_rad, seg.q_rad)]
+    arm, seen = _angle(*up), _angle(pacc, acc)
+    if arm >= MIN_TURN_CHECKED_RAD and abs(seen - arm) > TURN_TOLERANCE_RAD:
+        raise CalibrationError(
+            f"segment {i} ({seg.name}): between pose {j} ({pseg.name}) and this one the arm turned the flange's "
+            f"vertical by {math.degrees(arm):.1f}°, the device's accelerometer turned by {math.degrees(seen):.1f}°: "
+            "the handheld does not move with the arm. Is it mounted on the flange (with `imuarm sim`: --mount "
+            "flange)? The calibration stopped here"
+        )
+
+
+def _check_sweep_rate(run: _Run, i: int, seg: Sweep) -> None:
+    a, b = run.rows
+    n = b - a
+    mid = (a + int(0.5 * (1 - SWEEP_MIDDLE_FRACTION) * n), a + int(0.5 * (1 + SWEEP_MIDDLE_FRACTION) * n))
+    c_gyr = chips.gyr_counts_to_rad_s(1.0)
+    seen = float(np.linalg.norm(_counts(run, mid, "gyr").mean(axis=0) - run.last_static[3])) * c_gyr
+    rate = abs(seg.rate_rad_s)
+    if abs(seen - rate) > SWEEP_RATE_MISMATCH * rate:
+        raise CalibrationError(
+            f"segment {i} ({seg.name}): the gyro turned at {math.degrees(seen):.2f} °/s (less its rate at the last "
+            f"pose), the arm at {math.degrees(rate):.2f} °/s: the handheld does not turn with the arm. Is it fixed "
+            "on the flange (with `imuarm sim`: --mount flange)? The calibration stopped here"
+        )
+
+
+def _stop_quietly(run: _Run) -> None:
+    """Leave the device and the log as the end of a run does, as far as they still answer (the error wins)."""
+    try:
+        run.link.stop_stream()
+        run.robot.log_stop()
+    except Exception:  # noqa: BLE001 — the check's message is the one to report
+        pass
 
 
 def _planned_s(plan: Plan, seg, q_before) -> float:

@@ -8,11 +8,14 @@ calling thread until Ctrl-C or `seconds` of wall time.
 from __future__ import annotations
 
 from imuarm.protocol import controller as cp
-from imuarm.sim.cell import SimCell
+from imuarm.sim.cell import SimCell, flange_mount
 from imuarm.sim.faults import LinkFaults, load_fault_schedule, load_faults
 from imuarm.sim.handheld import make_handheld
 from imuarm.sim.pty_device import PtyDevice
 from imuarm.sim.realtime import RealtimeLoop
+
+
+MOUNTS = ("table", "flange")  # where `imuarm sim` puts the handheld
 
 
 def _announce(text: str) -> None:
@@ -56,13 +59,21 @@ def serve_cell(
     host: str = "127.0.0.1",
     port: int = cp.COMMAND_PORT,
     monitor_port: int = cp.MONITOR_PORT,
+    mount: str = "table",
 ) -> None:
     """The whole cell: the handheld on a pseudo-terminal, the controller on TCP host:port (monitor: monitor_port;
-    0 picks free ports). faults_path: a schedule for the device and the controller links (docs/simulator.md)."""
+    0 picks free ports). faults_path: a schedule for the device and the controller links (docs/simulator.md).
+    mount: "table" (the handheld lies still on the table, for teleoperation) or "flange" (fixed on the flange's
+    calibration plate, `flange_mount()`, for `imuarm calibrate`)."""
+    if mount not in MOUNTS:
+        raise ValueError(f"mount: must be one of {', '.join(MOUNTS)}, got {mount!r}")
     schedule = load_fault_schedule(faults_path) if faults_path else {"device": [], "controller": []}
     cell = SimCell.create(seed=seed, model_path=model_path, faults=LinkFaults(schedule=schedule["device"], seed=seed))
+    if mount == "flange":
+        cell.world.mount_on_flange(flange_mount())
     rt = cell.serve(speed=speed, host=host, port=port, monitor_port=monitor_port, pty_link=link)
     rt.server.faults = schedule["controller"]
     _announce(f"virtual handheld on {rt.port_path}")
     _announce(f"virtual controller on {host}:{rt.server.port} (monitor {host}:{rt.server.monitor_port})")
+    _announce(f"the handheld is {'on the flange' if mount == 'flange' else 'on the table'}")
     _serve(rt, seconds)
