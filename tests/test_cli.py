@@ -219,10 +219,12 @@ def test_calibrate_help_shows_the_options_of_every_plan(capsys):
         cli.main(["calibrate", "--help"])
     assert done.value.code == 0
     out = capsys.readouterr().out
-    assert "{seed,full,tumble}" in out
+    assert "{seed,full,tumble,robot-log}" in out
     arm, hand = out.split("with the arm (--plan seed|full)")[1].split("hand-held (--plan tumble)")
     assert all(opt in arm for opt in ("--port", "--robot", "--from-recording", "--recording", "--field-ut"))
+    hand, robot = hand.split("from a robot's log (--plan robot-log)")
     assert all(opt in hand for opt in ("--input", "--gyr-unit", "--rate-hz", "--sections", "--time-column"))
+    assert all(opt in robot for opt in ("--quat-columns", "--max-offset-s", "--gyr-full-scale-dps"))
 
 
 def test_calibrate_refuses_an_option_of_another_plan_by_name(capsys):

@@ -3,6 +3,7 @@
     imuarm calibrate --port P --robot HOST:PORT [--plan seed|full] [--out calib.yaml]   (recording: calib.mcap)
     imuarm calibrate --from-recording calib.mcap [--plan seed|full] [--out calib.yaml]
     imuarm calibrate --plan tumble --input TABLE [table options] [--out calib.yaml]     (hand-held: tumble.py)
+    imuarm calibrate --plan robot-log --input F1 [--input F2 …] [table options] [--out calib.yaml]  (robot_log.py)
 
 `add_arguments` puts every plan's options into the one parser (a group per way of calibrating, so `--help` shows
 them all) and `run` does what they ask; `imuarm.cli` wires both in.
@@ -11,6 +12,7 @@ them all) and `run` does what they ask; `imuarm.cli` wires both in.
 from __future__ import annotations
 
 import argparse
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,7 +28,10 @@ from imuarm.calibration.solve_full import FullResult, FullSettings, solve_full
 from imuarm.calibration.solve_seed import SeedSettings, solve_seed
 
 ARM_PLANS = ("seed", "full")
-PLANS = ARM_PLANS + ("tumble",)
+PLANS = ARM_PLANS + ("tumble", "robot-log")
+# the table options --plan robot-log shares with --plan tumble (the rest of tumble's are its own)
+SHARED_TABLE_OPTIONS = ("input", "acc_columns", "gyr_columns", "time_column", "time_unit", "acc_unit", "gyr_unit")
+SHARED_TABLE_OPTIONS += ("acc_scale", "gyr_scale", "device_id")
 DEFAULT_OUT = "calib.yaml"  # with the arm; the hand-held plan writes a file only when given --out
 
 
@@ -155,7 +160,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         choices=PLANS,
         help="seed: the report's Table 2 on the arm; full: the full method on the arm (default; with "
-        "--from-recording: the recorded plan); tumble: hand-held, from a table (--input)",
+        "--from-recording: the recorded plan); tumble: hand-held, from a table (--input); robot-log: from any arm's "
+        "log of the IMU and the tool's orientation (--input, one or more files)",
     )
     p.add_argument(
         "--out", default=None, help=f"calibration file to write (YAML; default {DEFAULT_OUT}, with --plan tumble: none)"
@@ -179,27 +185,73 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "(docs/calibration.md, 'Without an arm (tumble)')",
     )
     hand_actions = [
-        hand.add_argument("--input", metavar="TABLE", help="text/CSV table with accelerometer and gyro columns")
+        hand.add_argument(
+            "--input",
+            metavar="TABLE",
+            action="append",
+            help="text/CSV table with accelerometer and gyro columns (--plan robot-log: repeat for several files)",
+        )
     ]
     hand_actions += tumble.add_table_arguments(hand)
-    p.set_defaults(plan_options={"arm": arm_actions, "tumble": hand_actions})
+    shared = [a for a in hand_actions if a.dest in SHARED_TABLE_OPTIONS]
+    robot = p.add_argument_group(
+        "from a robot's log (--plan robot-log)",
+        "a table per file with the IMU's columns and the robot tool's orientation quaternion (w, x, y, z; tool → "
+        "base) per row; the hand-held group's --input, --acc-/--gyr-columns, --time-column, --time-unit, "
+        "--acc-/--gyr-unit, --acc-/--gyr-scale and --device-id apply too (docs/calibration.md, 'From a robot's log')",
+    )
+    robot_actions = [
+        robot.add_argument(
+            "--quat-columns", default=None, help="w, x, y, z columns (default robot_qw..robot_qz, qw..qz)"
+        ),
+        robot.add_argument(
+            "--max-offset-s", type=float, default=1.0, help="the IMU–robot time offset is searched within ± this (s)"
+        ),
+        robot.add_argument(
+            "--gyr-full-scale-dps",
+            type=float,
+            default=None,
+            help="with --gyr-unit counts: the 16-bit gyro's range, °/s (default 2000, the MPU-6050's FS_SEL=3, what "
+            "the abb-imu data's 0.061 °/s step shows)",
+        ),
+        robot.add_argument(
+            "--acc-full-scale-g",
+            type=float,
+            default=None,
+            help="with --acc-unit counts: the 16-bit accelerometer's range, g (default 4: AFS_SEL=1, the abb-imu data's "
+            "1/8192 g step)",
+        ),
+    ]
+    p.set_defaults(
+        plan_options={
+            "arm": arm_actions,
+            "table": shared,
+            "tumble": [a for a in hand_actions if a.dest not in SHARED_TABLE_OPTIONS],
+            "robot-log": robot_actions,
+        }
+    )
+
+
+_GROUPS_OF_PLAN = {"tumble": ("table", "tumble"), "robot-log": ("table", "robot-log")}  # others: ("arm",)
+_PLANS_OF_GROUP = {"table": "--plan tumble and --plan robot-log", "tumble": "--plan tumble (hand-held)"}
+_PLANS_OF_GROUP["robot-log"] = "--plan robot-log"
 
 
 def _refuse_other_plans_options(args) -> None:
     """An option of another plan than the one asked for is a mistake: say so rather than ignore it."""
-    own = "tumble" if args.plan == "tumble" else "arm"
+    own = _GROUPS_OF_PLAN.get(args.plan, ("arm",))
     for group, actions in args.plan_options.items():
-        if group == own:
+        if group in own:
             continue
         for a in actions:
             if getattr(args, a.dest) != a.default:
-                if group == "tumble":
+                if group == "arm":
                     raise CalibrationError(
-                        f"{a.option_strings[0]} is an option of --plan tumble (hand-held); "
-                        f"give --plan tumble, or drop it for --plan {args.plan or 'full'}"
+                        f"{a.option_strings[0]} is an option of the arm's plans (seed, full), not of --plan {args.plan}"
                     )
                 raise CalibrationError(
-                    f"{a.option_strings[0]} is an option of the arm's plans (seed, full), not of --plan tumble"
+                    f"{a.option_strings[0]} is an option of {_PLANS_OF_GROUP[group]}; "
+                    f"give one of those, or drop it for --plan {args.plan or 'full'}"
                 )
 
 
@@ -211,8 +263,74 @@ def run(args) -> Calibration:
 
         if not args.input:
             raise CalibrationError("--plan tumble: give --input TABLE (a text/CSV table of the hand-held session)")
-        return tumble.run(args)[0]
+        if len(args.input) > 1:
+            raise CalibrationError("--plan tumble takes one --input TABLE (several files: --plan robot-log)")
+        return tumble.run(argparse.Namespace(**{**vars(args), "input": args.input[0]}))[0]
+    if args.plan == "robot-log":
+        return _run_robot_log(args)
     return _run_arm(args, args.out or DEFAULT_OUT)
+
+
+def _count_scale(unit: str, scale, full_scale, option: str, default_full_scale: float, si_per_unit: float):
+    """SI per count for a 16-bit chip: --acc-/--gyr-scale, or its full-scale range (given or the default)."""
+    if full_scale is not None and unit != "counts":
+        raise CalibrationError(f"{option} is for counts only (the unit given is {unit})")
+    if unit != "counts":
+        return scale, None
+    if scale is not None and full_scale is not None:
+        raise CalibrationError(f"give {option} or the scale per count, not both")
+    if scale is not None:
+        return scale, None
+    fs = default_full_scale if full_scale is None else full_scale
+    if not (math.isfinite(fs) and fs > 0):
+        raise CalibrationError(f"{option}: must be a positive number, got {fs}")
+    return fs * si_per_unit / 32768.0, f"counts at ±{fs:g} full scale ({option}): {fs / 32768.0:.6g} per count"
+
+
+def _run_robot_log(args) -> Calibration:
+    """--plan robot-log: read the files, solve, print the summary, write --out."""
+    from imuarm.calibration import report, robot_log, tables
+
+    if not args.input:
+        raise CalibrationError("--plan robot-log: give --input TABLE (once per file of the same device)")
+    gyr_scale, gyr_note = _count_scale(
+        args.gyr_unit, args.gyr_scale, args.gyr_full_scale_dps, "--gyr-full-scale-dps", 2000.0, math.pi / 180.0
+    )
+    acc_scale, acc_note = _count_scale(
+        args.acc_unit, args.acc_scale, args.acc_full_scale_g, "--acc-full-scale-g", 4.0, 9.80665
+    )
+    read = [
+        tables.read_robot_table(
+            path,
+            acc_columns=args.acc_columns,
+            gyr_columns=args.gyr_columns,
+            quat_columns=args.quat_columns,
+            time_column=args.time_column,
+            acc_unit=args.acc_unit,
+            gyr_unit=args.gyr_unit,
+            acc_scale=acc_scale,
+            gyr_scale=gyr_scale,
+            time_unit=args.time_unit,
+        )
+        for path in args.input
+    ]
+    settings = robot_log.RobotLogSettings(gravity_m_s2=args.gravity, max_offset_s=args.max_offset_s)
+    result = robot_log.calibrate_robot_log(read, settings, args.device_id)
+    cal = result.calibration
+    for note in (gyr_note, acc_note):
+        if note is not None:
+            cal = cal.replace(warnings=[*cal.warnings, note])
+    print(report.summary_text(cal))
+    print(
+        "gyro scales against the robot's turns: "
+        + ", ".join(f"{s:.4f} ± {d:.4f}" for s, d in zip(result.gyr_scale, result.gyr_scale_std))
+        + f"; accelerometer {'calibrated' if result.acc_determined else 'NOT determined'} "
+        f"({result.gravity_directions} gravity directions)"
+    )
+    out = args.out or DEFAULT_OUT
+    calfile.save(cal, out)
+    print(f"wrote {out}")
+    return cal
 
 
 def _run_arm(args, out: str) -> Calibration:

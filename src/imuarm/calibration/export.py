@@ -8,7 +8,7 @@ The blob is what WRITE_CALIB stores in the device's 512-byte calibration area (d
      5     1     flags: bit 0 magnetometer block present, bit 1 noise block present
      6     2     payload length in bytes (u16 LE)
      8     4     device_id (u32 LE; 0xFFFFFFFF = unknown)
-    12     1     method (0 seed, 1 full, 2 tumble, 3 ferraris)
+    12     1     method (0 seed, 1 full, 2 tumble, 3 ferraris, 4 robot-log)
     13     1     magnetometer part (0 none, 1 HMC5843, 2 HMC5883L: IDENTIFY's codes)
     14     1     magnetometer CRB gain code (0xFF = none)
     15     1     reserved (0)
@@ -35,7 +35,7 @@ BLOB_STORE_SIZE = 512
 BLOB_HEADER = struct.Struct("<4sBBHIBBBB")
 BLOB_FLAG_MAG = 0x01
 BLOB_FLAG_NOISE = 0x02
-_METHOD_CODES = {"seed": 0, "full": 1, "tumble": 2, "ferraris": 3}
+_METHOD_CODES = {"seed": 0, "full": 1, "tumble": 2, "ferraris": 3, "robot-log": 4}
 _MAG_PART_CODES = {None: 0, "HMC5843": 1, "HMC5883L": 2}
 _NO_DEVICE = 0xFFFFFFFF
 _NO_GAIN = 0xFF

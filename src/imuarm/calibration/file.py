@@ -290,7 +290,7 @@ _COMMENTS = {
     "format": "file type",
     "device_id": "IDENTIFY device_id (null: unknown)",
     "created_utc": "when the calibration ran (UTC)",
-    "method": "seed | full | tumble | ferraris",
+    "method": "seed | full | tumble | ferraris | robot-log",
     "counts_to_si": "nominal data-sheet scales applied to raw counts before the correction",
     "acc": "accelerometer, m/s^2",
     "gyr": "gyroscope, rad/s",

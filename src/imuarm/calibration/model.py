@@ -27,7 +27,7 @@ import numpy as np
 from imuarm import chips
 
 FORMAT_VERSION = 1
-METHODS = ("seed", "full", "tumble", "ferraris")
+METHODS = ("seed", "full", "tumble", "ferraris", "robot-log")
 # Matrices whose condition number is above this are refused: a calibration cannot be that degenerate.
 MAX_CONDITION = 1e6
 

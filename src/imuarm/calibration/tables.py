@@ -263,3 +263,83 @@ def _merge(raw, t_acc, graw, t_gyr, gyr_columns, notes):
         )
     notes.append("gyro interpolated linearly onto the accelerometer's times")
     return np.column_stack([np.interp(t_acc, t_gyr, gyr[:, i]) for i in range(3)])
+
+
+# ---------------------------------------------------------------------------------------------------------------------
+# A robot's log: IMU columns and the robot tool's orientation per row (imuarm.calibration.robot_log).
+
+QUAT_ALIASES = (
+    ("robot_qw", "robot_qx", "robot_qy", "robot_qz"),
+    ("qw", "qx", "qy", "qz"),
+    ("q_w", "q_x", "q_y", "q_z"),
+    ("quat_w", "quat_x", "quat_y", "quat_z"),
+)
+
+
+@dataclass(frozen=True)
+class RobotTable:
+    """The rows of a robot log as read (SI, nothing dropped): t_s (N; NaN where the file has none), acc_m_s2, gyr_rad_s
+    (N×3), quat (N×4: w, x, y, z of the tool → base rotation, as in the file), the unit factors applied."""
+
+    t_s: np.ndarray
+    acc_m_s2: np.ndarray
+    gyr_rad_s: np.ndarray
+    quat: np.ndarray
+    source: str
+    acc_si_per_unit: float
+    gyr_si_per_unit: float
+    notes: list = field(default_factory=list)
+
+
+def _quat_columns(raw: _Raw, cols) -> np.ndarray:
+    if cols is None:
+        if raw.header is None:
+            raise ValueError(f"quat_columns: {raw.path} has no header; give the four column numbers (w, x, y, z)")
+        cols = next((names for names in QUAT_ALIASES if all(n in raw.header for n in names)), None)
+        if cols is None:
+            raise ValueError(
+                f"quat_columns: no robot orientation columns found in {raw.path} (columns: {', '.join(raw.header)}); "
+                "name them (w, x, y, z: tool → base)"
+            )
+    if isinstance(cols, str):
+        cols = [c for c in cols.replace(";", ",").split(",") if c.strip()]
+    if len(cols) != 4:
+        raise ValueError(f"quat_columns: expected 4 columns (w, x, y, z), got {list(cols)}")
+    return raw.data[:, [_column_index(raw, c, "quat_columns") for c in cols]]
+
+
+def read_robot_table(
+    path,
+    *,
+    acc_columns=None,
+    gyr_columns=None,
+    quat_columns=None,
+    time_column=None,
+    acc_unit="m/s^2",
+    gyr_unit="rad/s",
+    acc_scale=None,
+    gyr_scale=None,
+    time_unit="s",
+    delimiter=None,
+) -> RobotTable:
+    """A robot log's columns in SI (see read_table for the options); the time column is required (the IMU and the
+    robot are aligned by it). Rows are returned as they are: robot_log decides which ones to use."""
+    notes = []
+    raw = read_raw(path, delimiter)
+    acc_factor = _scale(acc_unit, acc_scale, "acc", ACC_UNITS, notes)
+    gyr_factor = _scale(gyr_unit, gyr_scale, "gyr", GYR_UNITS, notes)
+    t_raw = _time(raw, time_column)
+    if t_raw is None:
+        raise ValueError(f"time_column: {path} has no time column; a robot log needs one (name it)")
+    if time_unit not in TIME_UNITS:
+        raise ValueError(f"time_unit: must be one of {', '.join(TIME_UNITS)}, got {time_unit!r}")
+    return RobotTable(
+        t_s=t_raw * TIME_UNITS[time_unit],
+        acc_m_s2=_triad(raw, acc_columns, "acc") * acc_factor,
+        gyr_rad_s=_triad(raw, gyr_columns, "gyr") * gyr_factor,
+        quat=_quat_columns(raw, quat_columns),
+        source=str(path),
+        acc_si_per_unit=acc_factor,
+        gyr_si_per_unit=gyr_factor,
+        notes=notes,
+    )
