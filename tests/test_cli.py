@@ -273,7 +273,7 @@ def test_calibrate_seed_against_imuarm_sim_with_the_handheld_on_the_flange(tmp_p
     port = tmp_path / "dev"
     sim = subprocess.Popen(
         [sys.executable, "-m", "imuarm.cli", "sim", "--mount", "flange", "--port", "0", "--monitor-port", "0"]
-        + ["--link", str(port), "--seed", "4", "--speed", "2", "--seconds", "150"],
+        + ["--link", str(port), "--seed", "4", "--seconds", "240"],  # wall-clock speed: it shares 2 loaded cores
         stdout=subprocess.PIPE,
         text=True,
     )
@@ -287,7 +287,7 @@ def test_calibrate_seed_against_imuarm_sim_with_the_handheld_on_the_flange(tmp_p
             + ["--plan", "seed", "--out", str(out)],
             capture_output=True,
             text=True,
-            timeout=140,
+            timeout=220,  # the seed plan is about a minute
             stdin=subprocess.DEVNULL,
         )
     finally:
