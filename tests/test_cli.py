@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from imuarm import cli
@@ -104,68 +105,65 @@ def test_attitude_refuses_an_unknown_method_by_name(tmp_path, capsys):
     assert "unknown attitude method 'kalman9000'" in capsys.readouterr().err
 
 
-def test_teleop_runs_against_imuarm_sim_and_engages_the_level_handheld(tmp_path):
+def _teleop_against_sim(tmp_path, sim_args: list[str], teleop_args: list[str], seconds: float) -> tuple[list, int]:
+    """`imuarm sim` and `imuarm teleop --engage --record` in two processes; teleop's screens and its exit status."""
     port = tmp_path / "dev"
-    sim = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "imuarm.cli",
-            "sim",
-            "--port",
-            "0",
-            "--monitor-port",
-            "0",
-            "--link",
-            str(port),
-            "--seed",
-            "4",
-            "--seconds",
-            "60",
-        ],
-        stdout=subprocess.PIPE,
-        text=True,
-    )
+    sim_cmd = [sys.executable, "-m", "imuarm.cli", "sim", "--port", "0", "--monitor-port", "0", "--link", str(port)]
+    sim = subprocess.Popen([*sim_cmd, *sim_args, "--seconds", "60"], stdout=subprocess.PIPE, text=True)
     try:
         sim.stdout.readline()
         address = sim.stdout.readline().split(" on ")[1].split(" ")[0]
-        rec = tmp_path / "teleop.mcap"
         # two Python processes share the CI machine's 2 cores with pytest: allow the longest stall the config
         # accepts (100 ms) before the supervisor latches a stale-stream fault (that rule has its own tests)
         cfg = tmp_path / "teleop.yaml"
         cfg.write_text("stale_timeout_s: 0.1\nrobot_state_timeout_s: 1.0\n")
+        teleop = [sys.executable, "-m", "imuarm.cli", "teleop", "--port", str(port), "--robot", address]
+        extra = ["--engage", "--seconds", str(seconds), "--record", str(tmp_path / "teleop.mcap"), "--config", str(cfg)]
         out = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "imuarm.cli",
-                "teleop",
-                "--port",
-                str(port),
-                "--robot",
-                address,
-                "--engage",
-                "--seconds",
-                "4",
-                "--record",
-                str(rec),
-                "--config",
-                str(cfg),
-            ],
-            capture_output=True,
-            text=True,
-            timeout=60,
-            stdin=subprocess.DEVNULL,
+            [*teleop, *teleop_args, *extra], capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL
         )
     finally:
         sim.terminate()
         sim.wait(timeout=10)
     assert out.returncode == 0, out.stderr
-    screens = out.stdout.split("\x1b[H\x1b[J")
+    return out.stdout.split("\x1b[H\x1b[J"), len(read_samples(tmp_path / "teleop.mcap"))
+
+
+def _tcp_mm(screen: str) -> np.ndarray:
+    line = next(ln for ln in screen.splitlines() if ln.startswith("arm "))
+    return np.array([float(v) for v in line.split("TCP")[1].split("mm")[0].split()])
+
+
+def test_teleop_runs_against_imuarm_sim_and_engages_the_calibrated_level_handheld(tmp_path):
+    from imuarm.calibration import file as calfile
+    from imuarm.demo.cell import truth_calibration
+    from imuarm.sim.cell import SimCell
+
+    cal = tmp_path / "cal.yaml"  # what a perfect calibration of `imuarm sim --seed 4`'s device finds
+    calfile.save(truth_calibration(SimCell.create(seed=4)), cal)
+    screens, samples = _teleop_against_sim(tmp_path, ["--seed", "4"], ["--calibration", str(cal)], 4.0)
     # the handheld lies level on the table: the supervisor engages it (a later stall of the loaded machine may
     # latch a stale-stream fault, which is the supervisor doing its job) and the controller link stays up
     assert any("state      engaged" in sc for sc in screens) and "robot ok" in screens[-1]
-    assert len(read_samples(rec)) > 100
+    assert samples > 100
+
+
+def test_teleop_does_not_engage_an_uncalibrated_handheld_that_would_drift_and_says_why(tmp_path):
+    # issue 12 #9 over the real endpoints: the default device (the report's, seed Table 1) with the data sheets'
+    # scales lay still, engaged, and moved the arm at 14 mm/s after 3 s. Its accelerometer is 1.7 m/s² off g and
+    # its gyro offsets exceed what the filter can measure at rest: teleop waits, with the reason, and the arm stays
+    screens, samples = _teleop_against_sim(tmp_path, [], ["--nominal"], 6.0)
+    assert not any("state      engaged" in sc for sc in screens)
+    assert any("rejects the accelerometer" in sc or "gyro offset not known" in sc for sc in screens)
+    shown = [sc for sc in screens if "\narm " in sc]
+    assert len(shown) > 10 and np.array_equal(_tcp_mm(shown[0]), _tcp_mm(shown[-1]))  # the arm did not move
+    assert samples > 300
+
+
+def test_teleop_needs_a_calibration_or_an_explicit_nominal(capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["teleop", "--port", "/dev/null", "--robot", "127.0.0.1:1", "--engage"])
+    assert exc.value.code == 2 and "--calibration" in capsys.readouterr().err
 
 
 @pytest.mark.skipif(not (_SHARED / "imucal").is_dir(), reason="shared/data/imucal not present")

@@ -44,6 +44,7 @@ class Teleop:
                 rt.port_path,
                 "--robot",
                 f"127.0.0.1:{rt.server.port}",
+                "--nominal",
                 "--engage",
                 "--seconds",
                 "60",

@@ -88,6 +88,31 @@ def test_held_level_engages_exactly_after_the_hold_time():
     assert cmd.kind is CommandKind.VEL and np.all(cmd.v_m_s == 0.0)  # never a jump at engage
 
 
+@pytest.mark.parametrize(
+    "untrusted, reason",
+    [
+        ({"filter_age_s": 0.8}, "attitude filter settling"),  # below engage_filter_age_s = 1 s
+        ({"gyro_bias_std_rad_s": math.radians(0.5)}, "gyro offset not known well enough"),  # above 0.2 °/s
+        ({"acc_rejected": True}, "rejects the accelerometer"),
+    ],
+)
+def test_an_attitude_the_filter_cannot_trust_is_not_engaged_on(untrusted, reason):
+    # issue 12 #9: level, everything else healthy, but the attitude is not to be trusted: waiting, with the reason,
+    # for as long as it lasts; the hold starts only once it is trusted
+    sup = Supervisor()
+    sup.engage()
+    for t in ticks(0.0, 2.0):
+        cmd, st = sup.step(inputs(t, **untrusted), t)
+        assert st.state is State.ARMING and cmd.kind is CommandKind.NONE and st.hold_s == 0.0
+        assert st.code is Code.WAITING and any(reason in r for r in st.reasons)
+    trusted = {"filter_age_s": 2.0, "gyro_bias_std_rad_s": math.radians(0.2), "acc_rejected": False}
+    for t in ticks(2.01, 2.50):
+        _, st = sup.step(inputs(t, **trusted), t)
+        assert st.state is State.ARMING
+    _, st = sup.step(inputs(2.51, **trusted), 2.51)  # 0.5 s of hold on a trusted attitude
+    assert st.engaged_now
+
+
 def test_tilting_out_of_the_deadband_restarts_the_hold():
     sup = Supervisor()
     sup.engage()

@@ -303,7 +303,14 @@ def build_parser() -> argparse.ArgumentParser:
     q = sub.add_parser("teleop", help="teleoperate the arm with the handheld (live view; e engage, space stop)")
     _add_device_args(q)
     q.add_argument("--robot", required=True, metavar="HOST:PORT", help="the controller's command port")
-    q.add_argument("--calibration", help="calibration file (default: datasheet scales, with a warning)")
+    which = q.add_mutually_exclusive_group(required=True)
+    which.add_argument("--calibration", help="the handheld's calibration file (imuarm calibrate)")
+    which.add_argument(
+        "--nominal",
+        action="store_true",
+        help="no calibration: the data sheets' scales; the filter then measures the gyro's offset while the "
+        "handheld rests, and engaging waits for it (docs/safety.md)",
+    )
     q.add_argument("--mode", choices=("seed", "continuous"), default="seed", help="control law (default seed)")
     q.add_argument("--config", help="teleop settings YAML (docs/teleop.md)")
     q.add_argument("--record", metavar="FILE", help="record the session to this MCAP file")

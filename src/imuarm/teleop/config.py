@@ -132,6 +132,18 @@ class TeleopConfig:
     engage_hold_s: float = _f(
         0.5, "engage_hold_s", 1.0, "s", "device held within the deadbands this long before it engages", lo=0.0
     )
+    engage_gyro_bias_std_rad_s: float = _f(
+        0.2 * _DEG,
+        "engage_gyro_bias_std_deg_s",
+        _DEG,
+        "deg/s",
+        "engage only once the filter knows the gyro's offset this well (an uncalibrated gyro: measured at rest)",
+        lo=0.0,
+        lo_open=True,
+    )
+    engage_filter_age_s: float = _f(
+        1.0, "engage_filter_age_s", 1.0, "s", "engage only once the attitude filter has run this long", lo=0.0
+    )
     stale_timeout_s: float = _f(
         0.06,
         "stale_timeout_s",

@@ -7,12 +7,14 @@ simulator (lock-step links), because it only talks to a DeviceLink and a RobotCl
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from imuarm.attitude import Ahrs
+from imuarm.attitude.ahrs import AhrsStatus
 from imuarm.calibration.model import Calibration
 from imuarm.device import DeviceLink, DeviceSample
 from imuarm.robot import ConnectionLost, RobotClient, RobotError, RobotStatus
@@ -22,6 +24,19 @@ from imuarm.teleop.supervisor import CommandKind, State, SupervisorStatus, Teleo
 COMMAND_PERIOD_S = 0.025  # VEL at 40 Hz: four per 0.1 s watchdog period, so one late tick does not trip it
 STATUS_PERIOD_S = 0.05  # robot state refresh (the supervisor wants it younger than 0.25 s)
 STALL_LIMIT_S = 0.05  # a tick polls the device at most this long, so the watchdogs keep running
+# The least uncertainty a calibrated gyro's offset is given: it drifts between the calibration and its use (turn-on
+# repeatability, temperature beyond the fitted tempco).
+GYRO_BIAS_PRIOR_FLOOR_RAD_S = math.radians(0.05)
+
+
+def gyro_bias_prior_rad_s(calibration: Calibration) -> float | None:
+    """The filter's prior σ of the gyro offset that the calibration leaves: its fitted σ, at least the floor; or
+    None for an uncalibrated gyro (the data-sheet scale and no offset, as ``Calibration.nominal`` gives), whose
+    offset of up to a few °/s the filter must first measure while the handheld rests (docs/safety.md §2)."""
+    g = calibration.gyr
+    if np.array_equal(g.matrix, np.eye(3)) and not np.any(g.bias):
+        return None
+    return max(float(np.max(g.bias_std)), GYRO_BIAS_PRIOR_FLOOR_RAD_S)
 
 
 @dataclass
@@ -57,6 +72,9 @@ class TeleopSession:
         self.link, self.robot, self.calibration = link, robot, calibration
         self.teleop = Teleop(config, mode, model)
         self.filter = Ahrs(rate_hz)
+        prior = gyro_bias_prior_rad_s(calibration)
+        if prior is not None:  # calibrated: the offset is removed already, known to about its σ
+            self.filter.set_bias(np.zeros(3), prior)
         self._convert = calibration.sample_converter().apply  # counts → SI, body frame (Calibration.sample_converter)
         self._use_mag = calibration.mag is not None
         self.stats = SessionStats()
@@ -66,6 +84,7 @@ class TeleopSession:
         self.robot_status: RobotStatus | None = None
         self._robot_t_s: float | None = None
         self._last_t_dev: float | None = None
+        self._first_t_dev: float | None = None
         self._next_cmd_s = 0.0
         self._next_status_s = 0.0
         self.link_ok = True
@@ -94,8 +113,22 @@ class TeleopSession:
             self._process_sample(s)
         now = self.link.transport.now()
         due = now >= self._next_cmd_s
+        trust = {}
+        if self.teleop.state is State.ARMING:  # the engage check's inputs (not needed, not paid for, once engaged)
+            age = None if self._first_t_dev is None else self._last_t_dev - self._first_t_dev
+            trust = {
+                "gyro_bias_std_rad_s": self.filter.bias_sigma,
+                "filter_age_s": age,
+                "acc_rejected": bool(self.filter.status & AhrsStatus.ACC_REJECTED),
+            }
         cmd, st = self.teleop.step(
-            now, self.q, self.sample_t_s, link_ok=self.link_ok, robot=self.robot_status, robot_t_s=self._robot_t_s
+            now,
+            self.q,
+            self.sample_t_s,
+            link_ok=self.link_ok,
+            robot=self.robot_status,
+            robot_t_s=self._robot_t_s,
+            **trust,
         )
         if new and self._rx_t is not None:
             observers_s = self.link.observer_time_s - self._rx_obs_s  # recording is not the pipeline's cost
@@ -115,6 +148,8 @@ class TeleopSession:
         acc, gyr, mag = self._convert(s.acc, s.gyr, mag, s.temp)
         dt = None if self._last_t_dev is None else s.t_dev_s - self._last_t_dev
         self._last_t_dev = s.t_dev_s
+        if self._first_t_dev is None:
+            self._first_t_dev = s.t_dev_s
         self.filter.update(gyr, acc, mag, dt)
         self.q = self.filter.quaternion  # Ahrs.quaternion is a fresh array each call: no copy needed
         self.sample_t_s = s.t_host_s

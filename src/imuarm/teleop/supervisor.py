@@ -121,6 +121,9 @@ class SupervisorInputs:
     sample_t_s: float | None = None  # host time the latest IMU sample arrived
     filter_ok: bool = True  # False: the filter reports divergence
     attitude_std_rad: float | None = None  # the filter's attitude standard deviation, where it has one
+    gyro_bias_std_rad_s: float | None = None  # the filter's gyro-bias standard deviation (engage check), if known
+    filter_age_s: float | None = None  # how long the filter has run (engage check), if known
+    acc_rejected: bool = False  # the filter is skipping its inclination correction (engage check)
     link_ok: bool = True  # False: the controller connection is down (ConnectionLost)
     robot: RobotStatus | None = None  # the arm's last known state (STATUS or monitor line)
     robot_t_s: float | None = None  # host time ``robot`` was received; required with robot
@@ -397,6 +400,10 @@ class Supervisor:
             iv = [Intervention(Code.WAITING, f"waiting: {f.reason}") for f in faults]
             return Command(CommandKind.NONE), self._status(iv, v_in)
         cfg = self.config
+        untrusted = self._untrusted(inp)
+        if untrusted is not None:
+            self._hold_start_s = None
+            return Command(CommandKind.NONE), self._status([Intervention(Code.WAITING, untrusted)], v_in)
         roll, pitch, yaw = law_angles(inp.q_wxyz, 0.0).tolist()
         # level: roll and pitch within their deadbands (within_deadbands on plain floats: the same comparisons)
         level = abs(roll) <= cfg.deadband_roll_rad and abs(pitch) <= cfg.deadband_pitch_rad
@@ -427,6 +434,27 @@ class Supervisor:
         iv = [Intervention(Code.ENGAGE, "engaged: yaw reference captured")]
         w = None if inp.omega_rad_s is None else np.zeros(3)
         return Command(CommandKind.VEL, np.zeros(3), w), self._status(iv, v_in, np.zeros(3), w, engaged_now=True)
+
+    def _untrusted(self, inp: SupervisorInputs) -> str | None:
+        """Why the attitude cannot be trusted to engage on yet (docs/safety.md §2), or None. A gyro offset the
+        filter has not estimated tilts the attitude of a handheld at rest and moves the arm; so does a filter that
+        has not settled."""
+        cfg = self.config
+        if inp.filter_age_s is not None and inp.filter_age_s < cfg.engage_filter_age_s - _TIME_EPS_S:
+            return f"waiting: attitude filter settling ({inp.filter_age_s:.1f} of {cfg.engage_filter_age_s:.1f} s)"
+        if inp.acc_rejected:
+            return (
+                "waiting: the filter rejects the accelerometer (its specific force is not g: an uncalibrated "
+                "accelerometer, or the handheld is being accelerated): roll and pitch are not corrected; calibrate"
+            )
+        std = inp.gyro_bias_std_rad_s
+        if std is not None and not std <= cfg.engage_gyro_bias_std_rad_s:
+            return (
+                f"waiting: gyro offset not known well enough (σ {math.degrees(std):.2f}°/s, engage needs "
+                f"≤ {math.degrees(cfg.engage_gyro_bias_std_rad_s):.2f}°/s): let the handheld rest until the filter "
+                "has measured it, or calibrate the gyro"
+            )
+        return None
 
     # ---- limits ------------------------------------------------------------------------------------------------
 
@@ -620,6 +648,9 @@ class Teleop:
         *,
         filter_ok: bool = True,
         attitude_std_rad: float | None = None,
+        gyro_bias_std_rad_s: float | None = None,
+        filter_age_s: float | None = None,
+        acc_rejected: bool = False,
         link_ok: bool = True,
         robot: RobotStatus | None = None,
         robot_t_s: float | None = None,
@@ -642,6 +673,9 @@ class Teleop:
                 "sample_t_s": sample_t_s,
                 "filter_ok": filter_ok,
                 "attitude_std_rad": attitude_std_rad,
+                "gyro_bias_std_rad_s": gyro_bias_std_rad_s,
+                "filter_age_s": filter_age_s,
+                "acc_rejected": acc_rejected,
                 "link_ok": link_ok,
                 "robot": robot,
                 "robot_t_s": robot_t_s,
