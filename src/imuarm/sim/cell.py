@@ -7,7 +7,9 @@ the handheld, TCP command and monitor ports for the controller), which `imuarm s
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -20,7 +22,7 @@ from imuarm.sim.controller_server import ControllerServer
 from imuarm.sim.faults import LinkFaults
 from imuarm.sim.handheld import VirtualHandheld, make_handheld
 from imuarm.sim.pty_device import PtyDevice
-from imuarm.sim.realtime import RealtimeLoop, WallClock
+from imuarm.sim.realtime import Deadlines, RealtimeLoop, WallClock
 from imuarm.sim.world import World, base_to_earth_transform
 
 
@@ -84,25 +86,61 @@ class SimCell:
 class RealtimeCell(RealtimeLoop):
     """Runs a SimCell at wall-clock speed: one loop moves the world, the pseudo-terminal and the TCP ports.
 
-    `run()` serves in this thread, `start()` (or `with`) in a background one; `stop()` closes the endpoints.
+    The loop works in ticks of the controller program's period (TICK_S of simulated time, on a fixed grid): it
+    sleeps until a tick's deadline, then advances the world to it, sends the device's bytes, and reads and answers
+    what the host sent (so a request is executed at the first tick after it arrived, as a controller task does).
+    A tick that starts late is counted and reported (`deadlines`, a `Deadlines`); one later than half the
+    controller's watchdog timeout is an error, and a watchdog stop in a late tick is reported as possibly the
+    simulator's (`watchdog_stops_late`). `run()` serves in this thread, `start()` (or `with`) in a background one; `stop()` closes the
+    endpoints. `wall` and `sleep` are the wall clock and the wait (a test passes its own).
     """
 
-    def __init__(self, cell: SimCell, speed: float, server: ControllerServer, pty: PtyDevice) -> None:
+    def __init__(
+        self,
+        cell: SimCell,
+        speed: float,
+        server: ControllerServer,
+        pty: PtyDevice,
+        wall: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
+        report: Callable[[str], None] | None = None,
+    ) -> None:
         WallClock(speed)  # a bad speed is refused before the warm-up's work
         _warm_up()
-        super().__init__(speed, t0_s=cell.world.now())
+        super().__init__(speed, t0_s=cell.world.now(), wall=wall)
         self.cell, self.server, self.pty = cell, server, pty
+        self._sleep = sleep
+        self.deadlines = Deadlines(TICK_S, self.clock, self._error_after_s(), report=report)
+        self.watchdog_stops_late = 0  # controller watchdog stops in a tick that started as late as an error
+
+    def _error_after_s(self) -> float:
+        return self.cell.program.settings.watchdog_s / 2
 
     @property
     def port_path(self) -> str:
         return str(self.pty.link or self.pty.path)
 
     def step(self) -> None:
-        t = max(self.sim_time(), self.cell.world.now())
+        d = self.deadlines
+        now = self.sim_time()
+        due, wait_s = d.due(now)
+        if not due:
+            self._sleep(wait_s)
+            return
+        d.error_s = max(self._error_after_s(), d.late_s * 1.5)  # the host may have changed the WATCHDOG
+        t = max(d.tick(now), self.cell.world.now())
+        before = self.cell.program.stop_reason
         self.cell.world.advance(t)
+        if d.last_late_s >= d.late_s and before != "WATCHDOG" and self.cell.program.stop_reason == "WATCHDOG":
+            self.watchdog_stops_late += 1
+            d.report(
+                f"{d.name}: error: the controller's watchdog stopped the arm at {t:.3f} s in a tick that started "
+                f"{d.last_late_s * 1e3:.0f} ms late: the host's lines of that time were not read yet, so the stop "
+                "may be the simulator's, not the host's"
+            )
         self.pty.write(self.cell.world.take_output())
         self.pty.poll(t)
-        self.server.poll(t, timeout_s=0.001)
+        self.server.poll(t)
 
     def close(self) -> None:
         self.server.close()
