@@ -111,3 +111,93 @@ def test_a_re_run_with_another_calibration_is_caught_diverging():
     other = cal.replace(acc=dataclasses.replace(cal.acc, bias=cal.acc.bias + 0.05))  # 5 mg: a few tenths of a degree
     with pytest.raises(AssertionError, match="re-run"):
         rerun_host(tape, other, live.teleop.config, "seed", cell.arm.model)
+
+
+# ---- real time: the commands keep their own schedule (RealtimeRunner) ---------------------------------------------
+
+
+class _MicroClock:
+    """A host clock in whole microseconds whose sleep moves it; at `limit_s` the sleeper waits for the end."""
+
+    def __init__(self, limit_s: float, done) -> None:
+        self.us, self.limit_us, self.done = 0, round(limit_s * 1e6), done
+
+    def __call__(self) -> float:
+        return self.us / 1e6
+
+    def sleep(self, dt_s: float) -> None:
+        self.us += max(1, math.ceil(dt_s * 1e6))
+        if self.us >= self.limit_us:
+            self.done.set()
+            self.finish.wait(5.0)
+
+
+class _StuckDevice:
+    """A device transport whose read never returns until released: sample processing that has hung."""
+
+    def __init__(self, clock, release) -> None:
+        self.now, self.release = clock, release
+
+    def read(self, timeout_s: float) -> bytes:
+        self.release.wait(5.0)
+        return b""
+
+    def write(self, data: bytes) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+class _Robot:
+    """A controller that answers at once and records the commands with the host time they were sent."""
+
+    def __init__(self, clock, status) -> None:
+        self.clock, self._status, self.sent = clock, status, []
+        self.lines = type("Lines", (), {"now": staticmethod(clock)})()
+
+    def status(self):
+        return self._status
+
+    def vel(self, v, w=None) -> None:
+        self.sent.append(("VEL", self.clock()))
+
+    def stop(self) -> None:
+        self.sent.append(("STOP", self.clock()))
+
+
+def test_the_control_thread_keeps_its_schedule_and_stops_a_stale_stream_while_the_input_thread_is_stuck():
+    import threading
+
+    from imuarm import kinematics as kin
+    from imuarm.device import DeviceLink
+    from imuarm.robot import RobotStatus
+    from imuarm.teleop.session import RealtimeRunner
+    from imuarm.teleop.supervisor import Code
+
+    done, release = threading.Event(), threading.Event()
+    clock = _MicroClock(0.2, done)
+    clock.finish = release
+    q = np.array(START_Q_RAD, float)
+    robot = _Robot(clock, RobotStatus("IDLE", q, kin.fk(q), np.zeros(3), "LOW", 0, "NONE"))
+    session = TeleopSession(DeviceLink(_StuckDevice(clock, release)), robot, Calibration.nominal(), TeleopConfig())
+    level = np.array([1.0, 0.0, 0.0, 0.0])
+    session.teleop.supervisor.state = State.ENGAGED
+    session.teleop.law.engage(level)
+    session.q, session.sample_t_s = level, 0.0  # one sample arrived at 0 s; the input thread then hangs in a read
+    runner = RealtimeRunner(session, clock=clock, sleep=clock.sleep).start()
+    try:
+        assert done.wait(10.0)
+    finally:
+        release.set()
+        runner.stop()
+    runner.check()
+    vel = [t for kind, t in robot.sent if kind == "VEL"]
+    stop = [t for kind, t in robot.sent if kind == "STOP"]
+    # the heartbeat every 25 ms (steps every 5 ms), although no sample was processed after the first
+    assert vel == [pytest.approx(t, abs=1e-9) for t in (0.0, 0.025, 0.05)]
+    # STALE_INPUT: STOP between 60 and 70 ms after the last sample (docs/safety.md §3), once
+    assert len(stop) == 1 and 0.06 < stop[0] <= 0.07
+    assert session.status.state is State.FAULT and session.teleop.supervisor.latched is not None
+    assert session.stats.interventions.get(Code.STALE_INPUT.name) == 1
+    assert runner.late_steps == 0 and runner.control_steps >= 40

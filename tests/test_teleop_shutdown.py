@@ -128,7 +128,8 @@ def test_a_dropped_controller_link_still_stops_the_stream_and_finishes_the_recor
 
 
 def test_a_silent_handheld_still_closes_everything_and_finishes_the_recording(served_cell, teleop):
-    teleop.wait_for(lambda line: _samples_on_screen(line) >= 100)
+    # the screen's "ok" counts every intact frame, the ACKs of IDENTIFY and START_STREAM among them
+    teleop.wait_for(lambda line: _samples_on_screen(line) >= 105)
     served_cell.cell.device.faults.add(Fault("silence", start_s=served_cell.sim_time()))  # nothing gets through
     code, err = teleop.quit()
     assert "imuarm.link_stats" in read_metadata(teleop.recording)  # the recorder was closed after the failure

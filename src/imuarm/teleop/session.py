@@ -3,10 +3,17 @@
 One `tick()` reads what the device sent, runs the per-sample pipeline on each new sample, refreshes the robot's
 state, and sends the supervisor's command. The same object runs against hardware (serial port, TCP) and in the
 simulator (lock-step links), because it only talks to a DeviceLink and a RobotClient.
+
+`tick()` is the lock-step loop: one thread, deterministic, every step after the samples it read. In real time
+(`imuarm teleop`), `RealtimeRunner` runs the same stages in two threads instead, so that the commands keep their
+own schedule: an input thread reads the device and runs the per-sample pipeline, and a control thread steps the
+supervisor every CONTROL_PERIOD_S on the latest attitude and sends its command, whatever the samples do
+(docs/teleop.md §6).
 """
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -22,6 +29,8 @@ from imuarm.teleop.supervisor import CommandKind, State, SupervisorStatus, Teleo
 COMMAND_PERIOD_S = 0.025  # VEL at 40 Hz: four per 0.1 s watchdog period, so one late tick does not trip it
 STATUS_PERIOD_S = 0.05  # robot state refresh (the supervisor wants it younger than 0.25 s)
 STALL_LIMIT_S = 0.05  # a tick polls the device at most this long, so the watchdogs keep running
+CONTROL_PERIOD_S = 0.005  # real time: the control thread steps the supervisor this often (docs/safety.md §1)
+LATE_CONTROL_S = 0.02  # real time: a control step this late breaks the loop's contract (a step every 10–20 ms)
 
 
 @dataclass
@@ -88,24 +97,37 @@ class TeleopSession:
     def tick(self, poll_s: float = 0.01) -> SupervisorStatus:
         """One pass of the loop; call it continuously (every ≤ 20 ms, also when no sample arrives)."""
         self._refresh_robot(self.link.transport.now())  # first: its round trip is not per-sample processing
+        new = self._read_samples(poll_s)
+        now = self.link.transport.now()
+        cmd, st = self._decide(now, self.q, self.sample_t_s)
+        if new and self._rx_t is not None:
+            observers_s = self.link.observer_time_s - self._rx_obs_s  # recording is not the pipeline's cost
+            self.stats.latency_us.append((time.perf_counter() - self._rx_t - observers_s) * 1e6)
+        self._act(now, cmd, st)
+        return st
+
+    def _read_samples(self, poll_s: float) -> list[DeviceSample]:
+        """Poll the device (at most STALL_LIMIT_S) and run the per-sample pipeline on what arrived."""
         self.link.poll(min(poll_s, STALL_LIMIT_S))
         new = self.link.pending()
         for s in new:
             self._process_sample(s)
-        now = self.link.transport.now()
-        due = now >= self._next_cmd_s
-        cmd, st = self.teleop.step(
-            now, self.q, self.sample_t_s, link_ok=self.link_ok, robot=self.robot_status, robot_t_s=self._robot_t_s
+        return new
+
+    def _decide(self, now: float, q, sample_t_s: float | None):
+        """The supervisor's step at host time `now` on the attitude q of the sample that arrived at sample_t_s."""
+        return self.teleop.step(
+            now, q, sample_t_s, link_ok=self.link_ok, robot=self.robot_status, robot_t_s=self._robot_t_s
         )
-        if new and self._rx_t is not None:
-            observers_s = self.link.observer_time_s - self._rx_obs_s  # recording is not the pipeline's cost
-            self.stats.latency_us.append((time.perf_counter() - self._rx_t - observers_s) * 1e6)
+
+    def _act(self, now: float, cmd, st: SupervisorStatus) -> None:
+        """Send the step's STOP at once, its VEL every COMMAND_PERIOD_S."""
+        due = now >= self._next_cmd_s
         self._count(st)
         if cmd.kind is CommandKind.STOP or (cmd.kind is CommandKind.VEL and due):
             self._send(cmd)
             self._next_cmd_s = now + COMMAND_PERIOD_S
         self.status = st
-        return st
 
     def _process_sample(self, s: DeviceSample) -> None:
         # counts → SI in the device body frame (the law wants the handheld's attitude, not the sensor board's):
@@ -151,3 +173,110 @@ class TeleopSession:
     @property
     def engaged(self) -> bool:
         return self.teleop.state is State.ENGAGED
+
+
+class RealtimeRunner:
+    """A TeleopSession in real time: the device's samples and the arm's commands on two threads, so that neither
+    waits for the other (docs/teleop.md §6).
+
+    - the input thread polls the device (`poll_s` at a time), runs the per-sample pipeline on what arrived, and
+      publishes the latest attitude and its arrival time;
+    - the control thread wakes every `period_s` on its own deadlines: it refreshes the robot's state (every
+      STATUS_PERIOD_S), steps the supervisor on the latest published attitude, and sends its STOP at once and its
+      VEL every COMMAND_PERIOD_S. A burst of samples, a slow decode or a stalled device read delays neither the
+      commands nor the stale-stream watchdog, which sees the sample's arrival time, not when it was processed.
+
+    The supervisor is only ever stepped by the control thread, under `lock`; an operator's request (engage,
+    disengage, estop, reset) is made under the same lock (`with runner.lock:`). A control step that starts
+    LATE_CONTROL_S or more after its deadline counts in `late_steps` (`worst_late_s`). An exception in either
+    thread stops both; `check()` raises it. `clock` and `sleep` are the host clock (that of the samples' arrival
+    times, `link.transport.now`) and the wait: a test passes its own.
+    """
+
+    def __init__(
+        self,
+        session: TeleopSession,
+        poll_s: float = 0.005,
+        period_s: float = CONTROL_PERIOD_S,
+        clock=None,
+        sleep=time.sleep,
+    ) -> None:
+        self.session, self.poll_s, self.period_s = session, poll_s, period_s
+        self.clock = clock if clock is not None else session.link.transport.now
+        self._sleep = sleep
+        self.lock = threading.Lock()  # the supervisor and the robot link: the control thread and the operator
+        self._latest = (session.q, session.sample_t_s)  # (attitude, its sample's arrival time): one reference
+        self._stopping = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self.failures: list[BaseException] = []
+        self._next_s: float | None = None  # the next control step's deadline (host clock)
+        self.control_steps = 0
+        self.late_steps = 0
+        self.worst_late_s = 0.0
+
+    def start(self) -> "RealtimeRunner":
+        """Start both threads (once); returns self."""
+        if self._threads:
+            raise RuntimeError("RealtimeRunner is already running: start() it once")
+        for name, body in (("imuarm-teleop-input", self.input_step), ("imuarm-teleop-control", self._control_loop)):
+            t = threading.Thread(target=self._guard, args=(body,), name=name, daemon=True)
+            self._threads.append(t)
+            t.start()
+        return self
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        """End both threads and wait for them (a control step in a robot round trip finishes it first)."""
+        self._stopping.set()
+        for t in self._threads:
+            if t is not threading.current_thread():
+                t.join(timeout=timeout_s)
+
+    def check(self) -> None:
+        """Raise the first exception either thread ended on (it stopped both)."""
+        if self.failures:
+            raise self.failures[0]
+
+    @property
+    def running(self) -> bool:
+        return not self._stopping.is_set()
+
+    def _guard(self, body) -> None:
+        try:
+            while not self._stopping.is_set():
+                body()
+        except BaseException as exc:  # noqa: BLE001  (kept for check(); the other thread stops too)
+            self.failures.append(exc)
+            self._stopping.set()
+
+    def input_step(self) -> None:
+        """One pass of the input thread: read the device, process its samples, publish the latest attitude."""
+        s = self.session
+        if s._read_samples(self.poll_s):
+            self._latest = (s.q, s.sample_t_s)
+
+    def _control_loop(self) -> None:
+        while not self._stopping.is_set():
+            wait_s = 0.0 if self._next_s is None else self._next_s - self.clock()
+            if wait_s > 0:
+                self._sleep(wait_s)
+                continue
+            self.control_step()
+
+    def control_step(self) -> SupervisorStatus:
+        """One step of the control thread, due now: robot state, supervisor, command; the next deadline."""
+        now = self.clock()
+        deadline = now if self._next_s is None else self._next_s
+        if now - deadline >= LATE_CONTROL_S:
+            self.late_steps += 1
+            self.worst_late_s = max(self.worst_late_s, now - deadline)
+        nxt = deadline + self.period_s
+        self._next_s = nxt if nxt > now else now + self.period_s  # the grid, unless late: then no burst of steps
+        self.control_steps += 1
+        s = self.session
+        with self.lock:
+            s._refresh_robot(now)
+            q, sample_t_s = self._latest
+            now = self.clock()  # after the round trip, as tick() steps after its reads
+            cmd, st = s._decide(now, q, sample_t_s)
+            s._act(now, cmd, st)
+        return st

@@ -18,14 +18,15 @@ from imuarm.calibration.model import Calibration
 from imuarm.device import DeviceLink
 from imuarm.robot import ConnectionLost, RobotClient
 from imuarm.teleop.config import TeleopConfig
-from imuarm.teleop.session import TeleopSession
+from imuarm.teleop.session import RealtimeRunner, TeleopSession
 
 KEYS = "e engage · d disengage · space EMERGENCY STOP · r reset · q quit"
 REFRESH_S = 0.1
+KEY_WAIT_S = 0.02  # the view's thread waits this long for a key; the session runs in its own threads
 
 
-def view_lines(session: TeleopSession) -> list[str]:
-    """The screen: state, angles, commanded velocity, link statistics, the latest interventions."""
+def view_lines(session: TeleopSession, runner: RealtimeRunner | None = None) -> list[str]:
+    """The screen: state, angles, commanded velocity, link statistics, the loop's timing, the latest interventions."""
     st = session.status
     lines = [f"imuarm teleop — {KEYS}", ""]
     if st is None:
@@ -50,6 +51,12 @@ def view_lines(session: TeleopSession) -> list[str]:
         rs = session.robot_status
         p = rs.tcp_pose[:3, 3] * 1e3
         lines.append(f"arm        {rs.state:9s} TCP {p[0]:+7.1f} {p[1]:+7.1f} {p[2]:+7.1f} mm  stop {rs.stop_reason}")
+    if runner is not None:
+        lines.append(
+            f"loop       {runner.control_steps} steps  late {runner.late_steps}"
+            + (f" (worst {runner.worst_late_s * 1e3:.0f} ms)" if runner.late_steps else "")
+            + f"  commands {session.stats.commands}"
+        )
     lines.append("health     " + (", ".join(st.health) if st.health else "ok"))
     lines += ["", "interventions:"] + [f"  {r}" for r in st.reasons[-5:]]
     return lines
@@ -164,22 +171,30 @@ def _attempt(failures: list[Exception], step, *args) -> None:
 
 
 def _loop(session: TeleopSession, seconds: float | None) -> None:
+    """Run the session's threads (RealtimeRunner) while this thread takes keys and draws the view; stop them on
+    every way out, before the caller's steps of the way out use the links."""
     fd = sys.stdin.fileno() if sys.stdin.isatty() else None
     t_end = None if seconds is None else time.monotonic() + seconds
     saved = termios.tcgetattr(fd) if fd is not None else None
     if fd is not None:
         tty.setcbreak(fd)
+    runner = RealtimeRunner(session, poll_s=0.005).start()
     next_view = 0.0
     try:
-        while t_end is None or time.monotonic() < t_end:
-            session.tick(0.005)
-            if fd is not None and select.select([fd], [], [], 0)[0]:
-                if not _handle_key(os.read(fd, 1).decode(errors="ignore"), session):
+        while runner.running and (t_end is None or time.monotonic() < t_end):
+            if fd is not None and select.select([fd], [], [], KEY_WAIT_S)[0]:
+                with runner.lock:
+                    keep = _handle_key(os.read(fd, 1).decode(errors="ignore"), session)
+                if not keep:
                     return
+            elif fd is None:
+                time.sleep(KEY_WAIT_S)
             if time.monotonic() >= next_view:
                 next_view = time.monotonic() + REFRESH_S
-                sys.stdout.write("\x1b[H\x1b[J" + "\n".join(view_lines(session)) + "\n")
+                sys.stdout.write("\x1b[H\x1b[J" + "\n".join(view_lines(session, runner)) + "\n")
                 sys.stdout.flush()
     finally:
+        runner.stop()
         if saved is not None:
             termios.tcsetattr(fd, termios.TCSADRAIN, saved)
+    runner.check()
