@@ -65,4 +65,7 @@ def serve_cell(
     rt.server.faults = schedule["controller"]
     _announce(f"virtual handheld on {rt.port_path}")
     _announce(f"virtual controller on {host}:{rt.server.port} (monitor {host}:{rt.server.monitor_port})")
-    _serve(rt, seconds)
+    try:
+        _serve(rt, seconds)
+    finally:
+        _announce(f"served {rt.deadlines.summary()}; watchdog stops in a late tick: {rt.watchdog_stops_late}")
