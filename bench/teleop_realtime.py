@@ -64,7 +64,7 @@ class Controller:
         handle, stop = program.handle_line, program._stop
 
         def handle_line(line: str, t_s: float) -> None:
-            command = line.split(",")[1] if line.count(",") else ""
+            command = line.split(",")[1].strip() if line.count(",") else ""
             if command == "VEL":
                 self.vel_wall.append(time.monotonic())
             elif command == "STOP":
