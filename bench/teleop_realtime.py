@@ -99,8 +99,16 @@ class Keyboard:
                 pass
 
 
-def teleop_child(rt, tmp: Path, seconds: float, name: str, keyboard=None) -> tuple[subprocess.Popen, Path, Path]:
-    rec, screens = tmp / f"{name}.mcap", tmp / f"{name}.screens"
+def teleop_child(
+    rt, tmp: Path, seconds: float, name: str, keyboard=None, cell=None
+) -> tuple[subprocess.Popen, Path, Path]:
+    """`imuarm teleop --engage` as a child on the served cell, calibrated with the cell's own device model (engaging
+    needs an attitude the filter trusts: docs/safety.md §3)."""
+    from imuarm.calibration import file as calfile
+    from imuarm.demo.cell import truth_calibration
+
+    rec, screens, cal = tmp / f"{name}.mcap", tmp / f"{name}.screens", tmp / f"{name}-calibration.yaml"
+    calfile.save(truth_calibration(cell), cal)
     proc = subprocess.Popen(
         [
             sys.executable,
@@ -111,6 +119,8 @@ def teleop_child(rt, tmp: Path, seconds: float, name: str, keyboard=None) -> tup
             rt.port_path,
             "--robot",
             f"127.0.0.1:{rt.server.port}",
+            "--calibration",
+            str(cal),
             "--engage",
             "--seconds",
             f"{seconds}",
@@ -174,7 +184,7 @@ def stream_run(seconds: float, seed: int, tmp: Path) -> dict:
     try:
         on_step, given = when_engaged(cell, ctrl, lambda start, t0: reversing_roll(start, t0, seconds))
         keys = Keyboard()
-        proc, rec, screens = teleop_child(rt, tmp, seconds + 30.0, "stream", keys)  # quit by key after the script
+        proc, rec, screens = teleop_child(rt, tmp, seconds + 30.0, "stream", keys, cell)  # quit by key after the script
         t_end = [None]
 
         def step() -> None:
@@ -226,7 +236,7 @@ def stale_run(target_mm_s: float, seed: int, tmp: Path) -> dict:
     try:
         on_engaged, given = when_engaged(cell, ctrl, tilt)
         offset = rt.sim_time() - time.monotonic()  # simulated − wall (speed 1)
-        proc, rec, screens = teleop_child(rt, tmp, 120.0, "stale", keys)
+        proc, rec, screens = teleop_child(rt, tmp, 120.0, "stale", keys, cell)
         state = {"t_silence": math.inf, "silenced": False, "quit": False}
 
         def on_step() -> None:

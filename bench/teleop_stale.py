@@ -36,18 +36,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from imuarm.calibration.model import Calibration
 from imuarm.sim.cell import SimCell
 from imuarm.sim.faults import Fault
 from imuarm.sim.motion import Hold, Rotate, ScriptedMotion
 from imuarm.teleop import Code, State, TeleopConfig
+from imuarm.demo.cell import truth_calibration
 from imuarm.demo.teleop import START_Q_RAD
 from imuarm.teleop.session import TeleopSession
 
 TICK_POLL_S = 0.005  # the host loop's poll per tick (as the demo runs it)
 REST_MM_S = 1.0  # "at rest": TCP speed below this
 SEGMENT_S = 0.1  # the controller's velocity segment (docs/controller-protocol.md §3)
-LEVEL_HOLD_S = 0.8  # held level first: the supervisor engages after 0.5 s of it
+LEVEL_HOLD_S = 2.0  # held level first: the supervisor engages after the filter has run 1 s and a 0.5 s hold
 CRUISE_S = 0.5  # cruising before the silence (plus the phase)
 AFTER_S = 0.3  # kept running after the silence (rest comes ≤ 0.2 s after the last sample)
 LATE_TICK_S = 0.02  # real time: a host tick gap above this breaks the loop's contract (docs/teleop.md §6)
@@ -130,7 +130,7 @@ def lockstep_run(target_mm_s: float, phase_s: float, seed: int = 0) -> Run:
     link = cell.device_link()
     link.identify()
     link.start_stream()
-    cal = Calibration.nominal(mag_part=cell.device.mag_part.name)
+    cal = truth_calibration(cell)  # the device's own model: engaging needs a trusted attitude (docs/safety.md §3)
     session = TeleopSession(link, robot, cal, cfg, "seed", model=cell.arm.model)
     session.setup_robot(lo, hi)
     session.teleop.engage()
@@ -216,16 +216,18 @@ def host_process(conn) -> None:
         req = conn.recv()
         if req[0] == "quit":
             return
-        _, pty_path, port, monitor_port, target_mm_s = req
+        _, pty_path, port, monitor_port, target_mm_s, cal = req
         try:
             conn.send(
-                _host_run(conn, kin, DeviceLink, msgs, Monitor, RobotClient, pty_path, port, monitor_port, target_mm_s)
+                _host_run(
+                    conn, kin, DeviceLink, msgs, Monitor, RobotClient, pty_path, port, monitor_port, target_mm_s, cal
+                )
             )
         except Exception as exc:  # noqa: BLE001  (reported by the simulator side)
             conn.send(("error", f"{type(exc).__name__}: {exc}"))
 
 
-def _host_run(conn, kin, DeviceLink, msgs, Monitor, RobotClient, pty_path, port, monitor_port, target_mm_s):
+def _host_run(conn, kin, DeviceLink, msgs, Monitor, RobotClient, pty_path, port, monitor_port, target_mm_s, cal):
     link = DeviceLink.open(pty_path, timeout_s=1.0)
     robot = RobotClient.connect(f"127.0.0.1:{port}", timeout_s=5.0)
     monitor = MonitorLog(Monitor.connect(f"127.0.0.1:{monitor_port}", timeout_s=2.0))
@@ -236,7 +238,6 @@ def _host_run(conn, kin, DeviceLink, msgs, Monitor, RobotClient, pty_path, port,
         conn.send(("ready",))
         _, t_silence_host = conn.recv()  # the simulator tells when (host clock) the silence will start
         link.start_stream()
-        cal = Calibration.nominal(mag_part=msgs.MagPart(info.mag_part).name)
         session = TeleopSession(link, robot, cal, cfg, "seed", model=kin.C3Model.default())
         session.setup_robot(lo, hi)
         session.teleop.engage()
@@ -320,7 +321,8 @@ def realtime_runs(speeds: list[float], seed: int = 0, attempts: int = 3) -> tupl
 def _realtime_once(conn, target_mm_s: float, seed: int):
     cell = SimCell.create(seed=seed, q0_rad=START_Q_RAD)  # the demo's teleoperation start pose
     with cell.serve(speed=1.0, port=0, monitor_port=0) as rt:
-        conn.send(("run", rt.port_path, rt.server.port, rt.server.monitor_port, target_mm_s))
+        # the host calibrates with the device's own model, as in the lock-step run
+        conn.send(("run", rt.port_path, rt.server.port, rt.server.monitor_port, target_mm_s, truth_calibration(cell)))
         reply = conn.recv()
         if reply[0] != "ready":
             return reply[0], reply[1], 0.0, 0.0, ""

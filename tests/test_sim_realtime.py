@@ -159,6 +159,7 @@ def test_a_stall_of_the_served_cell_is_reported_and_a_watchdog_stop_in_it_is_cal
 ):
     rt, clock, _, lines = stepped_cell
     program, t0 = rt.cell.program, rt.cell.world.now()
+    program.handle_line("1,HELLO,1", t0)  # a connection must say HELLO before it moves the arm
     program.handle_line("1,MOTOR,ON", t0)
     program.handle_line("2,WATCHDOG,0.1", t0)
     program.handle_line("3,VEL,50,0,0", t0)
