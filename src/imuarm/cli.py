@@ -6,6 +6,7 @@ import argparse
 import csv
 import json
 import sys
+import warnings
 
 import numpy as np
 from pathlib import Path
@@ -81,7 +82,10 @@ def _stats_line(stats: dict) -> str:
 
 
 def cmd_decode(args) -> int:
-    """Decode a raw byte capture or a recording: link statistics, and the samples as CSV if asked."""
+    """Decode a raw byte capture or a recording: link statistics, and the samples as CSV if asked.
+
+    A recording that was never finished or is damaged is decoded up to the damage, with a warning that says what was
+    recovered and lost; a file with nothing readable in it is an error."""
     from imuarm.record import open_replay
 
     link = open_replay(args.input)
@@ -99,6 +103,11 @@ def cmd_decode(args) -> int:
     stats = link.stats.as_dict()
     text = json.dumps(stats, indent=2) if args.json else _stats_line(stats)
     print(text, file=sys.stderr if args.csv == "-" else sys.stdout)
+    if link.transport.report is None and link.stats.frames_ok == 0:  # a raw capture (not MCAP) with no frame in it
+        raise ValueError(
+            f"{args.input}: not an MCAP recording (it does not start with the MCAP magic), and as a raw capture of "
+            "the link it holds no intact device frame"
+        )
     return 0
 
 
@@ -123,9 +132,10 @@ def _recording_si(path: str, calibration_path: str | None):
 
     from imuarm import chips
     from imuarm.calibration import model as calmodel
-    from imuarm.record import read_metadata, read_samples
+    from imuarm.record import TOPIC_SAMPLE, read_recording, samples_of
 
-    samples = read_samples(path)
+    recording = read_recording(path, topics=[TOPIC_SAMPLE])  # a damaged one: up to the damage, with a warning
+    samples = samples_of(recording)
     if len(samples) < 2:
         raise ValueError(f"{path}: fewer than 2 samples")
     acc = np.array([s.acc for s in samples], float)
@@ -138,7 +148,7 @@ def _recording_si(path: str, calibration_path: str | None):
 
         cal = calfile.load(calibration_path)
     else:
-        part, gain = chips.mag_part_and_gain(read_metadata(path).get("imuarm.device", {}))
+        part, gain = chips.mag_part_and_gain(recording.metadata.get("imuarm.device", {}))
         print("attitude: no --calibration given: using the datasheet scales (uncalibrated)", file=sys.stderr)
         cal = calmodel.Calibration.nominal(mag_part=part, mag_gain_code=gain)
     a, g, mg = cal.apply_counts(acc, gyr, mag)
@@ -342,12 +352,28 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _warning_printer(command: str, default):
+    """warnings.showwarning that prints a recording's warning (read in part) as the command's own line on stderr."""
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        from imuarm.record import RecordingWarning
+
+        if issubclass(category, RecordingWarning):
+            print(f"imuarm {command}: warning: {message}", file=sys.stderr)
+        else:
+            default(message, category, filename, lineno, file, line)
+
+    return show
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(sys.argv[1:] if argv is None else list(argv))
     from imuarm.calibration.session import CalibrationError
 
     try:
-        return args.func(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _warning_printer(args.command, warnings.showwarning)
+            return args.func(args)
     except (DeviceError, TransportError, RobotError, CalibrationError, FileNotFoundError, ValueError, OSError) as exc:
         print(f"imuarm {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -1,12 +1,28 @@
-"""Session recordings in MCAP: the link's bytes exactly as received and sent, decoded samples, and replay."""
+"""Session recordings in MCAP: the link's bytes exactly as received and sent, decoded samples, and replay.
+
+Crash-safe both ways (docs/recording.md, "A killed or damaged recording"): the Recorder hands a finished chunk to the
+operating system at least every second of the recording's time line, so a killed process leaves a file readable up
+to its last second; the readers scan the records in order (no summary needed), stop at the first damaged one and say
+what they recovered and what was lost.
+"""
 
 from __future__ import annotations
 
+import io
 import json
+import os
+import struct
 import time
+import warnings
+import zlib
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from mcap.reader import make_reader
+import zstandard
+from mcap.opcode import Opcode
+from mcap.records import Channel, Chunk, Footer, Message, Metadata, Statistics
+from mcap.stream_reader import breakup_chunk
+from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 import imuarm
@@ -34,6 +50,11 @@ SAMPLE_SCHEMA = {
         "flags": {"type": "integer"},
     },
 }
+FLUSH_INTERVAL_S = 1.0  # a chunk is finished and handed to the OS at least this often (recording time)
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+# The largest chunk a reader decompresses: imuarm writes chunks of one second (~50 kB) and the mcap library's default
+# is 1 MiB; a damaged size field must not make the reader allocate gigabytes.
+MAX_CHUNK_BYTES = 64 * 2**20
 
 
 class Recorder:
@@ -54,6 +75,9 @@ class Recorder:
         self._count = {TOPIC_RX: 0, TOPIC_TX: 0, TOPIC_SAMPLE: 0}
         self._json_channels: dict[str, int] = {}
         self._link: DeviceLink | None = None
+        self._session_written = False
+        self._device_written = False
+        self._flushed_ns: int | None = None  # log time of the last flush
         self._session = {
             "imuarm_version": imuarm.__version__,
             "protocol_version": str(fr.PROTOCOL_VERSION),
@@ -92,16 +116,35 @@ class Recorder:
         self._add(topic, self._json_channels[topic], log_ns, json.dumps(obj).encode())
 
     def _add(self, topic: str, channel: int, log_ns: int, data: bytes) -> None:
+        if not self._session_written:  # first: replay needs its clocks, also from a file that was never closed
+            self._write_session()
+        if not self._device_written and self._link is not None and self._link.info is not None:
+            self._write_device()
         self._writer.add_message(channel, log_time=log_ns, data=data, publish_time=log_ns, sequence=self._count[topic])
         self._count[topic] += 1
+        if self._flushed_ns is None:
+            self._flushed_ns = log_ns
+        elif log_ns - self._flushed_ns >= FLUSH_INTERVAL_S * 1e9:
+            # the chunk so far goes to the OS (no fsync): a SIGKILL loses none of it, a power cut may
+            self._writer.flush()
+            self._flushed_ns = log_ns
 
-    def close(self) -> None:
-        """Write the session, identify record and link statistics as metadata and finish the file."""
+    def _write_session(self) -> None:
         self._session["host_clock_start_s"] = repr(self._t0_host if self._t0_host is not None else 0.0)
         self._writer.add_metadata("imuarm.session", self._session)
+        self._session_written = True
+
+    def _write_device(self) -> None:
+        self._writer.add_metadata("imuarm.device", {k: str(v) for k, v in m.fields(self._link.info).items()})
+        self._device_written = True
+
+    def close(self) -> None:
+        """Write the metadata not written yet (session, identify record) and the link statistics; finish the file."""
+        if not self._session_written:
+            self._write_session()
         if self._link is not None:
-            if self._link.info is not None:
-                self._writer.add_metadata("imuarm.device", {k: str(v) for k, v in m.fields(self._link.info).items()})
+            if self._link.info is not None and not self._device_written:
+                self._write_device()
             self._writer.add_metadata("imuarm.link_stats", {k: str(v) for k, v in self._link.stats.as_dict().items()})
             self._link.observers.remove(self.observe)
         self._writer.finish()
@@ -114,19 +157,247 @@ class Recorder:
         self.close()
 
 
-def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:
-    """The metadata records of a recording, by name."""
+class RecordingError(ValueError):
+    """A recording with nothing readable in it: not MCAP, empty, or damaged before its first message."""
+
+
+class RecordingWarning(UserWarning):
+    """A recording read only in part (never finished, or damaged); `report` says what was recovered and lost."""
+
+    def __init__(self, report: "ReadReport") -> None:
+        super().__init__(report.text())
+        self.report = report
+
+
+@dataclass
+class ReadReport:
+    """What reading a recording recovered, and what it lost (bytes; messages and seconds when the summary says)."""
+
+    path: str
+    size_bytes: int
+    read_bytes: int = 0  # the file up to the end of the last record read intact
+    messages: int = 0  # messages recovered, every topic
+    first_log_ns: int | None = None
+    last_log_ns: int | None = None
+    finished: bool = False  # the footer was read: the writer finished the file
+    damage: str | None = None  # what stopped the reading at read_bytes (None: the end of the file)
+    summary_messages: int | None = None  # the file's own count (its summary), when that could be read
+    summary_end_ns: int | None = None
+
+    @property
+    def lost_bytes(self) -> int:
+        return self.size_bytes - self.read_bytes
+
+    @property
+    def complete(self) -> bool:
+        return self.finished and self.damage is None
+
+    @property
+    def span_s(self) -> float:
+        return 0.0 if self.first_log_ns is None else (self.last_log_ns - self.first_log_ns) * 1e-9
+
+    def reason(self) -> str:
+        """Why the reading stopped before a complete file's end (or "complete")."""
+        if self.damage is not None:
+            return self.damage
+        if self.finished:
+            return "complete"
+        return "the file ends without its summary: the recording was not finished (killed, or the disk filled)"
+
+    def text(self) -> str:
+        """One paragraph for the user: what stopped the reading, what was recovered, what was lost."""
+        if self.complete:
+            return f"{self.path}: complete, {self.messages} messages over {self.span_s:.2f} s"
+        text = (
+            f"{self.path}: {self.reason()}; recovered {self.messages} messages over {self.span_s:.2f} s from the first "
+            f"{self.read_bytes} of {self.size_bytes} bytes; {self.lost_bytes} bytes lost"
+        )
+        if self.summary_messages is not None:
+            lost_s = 0.0 if self.last_log_ns is None else (self.summary_end_ns - self.last_log_ns) * 1e-9
+            text += f", with {self.summary_messages - self.messages} messages (the last {lost_s:.2f} s)"
+        else:
+            text += " (no summary says what they held; imuarm flushes its recordings every second)"
+        return text
+
+
+@dataclass
+class Recording:
+    """What read_recording found: metadata by name, messages by topic as (log_time_ns, data), and its ReadReport."""
+
+    metadata: dict[str, dict[str, str]]
+    messages: dict[str, list[tuple[int, bytes]]]
+    report: ReadReport
+
+
+def read_recording(path: str | Path, topics=None) -> Recording:
+    """Every intact record of a recording, in file order, up to the first damaged one; no summary needed.
+
+    topics: the topics whose messages to keep (None: all). Warns RecordingWarning when the file was not finished or
+    is damaged (what was recovered and lost: `warning.report`); raises RecordingError when nothing could be read.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no such recording: {path}")
+    size = path.stat().st_size
+    report = ReadReport(str(path), size)
+    metadata: dict[str, dict[str, str]] = {}
+    messages: dict[str, list[tuple[int, bytes]]] = {t: [] for t in topics or ()}
+    channels: dict[int, str] = {}
     with open(path, "rb") as f:
-        return {rec.name: dict(rec.metadata) for rec in make_reader(f).iter_metadata()}
+        if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            raise RecordingError(_not_mcap(path, size))
+        f.seek(0)
+        for rec in _intact_records(f, size, report):
+            if isinstance(rec, Channel):
+                channels[rec.id] = rec.topic
+            elif isinstance(rec, Metadata):
+                metadata[rec.name] = dict(rec.metadata)
+            elif isinstance(rec, Message):
+                if rec.channel_id not in channels:
+                    report.damage = f"a message of unknown channel {rec.channel_id} before byte {report.read_bytes}"
+                    break
+                _count(report, rec.log_time)
+                topic = channels[rec.channel_id]
+                if topics is None or topic in messages:
+                    messages.setdefault(topic, []).append((rec.log_time, bytes(rec.data)))
+        if not report.complete:
+            _read_summary_statistics(f, size, report)
+    if not report.complete:
+        if report.messages == 0 and not metadata:
+            raise RecordingError(f"{path}: nothing could be read ({size} bytes): {report.reason()}")
+        warnings.warn(RecordingWarning(report), stacklevel=2)
+    return Recording(metadata, messages, report)
+
+
+def _not_mcap(path: Path, size: int) -> str:
+    if size == 0:
+        return f"{path}: empty file (0 bytes): no recording in it"
+    if size < len(MCAP_MAGIC) and MCAP_MAGIC.startswith(path.read_bytes()):
+        return f"{path}: nothing could be read ({size} bytes): a recording cut off inside its MCAP magic"
+    return f"{path}: not an MCAP recording (it does not start with the MCAP magic; {size} bytes)"
+
+
+def _count(report: ReadReport, log_ns: int) -> None:
+    report.messages += 1
+    if report.first_log_ns is None:
+        report.first_log_ns = log_ns
+    report.last_log_ns = log_ns
+
+
+class _BoundedReads:
+    """A file whose reads never ask for more bytes than it has left: a damaged length field cannot make the
+    reader allocate it (a buffered read(n) allocates n bytes first). Counts the bytes read."""
+
+    def __init__(self, f, size: int) -> None:
+        self._f, self._left, self.pos = f, size, 0
+
+    def read(self, n: int) -> bytes:
+        data = self._f.read(max(0, min(n, self._left)))
+        self._left -= len(data)
+        self.pos += len(data)
+        return data
+
+
+def _intact_records(f, size: int, report: ReadReport):
+    """The records of an MCAP file in order (a chunk's records, once its size and CRC check out), stopping at the
+    first that does not parse; report.read_bytes ends at the last intact one, report.damage says why it stopped."""
+    src = _BoundedReads(f, size)
+    src.read(len(MCAP_MAGIC))  # checked by the caller
+    report.read_bytes = src.pos
+    records = StreamReader(src, skip_magic=True, emit_chunks=True, record_size_limit=size).records
+    while True:
+        start = src.pos
+        try:
+            rec = next(records)
+        except StopIteration:  # after the footer and the closing magic (the library reads and checks that one)
+            report.read_bytes, report.finished = src.pos, True
+            return
+        except Exception as exc:  # any failure to parse these bytes (the library raises many kinds) is damage here
+            if src.pos == size and start < size:
+                report.damage = f"a record cut off by the end of the file at byte {start}"
+            elif start < size:
+                report.damage = f"a damaged record at byte {start} ({_why(exc)})"
+            return  # else the file simply ends after a whole record
+        if isinstance(rec, Chunk):
+            try:
+                inner = _chunk_records(rec)
+            except Exception as exc:  # as above: a chunk whose content does not check out
+                report.damage = f"a damaged chunk at byte {start} ({_why(exc)})"
+                return
+            report.read_bytes = src.pos
+            yield from inner
+        else:
+            report.read_bytes = src.pos
+            yield rec
+
+
+def _chunk_records(chunk: Chunk) -> list:
+    """The records in a chunk, after its sizes are checked (before anything is allocated) and its CRC."""
+    if chunk.uncompressed_size > MAX_CHUNK_BYTES:
+        raise ValueError(f"the chunk claims {chunk.uncompressed_size} bytes, more than {MAX_CHUNK_BYTES}")
+    if chunk.compression == "zstd":
+        frame_size = zstandard.get_frame_parameters(chunk.data).content_size
+        if frame_size not in (zstandard.CONTENTSIZE_UNKNOWN, chunk.uncompressed_size):
+            raise ValueError(f"its zstd frame holds {frame_size} bytes, the chunk says {chunk.uncompressed_size}")
+    return breakup_chunk(chunk, validate_crc=True)
+
+
+def _why(exc: Exception) -> str:
+    text = str(exc) or type(exc).__name__
+    return text if len(text) <= 120 else text[:120] + "…"
+
+
+_FOOTER_BYTES = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, summary_crc
+
+
+def _read_summary_statistics(f, size: int, report: ReadReport) -> None:
+    """The file's own message count and end time from its summary, when footer and summary are intact (their CRC)."""
+    footer_at = size - len(MCAP_MAGIC) - _FOOTER_BYTES
+    if footer_at <= len(MCAP_MAGIC):
+        return
+    f.seek(footer_at)
+    tail = f.read(_FOOTER_BYTES + len(MCAP_MAGIC))
+    if tail[0] != Opcode.FOOTER or tail[-len(MCAP_MAGIC) :] != MCAP_MAGIC:
+        return
+    summary_start, _offsets, crc = struct.unpack_from("<QQI", tail, 9)
+    if not len(MCAP_MAGIC) < summary_start < footer_at:
+        return
+    f.seek(summary_start)
+    summary = f.read(footer_at - summary_start)
+    if crc != 0 and zlib.crc32(tail[: _FOOTER_BYTES - 4], zlib.crc32(summary)) != crc:
+        return
+    try:
+        for rec in StreamReader(io.BytesIO(summary), skip_magic=True, record_size_limit=len(summary)).records:
+            if isinstance(rec, Statistics):
+                report.summary_messages, report.summary_end_ns = rec.message_count, rec.message_end_time
+                return
+    except Exception:  # the summary ends where the footer starts: the reader then finds no more bytes
+        return
+
+
+def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:
+    """The metadata records of a recording, by name (a damaged or unfinished one: those before the damage)."""
+    return read_recording(path, topics=()).metadata
 
 
 def read_samples(path: str | Path) -> list[DeviceSample]:
-    """The decoded samples stored in a recording, in order."""
-    with open(path, "rb") as f:
-        return [
-            DeviceSample(**{k: tuple(v) if isinstance(v, list) else v for k, v in json.loads(msg.data).items()})
-            for _s, _c, msg in make_reader(f).iter_messages(topics=[TOPIC_SAMPLE])
-        ]
+    """The decoded samples stored in a recording, in order (a damaged or unfinished one: up to the damage)."""
+    return samples_of(read_recording(path, topics=[TOPIC_SAMPLE]))
+
+
+def samples_of(recording: Recording) -> list[DeviceSample]:
+    """The DeviceSamples of a read recording's /device/sample messages."""
+    out = []
+    for i, (_t, data) in enumerate(recording.messages.get(TOPIC_SAMPLE, [])):
+        try:
+            d = json.loads(data)
+            out.append(DeviceSample(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}))
+        except (ValueError, TypeError, AttributeError):
+            raise RecordingError(
+                f"{recording.report.path}: {TOPIC_SAMPLE} message {i} is not an imuarm sample "
+                "(a file from another tool?)"
+            ) from None
+    return out
 
 
 class ReplayTransport:
@@ -136,23 +407,25 @@ class ReplayTransport:
     statistics as the live one did. Writes are discarded: a recording cannot answer new commands.
     """
 
-    def __init__(self, chunks: list[tuple[float, bytes]]) -> None:
+    def __init__(self, chunks: list[tuple[float, bytes]], report: ReadReport | None = None) -> None:
         self._chunks = chunks
         self._i = 0
         self._t = chunks[0][0] if chunks else 0.0
+        self.report = report  # what reading the recording recovered (None: a raw capture)
 
     @classmethod
     def from_mcap(cls, path: str | Path) -> "ReplayTransport":
-        """Replay /device/rx with the host clock of the live session (to the nanosecond of log_time)."""
-        session = read_metadata(path).get("imuarm.session", {})
-        wall0_ns = int(session.get("wall_start_ns", 0))
-        host0_s = float(session.get("host_clock_start_s", 0.0))
-        with open(path, "rb") as f:
-            chunks = [
-                (host0_s + (msg.log_time - wall0_ns) * 1e-9, bytes(msg.data))
-                for _s, _c, msg in make_reader(f).iter_messages(topics=[TOPIC_RX])
-            ]
-        return cls(chunks)
+        """Replay /device/rx with the host clock of the live session (to the nanosecond of log_time).
+
+        A damaged or unfinished recording replays up to its damage (RecordingWarning, `report`)."""
+        rec = read_recording(path, topics=[TOPIC_RX])
+        session = rec.metadata.get("imuarm.session", {})
+        try:
+            wall0_ns = int(session.get("wall_start_ns", 0))
+            host0_s = float(session.get("host_clock_start_s", 0.0))
+        except ValueError:
+            raise RecordingError(f"{path}: imuarm.session metadata: clock fields are not numbers") from None
+        return cls([(host0_s + (t - wall0_ns) * 1e-9, data) for t, data in rec.messages[TOPIC_RX]], rec.report)
 
     @classmethod
     def from_capture(cls, path: str | Path, chunk_size: int = 4096) -> "ReplayTransport":
@@ -178,12 +451,16 @@ class ReplayTransport:
 
 
 def open_replay(path: str | Path) -> DeviceLink:
-    """A DeviceLink over a recording (.mcap) or a raw byte capture (any other file)."""
+    """A DeviceLink over a recording (.mcap) or a raw byte capture (any other file); `link.transport.report` says
+    what reading the recording recovered (None for a raw capture). RecordingError: an empty file, or an MCAP file
+    with nothing readable in it; RecordingWarning: a recording read in part."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no such recording: {path}")
+    if path.stat().st_size == 0:
+        raise RecordingError(_not_mcap(path, 0))
     with open(path, "rb") as f:
-        is_mcap = f.read(8) == b"\x89MCAP0\r\n"
+        is_mcap = MCAP_MAGIC.startswith(f.read(len(MCAP_MAGIC)))  # a cut-off magic too: read_recording says so
     transport = ReplayTransport.from_mcap(path) if is_mcap else ReplayTransport.from_capture(path)
     return DeviceLink(transport)
 
