@@ -1,7 +1,9 @@
 """YAML as imuarm's files write and read it: exact floats, flow lists, and one message for a text that is not YAML.
 
-Used by the calibration and noise files, the simulated device model and the teleop settings, so that all of them
-write a number the same way (and read back the same bits).
+Used by the calibration and noise files, the simulated device model, the link faults and the teleop settings, so that
+all of them write a number the same way (and read back the same bits), and read within the same limits: a text of at
+most MAX_TEXT_CHARS characters with at most MAX_ALIASES aliases, checked before anything is built from it (an alias
+tree, "billion laughs", is a few lines of text that build into gigabytes).
 """
 
 from __future__ import annotations
@@ -11,6 +13,14 @@ import numbers
 import re
 
 import yaml
+
+from imuarm.quote import quote
+
+# imuarm's YAML files are a few kB (a calibration file about 8 kB); 1 MiB leaves room for a long fault list.
+MAX_TEXT_CHARS = 2**20
+# imuarm writes no anchors or aliases, and none of its files needs one; a hand-written file may use a few. With k
+# aliases a document builds at most ~3^(k/3) times its text (k = 8: 18×).
+MAX_ALIASES = 8
 
 
 def float_text(x) -> str:
@@ -46,11 +56,34 @@ def value_text(v, quote_strings: bool = True) -> str:
 
 
 def parse(text: str, source, error: type[Exception] = ValueError, loader=yaml.SafeLoader):
-    """The data of a YAML text; a text that is not YAML raises `error` naming `source` (a path or a name)."""
+    """The data of a YAML text; a text that is not YAML, or past the limits above, raises `error` naming `source`."""
+    if len(text) > MAX_TEXT_CHARS:
+        raise error(
+            f"{source}: {len(text)} characters, more than the {MAX_TEXT_CHARS} an imuarm YAML file may have "
+            "(an imuarm file is a few kB): not read"
+        )
     try:
-        return yaml.load(text, Loader=loader)
-    except yaml.YAMLError as exc:
+        alias = _alias_past_limit(text, loader)
+        data = None if alias is not None else yaml.load(text, Loader=loader)
+    except (yaml.YAMLError, ValueError) as exc:  # ValueError: a number the constructor cannot take (4300+ digits)
         raise error(f"{source}: not valid YAML: {exc}") from None
+    if alias is not None:
+        raise error(
+            f"{source}: more than {MAX_ALIASES} YAML aliases (*{alias.anchor[:40]} at line "
+            f"{alias.start_mark.line + 1}); imuarm's files need none: write the values out"
+        )
+    return data
+
+
+def _alias_past_limit(text: str, loader):
+    """The first alias past MAX_ALIASES, from the parser's events (nothing is built yet), or None."""
+    aliases = 0
+    for event in yaml.parse(text, Loader=loader):
+        if isinstance(event, yaml.AliasEvent):
+            aliases += 1
+            if aliases > MAX_ALIASES:
+                return event
+    return None
 
 
 def parse_as(text: str, source, build, error: type[Exception] = ValueError, loader=yaml.SafeLoader):

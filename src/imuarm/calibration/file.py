@@ -23,6 +23,7 @@ from imuarm.calibration.model import (
     _describe,
     _known_keys,
 )
+from imuarm.quote import quote
 
 FORMAT_NAME = "imuarm-calibration"
 
@@ -237,7 +238,7 @@ def _check_units(units):
             raise CalibrationFileError(f"units.{k}: missing key")
         if units[k] != unit:
             raise CalibrationFileError(
-                f"units.{k}: this imuarm reads {unit!r}, the file says {units[k]!r}; convert the file"
+                f"units.{k}: this imuarm reads {unit!r}, the file says {quote(units[k])}; convert the file"
             )
     unknown = sorted(set(units) - set(UNITS))
     if unknown:
@@ -250,11 +251,11 @@ def from_dict(data) -> Calibration:
         raise CalibrationFileError(f"calibration: expected a mapping, got {_describe(data)}")
     if "version" in data and data["version"] != FORMAT_VERSION:
         raise CalibrationFileError(
-            f"version: {data['version']!r} not supported (this imuarm reads version {FORMAT_VERSION})"
+            f"version: {quote(data['version'])} not supported (this imuarm reads version {FORMAT_VERSION})"
         )
     _known_keys(data, _TOP_KEYS, "calibration", _TOP_REQUIRED)
     if data["format"] != FORMAT_NAME:
-        raise CalibrationFileError(f"format: expected {FORMAT_NAME!r}, got {data['format']!r}")
+        raise CalibrationFileError(f"format: expected {FORMAT_NAME!r}, got {quote(data['format'])}")
     _check_units(data["units"])
     mag = None if data["mag"] is None else _mag_from_dict(data["mag"], "mag")
     noise = None if data["noise"] is None else _noise_from_dict(data["noise"], "noise")

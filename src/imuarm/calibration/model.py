@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from imuarm import chips
+from imuarm.quote import quote
 
 FORMAT_VERSION = 1
 METHODS = ("seed", "full", "tumble", "ferraris")
@@ -45,7 +46,7 @@ def _describe(x) -> str:
         return f"a list of {len(x)}"
     if isinstance(x, dict):
         return "a mapping"
-    return repr(x)
+    return quote(x)
 
 
 def _array(value, shape, name, finite=True) -> np.ndarray:
@@ -96,7 +97,7 @@ def _float(value, name, positive=False, optional=False):
     if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(float(value)):
         raise CalibrationFileError(f"{name}: expected a finite number, got {_describe(value)}")
     if positive and not value > 0:
-        raise CalibrationFileError(f"{name}: must be > 0, got {value!r}")
+        raise CalibrationFileError(f"{name}: must be > 0, got {quote(value)}")
     return float(value)
 
 
@@ -380,10 +381,10 @@ def _check_counts_to_si(d, name="counts_to_si") -> dict:
     part, gain = d["mag_part"], d["mag_gain_code"]
     if part is not None and part not in chips.HMC_PARTS:
         raise CalibrationFileError(
-            f"{name}.mag_part: must be one of {', '.join(chips.HMC_PARTS)} or null, got {part!r}"
+            f"{name}.mag_part: must be one of {', '.join(chips.HMC_PARTS)} or null, got {quote(part)}"
         )
     if gain is not None and (isinstance(gain, bool) or not isinstance(gain, numbers.Integral) or not 0 <= gain <= 7):
-        raise CalibrationFileError(f"{name}.mag_gain_code: must be an integer 0..7 or null, got {gain!r}")
+        raise CalibrationFileError(f"{name}.mag_gain_code: must be an integer 0..7 or null, got {quote(gain)}")
     out["mag_part"], out["mag_gain_code"] = part, None if gain is None else int(gain)
     return out
 
@@ -403,7 +404,7 @@ def _check_metrics(d, name) -> dict:
     out = {}
     for k, v in d.items():
         if not isinstance(k, str):
-            raise CalibrationFileError(f"{name}: keys must be strings, got {k!r}")
+            raise CalibrationFileError(f"{name}: keys must be strings, got {quote(k)}")
         if isinstance(v, (list, tuple, np.ndarray)):
             arr = np.asarray(v, dtype=float)
             if arr.ndim != 1 or not np.all(np.isfinite(arr)):
@@ -445,18 +446,20 @@ class Calibration:
         s = object.__setattr__
         if self.version != FORMAT_VERSION:
             raise CalibrationFileError(
-                f"version: {self.version!r} not supported (this imuarm reads version {FORMAT_VERSION})"
+                f"version: {quote(self.version)} not supported (this imuarm reads version {FORMAT_VERSION})"
             )
         if self.device_id is not None and (
             isinstance(self.device_id, bool)
             or not isinstance(self.device_id, numbers.Integral)
             or not 0 <= self.device_id < 2**32
         ):
-            raise CalibrationFileError(f"device_id: expected an integer 0..2^32-1 or null, got {self.device_id!r}")
+            raise CalibrationFileError(f"device_id: expected an integer 0..2^32-1 or null, got {quote(self.device_id)}")
         if not isinstance(self.created_utc, str) or not self.created_utc:
-            raise CalibrationFileError(f"created_utc: expected an ISO 8601 UTC time text, got {self.created_utc!r}")
+            raise CalibrationFileError(
+                f"created_utc: expected an ISO 8601 UTC time text, got {quote(self.created_utc)}"
+            )
         if self.method not in METHODS:
-            raise CalibrationFileError(f"method: must be one of {', '.join(METHODS)}, got {self.method!r}")
+            raise CalibrationFileError(f"method: must be one of {', '.join(METHODS)}, got {quote(self.method)}")
         s(self, "counts_to_si", _check_counts_to_si(self.counts_to_si))
         for name, cls in (("acc", SensorCal), ("gyr", SensorCal), ("mag", MagCal), ("noise", NoiseModel)):
             v = getattr(self, name)

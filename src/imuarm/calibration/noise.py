@@ -19,6 +19,7 @@ from imuarm import chips, yamlio
 from imuarm.calibration import file as calfile
 from imuarm.calibration import model as cm
 from imuarm.calibration.model import Calibration, NoiseModel
+from imuarm.quote import quote
 
 # Bias instability from the flat part of the Allan deviation: σ_min = sqrt(2 ln2 / π) · B = 0.664 B (IEEE 952).
 BIAS_INSTABILITY_FACTOR = math.sqrt(2.0 * math.log(2.0) / math.pi)
@@ -354,7 +355,7 @@ def _noise_from_file_data(data) -> NoiseModel:
     if not isinstance(data, dict) or data.get("format") not in (NOISE_FORMAT_NAME, calfile.FORMAT_NAME):
         raise cm.CalibrationFileError(f"format: expected {NOISE_FORMAT_NAME!r} or {calfile.FORMAT_NAME!r}")
     if data.get("version") != cm.FORMAT_VERSION:
-        raise cm.CalibrationFileError(f"version: {data.get('version')!r} not supported")
+        raise cm.CalibrationFileError(f"version: {quote(data.get('version'))} not supported")
     if data.get("noise") is None:
         raise cm.CalibrationFileError("noise: missing (this file has no noise model)")
     return calfile._noise_from_dict(data["noise"], "noise")

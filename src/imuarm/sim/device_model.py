@@ -19,6 +19,7 @@ from typing import ClassVar, NamedTuple
 import numpy as np
 
 from imuarm import chips, yamlio
+from imuarm.quote import quote
 
 FORMAT_VERSION = 1
 
@@ -47,7 +48,7 @@ def _is_integer(x):
 
 
 def _describe(x):
-    return f"{type(x).__name__} {x!r}"
+    return f"{type(x).__name__} {quote(x)}"
 
 
 def _check_number(x, meta, path):
@@ -55,11 +56,11 @@ def _check_number(x, meta, path):
         raise ValueError(f"{path}: expected a number, got {_describe(x)}")
     x = float(x)
     if not math.isfinite(x):
-        raise ValueError(f"{path}: expected a finite number, got {x!r}")
+        raise ValueError(f"{path}: expected a finite number, got {quote(x)}")
     if meta["lo"] is not None and x < meta["lo"]:
-        raise ValueError(f"{path}: must be >= {meta['lo']:g} {meta['unit']}, got {x!r}")
+        raise ValueError(f"{path}: must be >= {meta['lo']:g} {meta['unit']}, got {quote(x)}")
     if meta["hi"] is not None and x > meta["hi"]:
-        raise ValueError(f"{path}: must be <= {meta['hi']:g} {meta['unit']}, got {x!r}")
+        raise ValueError(f"{path}: must be <= {meta['hi']:g} {meta['unit']}, got {quote(x)}")
     return x
 
 
@@ -83,7 +84,7 @@ def _check_vec3(x, meta, path):
 def _check_mat3(x, meta, path):
     rows = _as_list(x)
     if rows is None or len(rows) != 3 or any(_as_list(r) is None or len(_as_list(r)) != 3 for r in rows):
-        raise ValueError(f"{path}: expected 3×3 numbers (a list of 3 rows of 3), got {x!r}")
+        raise ValueError(f"{path}: expected 3×3 numbers (a list of 3 rows of 3), got {quote(x)}")
     m = tuple(
         tuple(_check_number(v, meta, f"{path}[{i}][{j}]") for j, v in enumerate(_as_list(r)))
         for i, r in enumerate(rows)
@@ -116,7 +117,7 @@ def _check_str(x, meta, path):
     if not isinstance(x, str):
         raise ValueError(f"{path}: expected a string, got {_describe(x)}")
     if meta["choices"] is not None and x not in meta["choices"]:
-        raise ValueError(f"{path}: must be one of {', '.join(map(repr, meta['choices']))}, got {x!r}")
+        raise ValueError(f"{path}: must be one of {', '.join(map(repr, meta['choices']))}, got {quote(x)}")
     return x
 
 
@@ -492,7 +493,7 @@ class DeviceModel:
         if unknown:
             raise ValueError(f"{unknown[0]}: unknown key (known: version, {', '.join(_SECTIONS)})")
         if data.get("version") != FORMAT_VERSION:
-            raise ValueError(f"version: expected {FORMAT_VERSION}, got {data.get('version')!r}")
+            raise ValueError(f"version: expected {FORMAT_VERSION}, got {quote(data.get('version'))}")
         sections = {}
         for name, section_cls in _SECTIONS.items():
             base_section = None if base is None else getattr(base, name)
@@ -571,7 +572,7 @@ class DeviceModel:
             return k
         if frame == "body":
             return k @ self.mounting_matrix().T
-        raise ValueError(f"frame: must be 'sensor' or 'body', got {frame!r}")
+        raise ValueError(f"frame: must be 'sensor' or 'body', got {quote(frame)}")
 
 
 def _section_from_dict(section_cls, data, base_section):

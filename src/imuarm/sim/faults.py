@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from imuarm.protocol import frame as fr
+from imuarm.quote import quote
 
 FAULT_KINDS = ("drop", "corrupt", "delay", "silence")
 
@@ -31,7 +32,7 @@ class Fault:
 
     def __post_init__(self) -> None:
         if self.kind not in FAULT_KINDS:
-            raise ValueError(f"fault kind {self.kind!r}: expected one of {', '.join(FAULT_KINDS)}")
+            raise ValueError(f"fault kind {quote(self.kind)}: expected one of {', '.join(FAULT_KINDS)}")
         if not 0.0 <= self.probability <= 1.0:
             raise ValueError(f"fault probability {self.probability}: expected 0..1")
         if self.end_s < self.start_s or self.delay_s < 0:
@@ -122,9 +123,9 @@ def load_faults(path: str | Path, seed: int = 0) -> LinkFaults:
 def load_fault_schedule(path: str | Path) -> dict[str, list[Fault]]:
     """A fault schedule from YAML: a list of mappings with the fields of Fault and `link: device` (default) or
     `link: controller` (docs/simulator.md, "Link faults"); returns the faults by link."""
-    import yaml
+    from imuarm import yamlio
 
-    data = yaml.safe_load(Path(path).read_text())
+    data = yamlio.parse(Path(path).read_text(), path)
     if not isinstance(data, list):
         raise ValueError(f"{path}: expected a list of faults, got {type(data).__name__}")
     names = {f.name for f in fields(Fault)} | {"link"}
@@ -134,11 +135,13 @@ def load_fault_schedule(path: str | Path) -> dict[str, list[Fault]]:
             raise ValueError(f"{path}: fault {i}: expected a mapping like {{kind: drop, start_s: 1.0}}")
         unknown = set(item) - names
         if unknown:
-            raise ValueError(f"{path}: fault {i}: unknown field {sorted(unknown)[0]!r}; fields are {sorted(names)}")
+            raise ValueError(
+                f"{path}: fault {i}: unknown field {quote(sorted(unknown)[0])}; fields are {sorted(names)}"
+            )
         item = dict(item)
         link = item.pop("link", "device")
         if link not in schedule:
-            raise ValueError(f"{path}: fault {i}: link {link!r}: expected device or controller")
+            raise ValueError(f"{path}: fault {i}: link {quote(link)}: expected device or controller")
         if link == "controller" and item.get("kind") not in ("drop", "silence"):
             raise ValueError(f"{path}: fault {i}: the controller link takes kind drop (hang up) or silence")
         try:

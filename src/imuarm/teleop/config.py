@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from imuarm import yamlio
+from imuarm.quote import quote
 
 __all__ = ["MODES", "AXES", "TeleopConfig", "parameter_table"]
 
@@ -282,19 +283,19 @@ def _from_user(f: dataclasses.Field, value):
     key, scale = f.metadata["yaml"], f.metadata["scale"]
     if isinstance(f.default, bool):
         if not isinstance(value, bool):
-            raise ValueError(f"{key}: expected true or false, got {value!r}")
+            raise ValueError(f"{key}: expected true or false, got {quote(value)}")
         return value
     if isinstance(f.default, str):
         if not isinstance(value, str):
-            raise ValueError(f"{key}: expected a word, got {value!r}")
+            raise ValueError(f"{key}: expected a word, got {quote(value)}")
         return value
     if isinstance(f.default, tuple):
         n = len(f.default)
         if not isinstance(value, (list, tuple)) or len(value) != n or not all(_is_number(v) for v in value):
-            raise ValueError(f"{key}: expected a list of {n} numbers [{f.metadata['unit']}], got {value!r}")
+            raise ValueError(f"{key}: expected a list of {n} numbers [{f.metadata['unit']}], got {quote(value)}")
         return tuple(float(v) * scale for v in value)
     if not _is_number(value):
-        raise ValueError(f"{key}: expected a number [{f.metadata['unit']}], got {value!r}")
+        raise ValueError(f"{key}: expected a number [{f.metadata['unit']}], got {quote(value)}")
     return float(value) * scale
 
 
@@ -321,19 +322,19 @@ def _check_field(f: dataclasses.Field, value) -> None:
     """Type and range of one field (SI value), with the message in the YAML key's units."""
     m, key = f.metadata, f.metadata["yaml"]
     if f.name == "mode" and value not in MODES:
-        raise ValueError(f"mode: expected one of {', '.join(MODES)}, got {value!r}")
+        raise ValueError(f"mode: expected one of {', '.join(MODES)}, got {quote(value)}")
     if f.name.startswith("axis_") and value not in AXES:
-        raise ValueError(f"{key}: expected one of {', '.join(AXES)}, got {value!r}")
+        raise ValueError(f"{key}: expected one of {', '.join(AXES)}, got {quote(value)}")
     if isinstance(f.default, tuple):
         if len(value) != len(f.default) or not all(_is_number(v) and math.isfinite(v) for v in value):
-            raise ValueError(f"{key}: expected {len(f.default)} finite numbers, got {value!r}")
+            raise ValueError(f"{key}: expected {len(f.default)} finite numbers, got {quote(value)}")
         return
     if isinstance(f.default, (bool, str)):
         if type(value) is not type(f.default):
-            raise ValueError(f"{key}: expected a {type(f.default).__name__}, got {value!r}")
+            raise ValueError(f"{key}: expected a {type(f.default).__name__}, got {quote(value)}")
         return
     if not _is_number(value) or not math.isfinite(value):
-        raise ValueError(f"{key}: expected a finite number, got {value!r}")
+        raise ValueError(f"{key}: expected a finite number, got {quote(value)}")
     lo, hi = m["lo"], m["hi"]
     if lo is not None and (value < lo or (m["lo_open"] and value == lo)):
         raise ValueError(
