@@ -31,6 +31,12 @@ FORMAT_VERSION = 1
 METHODS = ("seed", "full", "tumble", "ferraris")
 # Matrices whose condition number is above this are refused: a calibration cannot be that degenerate.
 MAX_CONDITION = 1e6
+# K is the sensitivity against the data sheets' nominal scale (counts_to_si), so its singular values sit near 1: the
+# data sheets allow 0.90..1.10 (ADXL345: 230..282 LSB/g against 256) and 0.94..1.06 (ITG-3200: 14.375 ±6 %). The
+# factor ranges below are five to ten times wider, so that no real device is refused but a unit mix-up (°/s for rad/s
+# is 57×, g for m/s² 9.8×) or a broken file is. The magnetometer's K also holds soft iron and the field's scaling.
+SCALE_RANGE = (0.5, 2.0)
+MAG_SCALE_RANGE = (0.2, 5.0)
 
 
 class CalibrationFileError(ValueError):
@@ -89,6 +95,21 @@ def _invertible(arr, name):
             "degenerate: re-run it with more distinct poses"
         )
     return arr
+
+
+def _plausible_scale(arr, name, scale_range):
+    """A calibration's K must scale like the sensor: its singular values within scale_range (SCALE_RANGE's note).
+
+    Checked for a whole Calibration (what is saved, loaded and applied), not for each SensorCal: a solver may build
+    an implausible one on its way (tumble's 'auto' model tries the full fit first)."""
+    sv = np.linalg.svd(arr, compute_uv=False)
+    lo, hi = scale_range
+    if sv[-1] < lo or sv[0] > hi:
+        raise CalibrationFileError(
+            f"{name}: singular or implausible scale: its singular values {sv[-1]:.3g}..{sv[0]:.3g} are the "
+            f"sensor's sensitivity against the data sheet's nominal scale and must lie within {lo:g}..{hi:g} "
+            "(a unit mix-up in the data the calibration was made from, or a damaged file)"
+        )
 
 
 def _float(value, name, positive=False, optional=False):
@@ -467,6 +488,8 @@ class Calibration:
                 continue
             if not isinstance(v, cls):
                 raise CalibrationFileError(f"{name}: expected a {cls.__name__}, got {_describe(v)}")
+            if name != "noise":
+                _plausible_scale(v.matrix, f"{name}.matrix", MAG_SCALE_RANGE if name == "mag" else SCALE_RANGE)
         self._check_extrinsics()
         s(self, "residuals", _check_metrics(self.residuals, "residuals"))
         s(self, "validation", _check_metrics(self.validation, "validation"))
