@@ -1,11 +1,13 @@
-"""A calibration's matrices must scale like the sensor.
+"""A calibration's matrices must scale like the sensor, and `imuarm attitude` refuses a calibration it cannot apply.
 
 K is the sensitivity against the data sheet's nominal scale: singular values within model.SCALE_RANGE (acc, gyr) and
 MAG_SCALE_RANGE (mag). Before, 1e-300·I passed the condition-number check (it is 1) and gave NaN quaternions with
-exit 0.
+exit 0; a .mat trial with --calibration ignored the calibration without a word.
 """
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,6 +20,8 @@ from imuarm.device import DeviceLink
 from imuarm.record import Recorder
 from imuarm.sim.handheld import make_handheld
 from imuarm.sim.link import SimLink
+
+_BROAD = Path(__file__).resolve().parents[2] / "shared/data/broad/02_undisturbed_slow_rotation_B.mat"
 
 
 def _write_with_matrix(path, sensor: str, matrix) -> Path:
@@ -72,3 +76,15 @@ def test_imuarm_attitude_with_a_tiny_matrix_exits_with_the_field_named_and_no_ou
     code = cli.main(["attitude", "--input", str(rec), "--calibration", str(cal), "--out", str(out)])
     assert code == 2 and not out.exists()
     assert "acc.matrix: singular or implausible scale" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(not _BROAD.exists(), reason="BROAD data not available")
+def test_imuarm_attitude_refuses_a_calibration_for_a_broad_trial(tmp_path, capsys):
+    cal = tmp_path / "cal.yaml"
+    calfile.save(Calibration.nominal(), cal)
+    out = tmp_path / "q.csv"
+    code = cli.main(["attitude", "--input", str(_BROAD), "--calibration", str(cal), "--out", str(out)])
+    assert code == 2 and not out.exists()
+    err = capsys.readouterr().err
+    assert f"--calibration {cal}: a calibration converts the handheld's raw counts" in err
+    assert "leave --calibration out" in err

@@ -164,6 +164,11 @@ def cmd_attitude(args) -> int:
 
     check_method(args.method)  # a misspelt method fails before the input is read (ValueError naming the known ones)
     if args.input.endswith(".mat"):
+        if args.calibration:
+            raise ValueError(
+                f"--calibration {args.calibration}: a calibration converts the handheld's raw counts, and a BROAD .mat "
+                "trial holds calibrated SI signals (rad/s, m/s², µT) already; leave --calibration out"
+            )
         trial = load_trial(args.input)
         t = np.arange(len(trial.gyr)) / trial.rate_hz
         gyr, acc, mag, rate = trial.gyr, trial.acc, trial.mag, trial.rate_hz
@@ -285,7 +290,11 @@ def build_parser() -> argparse.ArgumentParser:
     q = sub.add_parser("attitude", help="run an attitude filter over a recording or a BROAD .mat trial")
     q.add_argument("--input", required=True, help=".mcap recording or BROAD .mat file")
     q.add_argument("--method", default="ahrs", help="ekf6 (the report's EKF), ahrs (default), ahrs_offline")
-    q.add_argument("--calibration", help="calibration file for a recording (default: datasheet scales)")
+    q.add_argument(
+        "--calibration",
+        help="calibration file for an .mcap recording (default: datasheet scales); refused with a .mat trial, whose "
+        "signals are SI already",
+    )
     q.add_argument("--no-mag", action="store_true", help="6D: do not use the magnetometer")
     q.add_argument("--out", help="write t_s,qw,qx,qy,qz as CSV here")
     q.set_defaults(func=cmd_attitude)
