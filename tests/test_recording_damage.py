@@ -91,7 +91,7 @@ def test_a_recording_cut_anywhere_gives_a_prefix_of_its_samples_and_says_what_wa
             counts.append(0)
             continue
         assert got == samples[: len(got)], f"cut at {off}: not a prefix of the recorded samples"
-        assert len(caught) == 3, f"cut at {off}: each reader warns once"
+        assert len(caught) == 2, f"cut at {off}: each reader of the messages warns once"
         report = caught[0].report
         assert report.read_bytes <= off and report.lost_bytes == off - report.read_bytes
         assert f"{report.lost_bytes} bytes lost" in str(caught[0])

@@ -234,6 +234,8 @@ def read_recording(path: str | Path, topics=None) -> Recording:
 
     topics: the topics whose messages to keep (None: all). Warns RecordingWarning when the file was not finished or
     is damaged (what was recovered and lost: `warning.report`); raises RecordingError when nothing could be read.
+    topics=() reads the metadata alone, quickly: the chunks are not opened (nor their CRCs checked), nothing is
+    counted and nothing is warned about (read the messages for that).
     """
     path = Path(path)
     if not path.exists():
@@ -247,7 +249,8 @@ def read_recording(path: str | Path, topics=None) -> Recording:
         if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
             raise RecordingError(_not_mcap(path, size))
         f.seek(0)
-        for rec in _intact_records(f, size, report):
+        metadata_only = topics is not None and len(topics) == 0
+        for rec in _intact_records(f, size, report, open_chunks=not metadata_only):
             if isinstance(rec, Channel):
                 channels[rec.id] = rec.topic
             elif isinstance(rec, Metadata):
@@ -262,7 +265,7 @@ def read_recording(path: str | Path, topics=None) -> Recording:
                     messages.setdefault(topic, []).append((rec.log_time, bytes(rec.data)))
         if not report.complete:
             _read_summary_statistics(f, size, report)
-    if not report.complete:
+    if not report.complete and not metadata_only:
         if report.messages == 0 and not metadata:
             raise RecordingError(f"{path}: nothing could be read ({size} bytes): {report.reason()}")
         warnings.warn(RecordingWarning(report), stacklevel=2)
@@ -298,9 +301,10 @@ class _BoundedReads:
         return data
 
 
-def _intact_records(f, size: int, report: ReadReport):
-    """The records of an MCAP file in order (a chunk's records, once its size and CRC check out), stopping at the
-    first that does not parse; report.read_bytes ends at the last intact one, report.damage says why it stopped."""
+def _intact_records(f, size: int, report: ReadReport, open_chunks: bool = True):
+    """The records of an MCAP file in order (a chunk's records, once its size and CRC check out; the Chunk itself
+    unopened if not open_chunks), stopping at the first that does not parse; report.read_bytes ends at the last
+    intact one, report.damage says why it stopped."""
     src = _BoundedReads(f, size)
     src.read(len(MCAP_MAGIC))  # checked by the caller
     report.read_bytes = src.pos
@@ -318,7 +322,7 @@ def _intact_records(f, size: int, report: ReadReport):
             elif start < size:
                 report.damage = f"a damaged record at byte {start} ({_why(exc)})"
             return  # else the file simply ends after a whole record
-        if isinstance(rec, Chunk):
+        if isinstance(rec, Chunk) and open_chunks:
             try:
                 inner = _chunk_records(rec)
             except Exception as exc:  # as above: a chunk whose content does not check out
@@ -376,7 +380,8 @@ def _read_summary_statistics(f, size: int, report: ReadReport) -> None:
 
 
 def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:
-    """The metadata records of a recording, by name (a damaged or unfinished one: those before the damage)."""
+    """The metadata records of a recording, by name (a damaged or unfinished one: those before the damage, without a
+    warning: the chunks are not opened)."""
     return read_recording(path, topics=()).metadata
 
 
