@@ -126,7 +126,9 @@ def test_bit_flips_anywhere_give_a_prefix_with_a_warning_or_a_clear_refusal(tmp_
 def test_a_nine_byte_file_is_refused_with_a_clear_message(tmp_path, recording, capsys):
     path = tmp_path / "nine.mcap"
     path.write_bytes(recording[0][:9])
-    with pytest.raises(RecordingError, match=r"nine.mcap: nothing could be read \(9 bytes\): a record cut off"):
+    with pytest.raises(
+        RecordingError, match=r"nine.mcap: nothing could be read \(9 bytes\): the file ends inside the record at byte 8"
+    ):
         read_samples(path)
     assert cli.main(["decode", "--input", str(path)]) == 2
     err = capsys.readouterr().err

@@ -318,7 +318,10 @@ def _intact_records(f, size: int, report: ReadReport, open_chunks: bool = True):
             return
         except Exception as exc:  # any failure to parse these bytes (the library raises many kinds) is damage here
             if src.pos == size and start < size:
-                report.damage = f"a record cut off by the end of the file at byte {start}"
+                report.damage = (
+                    f"the file ends inside the record at byte {start}: the recording was not finished (killed, or the "
+                    "disk filled), or the file was cut short"
+                )
             elif start < size:
                 report.damage = f"a damaged record at byte {start} ({_why(exc)})"
             return  # else the file simply ends after a whole record
