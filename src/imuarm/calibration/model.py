@@ -25,11 +25,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from imuarm import chips
+from imuarm.quote import quote
 
 FORMAT_VERSION = 1
 METHODS = ("seed", "full", "tumble", "ferraris", "robot-log")
 # Matrices whose condition number is above this are refused: a calibration cannot be that degenerate.
 MAX_CONDITION = 1e6
+# K is the sensitivity against the data sheets' nominal scale (counts_to_si), so its singular values sit near 1: the
+# data sheets allow 0.90..1.10 (ADXL345: 230..282 LSB/g against 256) and 0.94..1.06 (ITG-3200: 14.375 ±6 %). The
+# factor ranges below are five to ten times wider, so that no real device is refused but a unit mix-up (°/s for rad/s
+# is 57×, g for m/s² 9.8×) or a broken file is. The magnetometer's K also holds soft iron and the field's scaling.
+SCALE_RANGE = (0.5, 2.0)
+MAG_SCALE_RANGE = (0.2, 5.0)
 
 
 class CalibrationFileError(ValueError):
@@ -45,7 +52,7 @@ def _describe(x) -> str:
         return f"a list of {len(x)}"
     if isinstance(x, dict):
         return "a mapping"
-    return repr(x)
+    return quote(x)
 
 
 def _array(value, shape, name, finite=True) -> np.ndarray:
@@ -90,13 +97,28 @@ def _invertible(arr, name):
     return arr
 
 
+def _plausible_scale(arr, name, scale_range):
+    """A calibration's K must scale like the sensor: its singular values within scale_range (SCALE_RANGE's note).
+
+    Checked for a whole Calibration (what is saved, loaded and applied), not for each SensorCal: a solver may build
+    an implausible one on its way (tumble's 'auto' model tries the full fit first)."""
+    sv = np.linalg.svd(arr, compute_uv=False)
+    lo, hi = scale_range
+    if sv[-1] < lo or sv[0] > hi:
+        raise CalibrationFileError(
+            f"{name}: singular or implausible scale: its singular values {sv[-1]:.3g}..{sv[0]:.3g} are the "
+            f"sensor's sensitivity against the data sheet's nominal scale and must lie within {lo:g}..{hi:g} "
+            "(a unit mix-up in the data the calibration was made from, or a damaged file)"
+        )
+
+
 def _float(value, name, positive=False, optional=False):
     if value is None and optional:
         return None
     if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(float(value)):
         raise CalibrationFileError(f"{name}: expected a finite number, got {_describe(value)}")
     if positive and not value > 0:
-        raise CalibrationFileError(f"{name}: must be > 0, got {value!r}")
+        raise CalibrationFileError(f"{name}: must be > 0, got {quote(value)}")
     return float(value)
 
 
@@ -380,10 +402,10 @@ def _check_counts_to_si(d, name="counts_to_si") -> dict:
     part, gain = d["mag_part"], d["mag_gain_code"]
     if part is not None and part not in chips.HMC_PARTS:
         raise CalibrationFileError(
-            f"{name}.mag_part: must be one of {', '.join(chips.HMC_PARTS)} or null, got {part!r}"
+            f"{name}.mag_part: must be one of {', '.join(chips.HMC_PARTS)} or null, got {quote(part)}"
         )
     if gain is not None and (isinstance(gain, bool) or not isinstance(gain, numbers.Integral) or not 0 <= gain <= 7):
-        raise CalibrationFileError(f"{name}.mag_gain_code: must be an integer 0..7 or null, got {gain!r}")
+        raise CalibrationFileError(f"{name}.mag_gain_code: must be an integer 0..7 or null, got {quote(gain)}")
     out["mag_part"], out["mag_gain_code"] = part, None if gain is None else int(gain)
     return out
 
@@ -403,7 +425,7 @@ def _check_metrics(d, name) -> dict:
     out = {}
     for k, v in d.items():
         if not isinstance(k, str):
-            raise CalibrationFileError(f"{name}: keys must be strings, got {k!r}")
+            raise CalibrationFileError(f"{name}: keys must be strings, got {quote(k)}")
         if isinstance(v, (list, tuple, np.ndarray)):
             arr = np.asarray(v, dtype=float)
             if arr.ndim != 1 or not np.all(np.isfinite(arr)):
@@ -449,18 +471,20 @@ class Calibration:
         s = object.__setattr__
         if self.version != FORMAT_VERSION:
             raise CalibrationFileError(
-                f"version: {self.version!r} not supported (this imuarm reads version {FORMAT_VERSION})"
+                f"version: {quote(self.version)} not supported (this imuarm reads version {FORMAT_VERSION})"
             )
         if self.device_id is not None and (
             isinstance(self.device_id, bool)
             or not isinstance(self.device_id, numbers.Integral)
             or not 0 <= self.device_id < 2**32
         ):
-            raise CalibrationFileError(f"device_id: expected an integer 0..2^32-1 or null, got {self.device_id!r}")
+            raise CalibrationFileError(f"device_id: expected an integer 0..2^32-1 or null, got {quote(self.device_id)}")
         if not isinstance(self.created_utc, str) or not self.created_utc:
-            raise CalibrationFileError(f"created_utc: expected an ISO 8601 UTC time text, got {self.created_utc!r}")
+            raise CalibrationFileError(
+                f"created_utc: expected an ISO 8601 UTC time text, got {quote(self.created_utc)}"
+            )
         if self.method not in METHODS:
-            raise CalibrationFileError(f"method: must be one of {', '.join(METHODS)}, got {self.method!r}")
+            raise CalibrationFileError(f"method: must be one of {', '.join(METHODS)}, got {quote(self.method)}")
         s(self, "counts_to_si", _check_counts_to_si(self.counts_to_si))
         for name, cls in (("acc", SensorCal), ("gyr", SensorCal), ("mag", MagCal), ("noise", NoiseModel)):
             v = getattr(self, name)
@@ -468,6 +492,8 @@ class Calibration:
                 continue
             if not isinstance(v, cls):
                 raise CalibrationFileError(f"{name}: expected a {cls.__name__}, got {_describe(v)}")
+            if name != "noise":
+                _plausible_scale(v.matrix, f"{name}.matrix", MAG_SCALE_RANGE if name == "mag" else SCALE_RANGE)
         self._check_extrinsics()
         s(self, "residuals", _check_metrics(self.residuals, "residuals"))
         s(self, "validation", _check_metrics(self.validation, "validation"))
