@@ -231,3 +231,63 @@ def test_the_full_method_refuses_a_session_without_turns_about_one_axis(full_sol
     f = np.tile([0.0, 0.0, 9.8], (len(ws.t_s), 1))
     with pytest.raises(CalibrationError, match="about the flange's z axis.*a sweep about z"):
         solve_full_module.fit_gyro(ws, f, FullSettings(gyr_walk_rad_s_sqrt_s=4e-5), 25.0, False, False)
+
+
+# ---- corrupt windows and honest σ ------------------------------------------------------------------------------------
+
+
+def _corrupted(session, window, acc_counts=(0, 0, 0), gyr_counts=(0, 0, 0)):
+    """A copy of the session with constant offsets (counts) added to one window's samples: a bump, a burst of bad
+    frames, a pose the log has wrong all look like this to the fit."""
+    out = copy.deepcopy(session)
+    out.samples.acc[window.rows] += np.array(acc_counts, dtype=out.samples.acc.dtype)
+    out.samples.gyr[window.rows] += np.array(gyr_counts, dtype=out.samples.gyr.dtype)
+    return out
+
+
+def _chi2_ok(chi2, dof):
+    """χ²/dof within its 1 % level: the fit is no worse than its noise model (so σ were not scaled up)."""
+    from scipy.stats import chi2 as chi2_dist
+
+    return chi2 * dof <= chi2_dist.isf(0.01, dof)
+
+
+def test_a_clean_session_loses_no_window(full_solution):
+    _model, _tilt, sol = full_solution
+    assert not sol.full.dropped.any() and not any("left out" in w for w in sol.calibration.warnings)
+
+
+def test_one_corrupt_static_window_is_left_out_named_and_the_result_stays_within_its_sigma(
+    full_recording, full_solution
+):
+    model, tilt, session, _path = full_recording
+    pose = [w for w in full_solution[2].segmentation.statics if not w.holdout][3]
+    # 10 counts (0.38 m/s², 1500σ of the window's mean) on x and 20 (1.4 °/s) on the gyro's y: left in, the
+    # accelerometer's χ²/dof is 35 and the gyro y's 23
+    sol = solve_session(_corrupted(session, pose, acc_counts=(10, 0, 0), gyr_counts=(0, 20, 0)))
+    named = [w for w in sol.calibration.warnings if "left out" in w]
+    assert len(named) == 1 and f"'{pose.name}'" in named[0] and named[0].startswith("accelerometer")
+    assert [w.name for w, d in zip(sol.full.stats.windows, sol.full.dropped) if d] == [pose.name]
+    acc, gyr = sol.full.acc, sol.full.gyr
+    assert _chi2_ok(acc.chi2, acc.dof) and all(_chi2_ok(c, d) for c, d in zip(gyr.chi2, gyr.dof))
+    sd = np.sqrt(np.diag(acc.cov))
+    truth = model.acc_truth(acc.t_ref_c)
+    _within(acc.k_fl - truth.K, sd[2:11].reshape(3, 3))
+    _within(acc.bias - truth.bias_m_s2, sd[11:14])
+    _within(acc.tilt - np.array([tilt[1], tilt[0]]), sd[0:2])
+    gt = model.gyr_truth(acc.t_ref_c)
+    _within(gyr.bias - gt.bias_rad_s, [math.sqrt(c[6, 6]) for c in gyr.cov])
+    _within(gyr.k_fl - gt.K, np.array([np.sqrt(np.diag(c[0:3, 0:3])) for c in gyr.cov]))
+
+
+def test_a_sweep_corrupt_for_the_gyro_alone_is_left_out_of_the_gyro_fit_and_named(full_recording, full_solution):
+    model, _tilt, session, _path = full_recording
+    sweep = full_solution[2].segmentation.sweeps[2]
+    sol = solve_session(_corrupted(session, sweep, gyr_counts=(0, 0, 15)))
+    named = [w for w in sol.calibration.warnings if "left out" in w]
+    assert len(named) == 1 and named[0].startswith("gyro") and f"'{sweep.name}'" in named[0]
+    gyr = sol.full.gyr
+    assert all(_chi2_ok(c, d) for c, d in zip(gyr.chi2, gyr.dof))
+    gt = model.gyr_truth(sol.full.acc.t_ref_c)
+    _within(gyr.k_fl - gt.K, np.array([np.sqrt(np.diag(c[0:3, 0:3])) for c in gyr.cov]))
+    _within(gyr.bias - gt.bias_rad_s, [math.sqrt(c[6, 6]) for c in gyr.cov])

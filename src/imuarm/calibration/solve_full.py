@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.stats import chi2 as chi2_dist
 
 from imuarm.calibration import checks
 from imuarm.calibration import model as cm
@@ -243,6 +244,22 @@ def _cov(jac: np.ndarray, resid: np.ndarray) -> tuple[np.ndarray, float]:
     return cov * max(1.0, chi2), chi2
 
 
+def window_deletion_chi2(jac: np.ndarray, resid: np.ndarray, n_windows: int, n_axes: int = 3) -> np.ndarray:
+    """Per window: how much χ² falls when its data rows (3i … 3i+2, the first 3n rows of a whitened problem) are
+    deleted. For a linear(ised) least-squares problem with C = (JᵀJ)⁻¹ and window i's rows J_i, r_i:
+        d_i = r_iᵀ (I − H_ii)⁻¹ r_i,   H_ii = J_i C J_iᵀ
+    (the exact leave-one-out change, no re-fit needed). With the noise model right, d_i ~ χ²(n_axes): the walk nodes,
+    the priors and the other windows are all in J, so what a neighbour or the walk absorbs is accounted for."""
+    cov = np.linalg.pinv(jac.T @ jac)
+    out = np.zeros(n_windows)
+    for i in range(n_windows):
+        rows = slice(n_axes * i, n_axes * i + n_axes)
+        j_i = jac[rows]
+        h = j_i @ cov @ j_i.T
+        out[i] = float(resid[rows] @ np.linalg.solve(np.eye(n_axes) - h, resid[rows]))
+    return out
+
+
 def _propagate(fun, x: np.ndarray, cov: np.ndarray, step: float = 1e-7) -> np.ndarray:
     """Covariance of fun(x) (a vector) by central differences."""
     f0 = np.asarray(fun(x), dtype=float)
@@ -289,6 +306,8 @@ class AccFit:
     chi2: float
     rms_m_s2: float
     t_ref_c: float
+    window_chi2: np.ndarray  # per fit window: χ² of its deletion (window_deletion_chi2), ~ χ²(3) when it fits
+    dof: int = 0  # of the whitened problem (rows − parameters): what χ² is judged against
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -369,7 +388,10 @@ def fit_accelerometer(ws: WindowStats, settings: FullSettings, t_ref_c: float, f
     idx = list(range(14)) + ([14, 15, 16] if m.nc else []) + ([17, 18, 19] if m.nr else [])
     cov_main[np.ix_(idx, idx)] = cov[: m.i_w, : m.i_w]
     res = m.predict(fit.x) - ws.acc
-    return AccFit(tilt, k, b, c, r, w, ws.t_s, q, cov_main, chi2, float(np.sqrt(np.mean(res[ws.static] ** 2))), t_ref_c)
+    rms = float(np.sqrt(np.mean(res[ws.static] ** 2)))
+    d_win = window_deletion_chi2(fit.jac, fit.fun, m.n)
+    dof = max(1, len(fit.fun) - fit.jac.shape[1])
+    return AccFit(tilt, k, b, c, r, w, ws.t_s, q, cov_main, chi2, rms, t_ref_c, d_win, dof)
 
 
 # A-priori spreads of the accelerometer's main parameters [roll, pitch, K (9), b (3)]: an arm's base is level to
@@ -475,6 +497,8 @@ class GyroFit:
     rms_sweep_rad_s: float
     sweep_scale_ppm: np.ndarray  # per sweep window: residual scale along its axis
     sweep_scale_std_ppm: np.ndarray
+    window_chi2: np.ndarray  # per window: χ² of its deletion over the three axes, ~ χ²(3) when it fits
+    dof: np.ndarray  # per axis, of the whitened problem
 
 
 def fit_gyro(
@@ -503,9 +527,11 @@ def fit_gyro(
             for a in range(3)
         ]
     )
-    params, w, covs, chi2 = np.zeros((3, 8)), np.zeros((n, 3)), [], []
+    params, w, covs, chi2, d_win, dof = np.zeros((3, 8)), np.zeros((n, 3)), [], [], np.zeros(n), []
     for a in range(3):
-        sol, cov, chi2_a = _gyro_axis(ws, x_fix, a, q[a])
+        sol, cov, chi2_a, d_a, dof_a = _gyro_axis(ws, x_fix, a, q[a])
+        d_win += d_a
+        dof.append(dof_a)
         params[a, idx] = sol[: len(idx)]
         w[:, a] = sol[len(idx) :]
         full = np.zeros((8, 8))
@@ -530,6 +556,8 @@ def fit_gyro(
         float(np.sqrt(np.mean(res[sw] ** 2))) if sw.any() else 0.0,
         scale,
         scale_std,
+        d_win,
+        np.array(dof),
     )
 
 
@@ -553,8 +581,9 @@ def _gyro_axis(ws: WindowStats, x_fix: np.ndarray, a: int, q: float):
             f"the session does not determine the gyro's response to turns about the flange's {missing} axis: no "
             f"sweep or move turns the device about it; the plan needs a sweep about {missing} as well"
         )
-    cov, chi2 = _cov(a_mat, a_mat @ sol - y)
-    return sol, cov, chi2
+    resid = a_mat @ sol - y
+    cov, chi2 = _cov(a_mat, resid)
+    return sol, cov, chi2, window_deletion_chi2(a_mat, resid, n, n_axes=1), max(1, len(y) - a_mat.shape[1])
 
 
 def _sweep_scales(ws: WindowStats, res: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -585,6 +614,8 @@ class MagFit:
     x: np.ndarray  # the fitted parameter vector
     chi2: float
     rms_ut: float
+    window_chi2: np.ndarray  # per window of its input (NaN where no magnetometer data), ~ χ²(3) when it fits
+    dof: int = 0
 
 
 def _field_dir(dip, decl) -> np.ndarray:
@@ -624,6 +655,8 @@ def fit_magnetometer(ws: WindowStats, tilt, settings: FullSettings) -> MagFit | 
     f_det = abs(np.linalg.det(k_unit)) ** (1.0 / 3.0)
     field = settings.field_ut if settings.field_ut is not None else f_det
     res = (pred_dirs(fit.x[0], fit.x[1]) @ k_unit.T + fit.x[11:14]) - m
+    d_win = np.full(len(ws.t_s), np.nan)
+    d_win[ok] = window_deletion_chi2(fit.jac, fit.fun, int(ok.sum()))
     return MagFit(
         k_unit / field,
         fit.x[11:14],
@@ -634,6 +667,8 @@ def fit_magnetometer(ws: WindowStats, tilt, settings: FullSettings) -> MagFit | 
         fit.x.copy(),
         chi2,
         float(np.sqrt(np.mean(res**2))),
+        d_win,
+        max(1, len(fit.fun) - len(fit.x)),
     )
 
 
@@ -659,6 +694,7 @@ class FullResult:
     r_sensor_to_flange: np.ndarray
     warnings: list = field(default_factory=list)
     gravity_m_s2: float = chips.STANDARD_GRAVITY_M_S2
+    dropped: np.ndarray | None = None  # bool per window of stats: left out of a fit as off the model
 
 
 def _sensor_cal(k_fl, bias, tempco, cov_k, cov_b, cov_c, r, r_cov_fun, t_ref_c, g_fl=None, cov_g=None, own_frame=False):
@@ -737,32 +773,110 @@ def _mag_cal(mag: MagFit, r_fb: np.ndarray, settings: FullSettings) -> MagCal:
     )
 
 
+# Whole windows that disagree with the model and the other windows (a bump, a pose the arm's log has wrong, a burst
+# of corrupt frames) are left out one at a time, the worst first, and the fit repeated. A window fails when its
+# deletion χ² (window_deletion_chi2), divided by the noise model's optimism s² (below), exceeds the χ²(3) level
+# that all n windows of a clean session pass together with probability 1 − OUTLIER_ALPHA (Bonferroni: each at
+# OUTLIER_ALPHA / n). s² = max(1, median d / median χ²(3)): a noise model that is optimistic everywhere (χ²/dof > 1)
+# would otherwise fail good windows; the median is what one or a few outliers do not move.
+OUTLIER_ALPHA = 0.01
+# More windows off the model than this is not a corrupt window but a model, a setup or noise at fault: refused.
+MAX_DROPPED_FRACTION = 0.1
+
+
+def _worst_window(d: np.ndarray):
+    """(index, d/s², limit, s²) of the worst window if it fails the test above, else None (NaN: not in this fit)."""
+    ok = np.isfinite(d)
+    n = int(ok.sum())
+    if n < 2:
+        return None
+    s2 = max(1.0, float(np.median(d[ok])) / chi2_dist.median(3))
+    limit = float(chi2_dist.isf(OUTLIER_ALPHA / n, 3))
+    i = int(np.nanargmax(d))
+    return (i, float(d[i]) / s2, limit, s2) if d[i] / s2 > limit else None
+
+
+def _fit_rejecting(fit_fn, ws: WindowStats, mask: np.ndarray, what: str):
+    """fit_fn(mask) on the windows of ws in mask, leaving out failing windows one by one: (fit, mask, notes)."""
+    mask, notes, n0 = mask.copy(), [], int(mask.sum())
+    while True:
+        fit = fit_fn(mask)
+        worst = None if fit is None else _worst_window(fit.window_chi2)
+        if worst is None:
+            return fit, mask, notes
+        i, stat, limit, s2 = worst
+        w = ws.windows[int(np.flatnonzero(mask)[i])]
+        if len(notes) + 1 > MAX_DROPPED_FRACTION * n0:
+            raise CalibrationError(
+                f"{what}: more than {MAX_DROPPED_FRACTION:.0%} of the {n0} windows disagree with the model (the "
+                f"next: '{w.name}', χ² {stat:.3g} > {limit:.1f}): not a corrupt window but the setup — check that the "
+                "device sits rigidly on the plate, that the arm's log and the device's samples are of one session, "
+                "and the noise (a shaking cell)"
+            )
+        scaled = f" after dividing by the fit's noise excess {s2:.2f}" if s2 > 1 else ""
+        notes.append(
+            f"{what}: window '{w.name}' ({w.kind}, {w.t0_s:.1f}–{w.t1_s:.1f} s) left out of the fit: it disagrees "
+            f"with the model and the other windows by χ² = {stat:.3g} (3 axes{scaled}), above {limit:.1f}, the level "
+            f"a window that fits exceeds with probability {OUTLIER_ALPHA:g}/{int(np.isfinite(fit.window_chi2).sum())}"
+            " (χ²(3), Bonferroni over the windows); a bump, a pose the log has wrong, or corrupt frames"
+        )
+        mask[int(np.flatnonzero(mask)[i])] = False
+
+
+def _sigma_scale_notes(what: str, chi2: float, dof: int) -> list:
+    """The statement that σ were scaled by √(χ²/dof), when the excess is more than chance (1 % level)."""
+    if chi2 <= 1.0 or chi2 * dof <= chi2_dist.isf(0.01, dof):
+        return []
+    return [
+        f"{what}: χ²/dof = {chi2:.2f} over {dof} degrees of freedom (1 % level {chi2_dist.isf(0.01, dof) / dof:.2f}): "
+        f"the noise model is optimistic, so its σ are scaled up by √(χ²/dof) = {math.sqrt(chi2):.2f}"
+    ]
+
+
 def solve_full(session: Session, seg: Segmentation, settings: FullSettings = FullSettings()) -> FullResult:
     """The full method on a segmented session."""
     ws_all = window_stats(session, seg, settings)
     fit_mask = ~ws_all.holdout
-    st = ws_all.subset(fit_mask & ws_all.static)
     warnings = list(seg.warnings)
     t_ref = float(np.mean(ws_all.subset(fit_mask).temp_c))
     temp_range = float(np.ptp(ws_all.subset(fit_mask).temp_c))
     fit_tempco = temp_range >= settings.min_temp_range_c
     if not fit_tempco:
         warnings.append(f"the temperature changed by {temp_range:.2f} °C only: temperature coefficients not fitted (0)")
-    acc_ws = ws_all.subset(fit_mask & (ws_all.static | (ws_all.sweep & settings.acc_from_sweeps)))
-    acc = fit_accelerometer(acc_ws, settings, t_ref, fit_tempco)
-    gw = ws_all.subset(fit_mask)
-    f_fl = _calibrated_force(acc, gw)
-    fit_g = _g_identifiable(f_fl[gw.static], settings.gravity_m_s2)
+    acc_mask0 = fit_mask & (ws_all.static | (ws_all.sweep & settings.acc_from_sweeps))
+    acc, acc_mask, notes = _fit_rejecting(
+        lambda m: fit_accelerometer(ws_all.subset(m), settings, t_ref, fit_tempco), ws_all, acc_mask0, "accelerometer"
+    )
+    warnings += [n + " (the gyro leaves it out too: its f̂ there is not to be trusted)" for n in notes]
+    warnings += _sigma_scale_notes("accelerometer", acc.chi2, acc.dof)
+    # A window the accelerometer left out has no trustworthy f̂ (the g-sensitivity's input): the gyro leaves it too.
+    g_mask0 = fit_mask & ~(acc_mask0 & ~acc_mask)
+    f_fl = _calibrated_force(acc, ws_all)
+    fit_g = _g_identifiable(f_fl[g_mask0 & ws_all.static], settings.gravity_m_s2)
     if not fit_g:
         warnings.append("the static poses do not span three gravity directions: gyro g-sensitivity not fitted (0)")
-    gyr = fit_gyro(gw, f_fl, settings, t_ref, fit_tempco, fit_g)
-    mag = fit_magnetometer(st, acc.tilt, settings)
+    gyr, g_mask, notes = _fit_rejecting(
+        lambda m: fit_gyro(ws_all.subset(m), f_fl[m], settings, t_ref, fit_tempco, fit_g), ws_all, g_mask0, "gyro"
+    )
+    warnings += notes
+    for a in range(3):
+        warnings += _sigma_scale_notes(f"gyro {'xyz'[a]}", float(gyr.chi2[a]), int(gyr.dof[a]))
+    gw = ws_all.subset(g_mask)
+    mag, mag_mask, notes = _fit_rejecting(
+        lambda m: fit_magnetometer(ws_all.subset(m), acc.tilt, settings),
+        ws_all,
+        fit_mask & ws_all.static,
+        "magnetometer",
+    )
     if mag is None:
         warnings.append("no magnetometer data in the static poses: magnetometer not calibrated")
+    else:
+        warnings += notes + _sigma_scale_notes("magnetometer", mag.chi2, mag.dof)
     warnings += _gyro_linearity_warnings(gw, gyr)
     r_fb = sensor_frame(acc.k_fl)
-    cal = _calibration(session, seg, settings, acc, gyr, mag, r_fb, ws_all, warnings, fit_g)
-    return FullResult(cal, acc, gyr, mag, ws_all, r_fb, warnings, settings.gravity_m_s2)
+    dropped = (acc_mask0 & ~acc_mask) | (g_mask0 & ~g_mask) | (fit_mask & ws_all.static & ~mag_mask)
+    cal = _calibration(session, seg, settings, acc, gyr, mag, r_fb, ws_all, gw, warnings, fit_g, dropped)
+    return FullResult(cal, acc, gyr, mag, ws_all, r_fb, warnings, settings.gravity_m_s2, dropped)
 
 
 def _calibrated_force(acc: AccFit, ws: WindowStats) -> np.ndarray:
@@ -857,7 +971,7 @@ def _rms(x) -> float:
     return float(np.sqrt(np.mean(np.asarray(x, dtype=float) ** 2)))
 
 
-def _calibration(session, seg, settings, acc, gyr, mag, r_fb, ws_all, warnings, fit_g) -> Calibration:
+def _calibration(session, seg, settings, acc, gyr, mag, r_fb, ws_all, gw, warnings, fit_g, dropped) -> Calibration:
     frame_cov = _frame_cov_fun(acc)
     acc_cal = _sensor_cal(
         acc.k_fl,
@@ -878,7 +992,7 @@ def _calibration(session, seg, settings, acc, gyr, mag, r_fb, ws_all, warnings, 
     r_cov = _propagate(
         lambda x: rotation_angles(sensor_frame(x.reshape(3, 3)) @ r_fb.T), acc.k_fl.ravel(), acc.cov[2:11, 2:11]
     )
-    noise = _noise(session, seg, acc_cal, gyr_cal, settings)
+    noise = _noise(session, seg, acc_cal, gyr_cal, settings, [w for w, d in zip(ws_all.windows, dropped) if d])
     residuals = {
         "acc_rms_m_s2": acc.rms_m_s2,
         "acc_chi2": acc.chi2,
@@ -891,7 +1005,8 @@ def _calibration(session, seg, settings, acc, gyr, mag, r_fb, ws_all, warnings, 
         "gyr_chi2": list(gyr.chi2),
         "clock_drift_ppm": seg.clock.drift_ppm,
         "clock_drift_std_ppm": seg.clock.drift_std_ppm,
-        **_linearity_metrics(ws_all.subset(~ws_all.holdout), gyr),
+        **_linearity_metrics(gw, gyr),
+        "windows_dropped": float(np.sum(dropped)),
     }
     if mag is not None:
         residuals.update(
@@ -921,10 +1036,10 @@ def _calibration(session, seg, settings, acc, gyr, mag, r_fb, ws_all, warnings, 
     )
 
 
-def _noise(session, seg, acc_cal, gyr_cal, settings) -> cm.NoiseModel:
-    """The noise model of the calibrated signals over all static windows (noise.noise_from_arrays)."""
+def _noise(session, seg, acc_cal, gyr_cal, settings, dropped) -> cm.NoiseModel:
+    """The noise model of the calibrated signals over the static windows the fits kept (noise.noise_from_arrays)."""
     acc, gyr, mag, temp = nominal_si(session)
-    rows = [w.rows for w in seg.statics if not w.holdout]
+    rows = [w.rows for w in seg.statics if not w.holdout and not any(w is d for d in dropped)]
     a = np.vstack([acc[r] for r in rows])
     t = np.concatenate([temp[r] for r in rows])
     a_cal = acc_cal.apply(a, t)
