@@ -223,6 +223,20 @@ def test_the_full_method_refuses_four_gravity_directions_saying_what_is_missing(
         solve_full_module.fit_accelerometer(ws, FullSettings(), float(np.mean(ws.temp_c)), False)
 
 
+def test_the_full_method_refuses_four_gravity_directions_even_with_sweeps_among_them(full_solution):
+    _model, _tilt, sol = full_solution
+    st = sol.full.stats
+    # issue 13: a fit from 4 gravity directions gave an 18 % scale error with σ 0.2 %. The first 21 windows of the
+    # mini plan without the +y pose: ±z, ±x poses, and the z and x sweeps (about the vertical: gravity stays along
+    # z or x; their centripetal force is 0.04 m/s², too little to pin K's y column)
+    up = np.einsum("wji,j->wi", st.r_mean, solve_full_module.E_Z)
+    keep = (np.arange(len(st.t_s)) < 21) & (st.static | st.sweep) & (np.abs(up[:, 1]) < 0.5) & ~st.holdout
+    ws = st.subset(keep)
+    assert ws.sweep.sum() == 4 and ws.static.sum() >= 9
+    with pytest.raises(CalibrationError, match=r"does not determine the accelerometer \(K\[0\]\[1\].*4 distinct"):
+        solve_full_module.fit_accelerometer(ws, FullSettings(), float(np.mean(ws.temp_c)), False)
+
+
 def test_the_full_method_refuses_a_session_without_turns_about_one_axis(full_solution):
     _model, _tilt, sol = full_solution
     st = sol.full.stats
@@ -291,3 +305,74 @@ def test_a_sweep_corrupt_for_the_gyro_alone_is_left_out_of_the_gyro_fit_and_name
     gt = model.gyr_truth(sol.full.acc.t_ref_c)
     _within(gyr.k_fl - gt.K, np.array([np.sqrt(np.diag(c[0:3, 0:3])) for c in gyr.cov]))
     _within(gyr.bias - gt.bias_rad_s, [math.sqrt(c[6, 6]) for c in gyr.cov])
+
+
+def coverage_plan() -> Plan:
+    """About 70 s at 50 Hz (4 s of CPU to simulate): mini_full_plan's poses, one 180° sweep each way per axis."""
+    q = np.array(plans.Q_Z_DOWN)
+    ups = [plans.AXES[a] for a in ("+z", "-z", "+x", "-x", "+y", "-y")]
+    ups += [np.array(d) / math.sqrt(3) for d in ((1, 1, 1), (1, -1, -1), (-1, 1, -1))]
+    statics = []
+    for k, up in enumerate(ups):
+        q = plans.pose_near_heading(up, k * plans.GOLDEN_ANGLE_RAD, q)
+        statics.append(Static(f"pose {k}", tuple(q), 1.0))
+    blocks = (
+        sweep_block("z", with_joint(plans.Q_Z_DOWN, 6, -90 * DEG), 6, [(70.0, 180.0)], 0.7)
+        + sweep_block("x", with_joint(plans.Q_X_UP, 4, -90 * DEG), 4, [(55.0, 180.0)], 0.7)
+        + sweep_block("y", with_joint(plans.Q_Y_DOWN, 4, -90 * DEG), 4, [(55.0, 180.0)], 0.7)
+    )
+    return Plan("coverage", "full", tuple(statics[:5] + blocks + statics[5:]), rate_hz=50)
+
+
+def _normalised_errors(seed: int) -> np.ndarray:
+    """(estimate − truth)/σ of every parameter the full method determines, on one random device (its bias random
+    walks on) with a random base tilt (±0.3°) and turned on the plate by up to 1°. The biases' truth is the
+    simulator's plus the walk's mean over the fit windows (the session's bias: docs/calibration.md)."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(seed)
+    model = DeviceModel.random(seed)
+    tilt = rng.uniform(-0.3, 0.3, 2) * DEG  # (roll, pitch)
+    mount = flange_mount()
+    mount[:3, :3] = Rotation.from_rotvec(rng.normal(size=3) / math.sqrt(3) * DEG).as_matrix()
+    cell = SimCell.create(seed=seed, base_tilt_rad=(tilt[1], tilt[0]), model=model)  # SimCell: (pitch, roll)
+    cell.world.mount_on_flange(mount)
+    sensor, walks = cell.device.sensor, []
+
+    def progress(_p):
+        walks.append((cell.world.now(), sensor.acc_bias_walk_m_s2, sensor.gyr_bias_walk_rad_s))
+
+    session = run_plan(cell.robot(), cell.device_link(), coverage_plan(), progress=progress)
+    res = solve_session(session).full
+    t_w = np.array([w[0] for w in walks])
+
+    def walk_mean(k, t_s):
+        v = np.array([w[k] for w in walks])
+        return np.array([np.interp(t_s, t_w, v[:, a]).mean() for a in range(3)])
+
+    k_frame = model.mounting_matrix().T @ mount[:3, :3].T  # the truth acts on board inputs, the fit on flange's
+    at, gt, mt = model.acc_truth(res.acc.t_ref_c), model.gyr_truth(res.acc.t_ref_c), model.mag_truth()
+    a_sd = np.sqrt(np.diag(res.acc.cov))
+    g_sd = np.array([np.sqrt(np.diag(c)) for c in res.gyr.cov])  # per axis: K row, G row, b, c
+    pairs = [
+        (res.acc.k_fl - at.K @ k_frame, a_sd[2:11]),
+        (res.acc.bias - at.bias_m_s2 - walk_mean(1, res.acc.walk_t), a_sd[11:14]),
+        (res.acc.tempco - np.array(model.accel.bias_tempco_m_s2_per_c), a_sd[14:17]),
+        (res.acc.tilt - tilt, a_sd[0:2]),
+        (res.gyr.k_fl - gt.K @ k_frame, g_sd[:, 0:3]),
+        (res.gyr.g_fl - gt.g_sensitivity @ k_frame, g_sd[:, 3:6]),
+        (res.gyr.bias - gt.bias_rad_s - walk_mean(2, res.gyr.walk_t), g_sd[:, 6]),
+        (res.gyr.tempco - np.array(model.gyro.bias_tempco_rad_s_per_c), g_sd[:, 7]),
+        (res.mag.hard_iron - mt.hard_iron_ut, np.sqrt(np.diag(res.mag.cov))[11:14]),
+    ]
+    err = np.concatenate([np.ravel(e) for e, _s in pairs])
+    sd = np.concatenate([np.ravel(s) for _e, s in pairs])
+    return err[sd > 0] / sd[sd > 0]  # σ = 0: not fitted (tempco over a small temperature range, G)
+
+
+def test_the_full_methods_uncertainties_cover_the_simulators_truth():
+    """≥ 95 % of |error|/σ ≤ 2 (a Gaussian: 95.4 %) over five devices, and no error beyond 5σ (odds 6e-7 each)."""
+    z = np.concatenate([_normalised_errors(seed) for seed in (301, 302, 303, 304, 305)])
+    inside = float(np.mean(np.abs(z) <= 2.0))
+    print(f"coverage: {100 * inside:.1f} % of {len(z)} within 2σ, rms {np.sqrt(np.mean(z**2)):.2f}")
+    assert inside >= 0.95 and np.max(np.abs(z)) < 5.0, (inside, np.round(np.sort(np.abs(z))[-8:], 2))
