@@ -203,6 +203,22 @@ def test_the_full_calibration_is_a_valid_file_whose_calibrated_gravity_is_one_g(
         assert abs(np.linalg.norm(f) - chips.STANDARD_GRAVITY_M_S2) < 5 * math.sqrt(np.max(st.acc_var[s]))
 
 
+def test_the_full_calibration_keeps_what_the_session_does_not_determine_nominal_with_the_data_sheets_sigma(
+    full_recording, full_solution
+):
+    _model, _tilt, session, _path = full_recording
+    assert not full_solution[2].calibration.kept_nominal  # the die warmed by ~1 °C: every parameter fitted
+    sol = solve_session(copy.deepcopy(session), full_settings=FullSettings(min_temp_range_c=5.0))
+    cal = sol.calibration
+    tempco = [f"{k}.tempco[{i}]" for k in ("acc", "gyr") for i in range(3)]
+    assert cal.kept_nominal == tempco and not set(tempco) & set(cal.determined)
+    assert {"acc.matrix[0][1]", "acc.bias[2]", "gyr.matrix[2][2]", "gyr.g_sensitivity[1][0]"} <= set(cal.determined)
+    np.testing.assert_array_equal(cal.acc.tempco, 0.0)
+    np.testing.assert_allclose(cal.acc.tempco_std, 4.5e-3 * chips.STANDARD_GRAVITY_M_S2)  # ADXL345: ±4.5 mg/°C
+    np.testing.assert_allclose(cal.gyr.tempco_std, math.radians(0.32))  # ITG-3200: ±40 °/s over 125 °C
+    assert calfile.loads(calfile.dumps(cal)) == cal
+
+
 def test_a_linear_gyro_shows_no_significant_asymmetry_or_rate_dependence(full_solution):
     _model, _tilt, sol = full_solution
     r = sol.calibration.residuals

@@ -19,6 +19,7 @@ in the flange's. Matrices are then K·R (flange → sensor inputs). docs/calibra
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -876,6 +877,7 @@ def solve_full(session: Session, seg: Segmentation, settings: FullSettings = Ful
     r_fb = sensor_frame(acc.k_fl)
     dropped = (acc_mask0 & ~acc_mask) | (g_mask0 & ~g_mask) | (fit_mask & ws_all.static & ~mag_mask)
     cal = _calibration(session, seg, settings, acc, gyr, mag, r_fb, ws_all, gw, warnings, fit_g, dropped)
+    cal = _kept_nominal(cal, fit_tempco, fit_g)
     return FullResult(cal, acc, gyr, mag, ws_all, r_fb, warnings, settings.gravity_m_s2, dropped)
 
 
@@ -1034,6 +1036,33 @@ def _calibration(session, seg, settings, acc, gyr, mag, r_fb, ws_all, gw, warnin
         validation=_validation(acc, gyr, mag, ws_all, settings),
         warnings=warnings,
     )
+
+
+def _kept_nominal(cal: Calibration, fit_tempco: bool, fit_g: bool) -> Calibration:
+    """checks.py's rule for what the session does not determine: the nominal value (0) with σ = the data sheet's
+    tolerance, listed in `kept_nominal`; every fitted parameter in `determined`. What the full method needs (K, b, the
+    tilt) it refuses without (_require_acc_determined, _gyro_axis); the temperature coefficients (a temperature range
+    below min_temp_range_c) and G (gravity along fewer than three directions) are what it can go without."""
+
+    def names(key, what):
+        return checks.parameter_names(key, what, [(i, j) for i in range(3) for j in range(3)])
+
+    det = names("acc", "matrix") + checks.parameter_names("acc", "bias", range(3))
+    det += names("gyr", "matrix") + checks.parameter_names("gyr", "bias", range(3))
+    kept, acc, gyr = [], cal.acc, cal.gyr
+    tempco = checks.parameter_names("acc", "tempco", range(3)) + checks.parameter_names("gyr", "tempco", range(3))
+    if fit_tempco:
+        det += tempco
+    else:
+        kept += tempco
+        acc = dataclasses.replace(acc, tempco_std=np.full(3, checks.ACC_PRIOR.tempco_tol))
+        gyr = dataclasses.replace(gyr, tempco_std=np.full(3, checks.GYR_PRIOR.tempco_tol))
+    if fit_g:
+        det += names("gyr", "g_sensitivity")
+    else:
+        kept += names("gyr", "g_sensitivity")
+        gyr = dataclasses.replace(gyr, g_sensitivity_std=np.full((3, 3), checks.GYR_PRIOR.g_sens_tol))
+    return cal.replace(acc=acc, gyr=gyr, determined=det, kept_nominal=kept)
 
 
 def _noise(session, seg, acc_cal, gyr_cal, settings, dropped) -> cm.NoiseModel:
