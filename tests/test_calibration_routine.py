@@ -128,6 +128,22 @@ def test_solve_recording_gives_the_live_calibration(recorded):
     assert np.array_equal(stored.log_q_rad, session.log_q_rad)
 
 
+def test_a_truncated_calibration_recording_reads_up_to_the_damage_and_says_so(recorded, tmp_path):
+    # issue 12 #7 for calibration recordings: a routine killed mid-session leaves a file without its end; reading
+    # it again gives the samples up to the last intact chunk, with a warning, not a traceback
+    from imuarm.record import RecordingWarning
+
+    _cell, session, path = recorded
+    cut = tmp_path / "cut.mcap"
+    data = path.read_bytes()
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    with pytest.warns(RecordingWarning, match="not finished|damaged"):
+        stored = read_session(cut)
+    n = len(stored.samples.t_dev_s)
+    assert 0 < n < len(session.samples.t_dev_s)
+    assert np.array_equal(stored.samples.t_dev_s, session.samples.t_dev_s[:n])  # the first part, unchanged
+
+
 def test_the_device_clock_is_aligned_to_the_controller_clock_to_a_fraction_of_a_millisecond(recorded):
     cell, session, _path = recorded
     clock = segment_session(session).clock

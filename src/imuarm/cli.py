@@ -69,10 +69,15 @@ def cmd_record(args) -> int:
         if args.rate:
             link.set_rate(args.rate)
         link.start_stream()
-        n = sum(1 for _ in link.samples(duration_s=args.seconds))
+        n, how = 0, f"in {args.seconds} s"
+        try:
+            for _ in link.samples(duration_s=args.seconds):
+                n += 1
+        except KeyboardInterrupt:  # Ctrl-C ends the recording early: the stream is stopped and the file finished
+            how = "until Ctrl-C"
         link.stop_stream()
     link.close()
-    print(f"recorded {n} samples in {args.seconds} s to {args.out}")
+    print(f"recorded {n} samples {how} to {args.out}")
     print(_stats_line(link.stats.as_dict()))
     return 0
 

@@ -23,10 +23,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from mcap.reader import make_reader
+
 
 from imuarm.calibration.plans import Plan
-from imuarm.record import TOPIC_SAMPLE
+from imuarm.record import TOPIC_SAMPLE, read_recording
 
 TOPIC_PLAN = "/calibration/plan"
 TOPIC_DEVICE = "/calibration/device"
@@ -169,14 +169,11 @@ def read_session(path, plan: Plan | None = None) -> Session:
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no such recording: {path}")
-    msgs: dict[str, list] = {t: [] for t in TOPICS + (TOPIC_SAMPLE,)}
-    with open(path, "rb") as f:
-        reader = make_reader(f)
-        summary = reader.get_summary()
-        has_chunks = summary is not None and any(c.topic == TOPIC_SAMPLES for c in summary.channels.values())
-        topics = list(TOPICS) if has_chunks else list(TOPICS) + [TOPIC_SAMPLE]
-        for _schema, channel, message in reader.iter_messages(topics=topics):
-            msgs[channel.topic].append(json.loads(message.data))
+    # the recovering reader: a recording of a routine that was killed or stopped early reads up to its last
+    # intact chunk, with a RecordingWarning saying what was lost (docs/recording.md)
+    rec = read_recording(path, topics=list(TOPICS) + [TOPIC_SAMPLE])
+    msgs: dict[str, list] = {t: [json.loads(data) for _t, data in rec.messages.get(t, [])] for t in TOPICS}
+    msgs[TOPIC_SAMPLE] = [] if msgs[TOPIC_SAMPLES] else [json.loads(d) for _t, d in rec.messages.get(TOPIC_SAMPLE, [])]
     if not msgs[TOPIC_PLAN] and plan is None:
         raise ValueError(
             f"{path}: no calibration plan in this recording: it was not made by `imuarm calibrate` "
