@@ -97,6 +97,7 @@ def test_a_killed_imuarm_teleop_leaves_a_recording_decode_reads_up_to_its_last_s
             rt.port_path,
             "--robot",
             f"127.0.0.1:{rt.server.port}",
+            "--nominal",  # the recording is what this is about, not whether it engages
             "--engage",
             "--seconds",
             "60",
