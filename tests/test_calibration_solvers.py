@@ -64,6 +64,22 @@ def seed_session():
     return model, session
 
 
+@pytest.mark.parametrize(
+    "sensor, factor, message",
+    [("acc", 8, "accelerometer: scale"), ("gyr", -1, "gyro: its axes come out left-handed")],
+)
+def test_the_seed_method_refuses_a_result_no_chip_could_give(seed_session, sensor, factor, message):
+    # issue 13 #1, the seed solver too: counts at 8× the data sheet's scale (an MPU-9250's 2048 LSB/g read as the
+    # ADXL345's 256) or an inverted gyro give a calibration that fits its own data but no Sensor Stick; refused
+    from imuarm.calibration.checks import ImplausibleCalibration
+
+    _model, session = seed_session
+    bad = copy.deepcopy(session)
+    setattr(bad.samples, sensor, getattr(bad.samples, sensor) * factor)
+    with pytest.raises(ImplausibleCalibration, match=message):
+        solve_session(bad)
+
+
 def test_the_seed_method_recovers_a_noise_free_devices_offsets_and_gains_in_counts(seed_session):
     _model, session = seed_session
     sol = solve_session(session)

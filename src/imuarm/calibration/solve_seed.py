@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from imuarm.calibration import checks
 from imuarm.calibration import model as cm
 from imuarm.calibration.model import Calibration, SensorCal
 from imuarm.calibration.noise import YAW_VARIANCE_DEFAULT_RAD2, noise_from_arrays
@@ -104,7 +105,9 @@ def solve_seed(session: Session, seg: Segmentation, settings: SeedSettings = See
     # R: the report's sample variances of the processed observations, at rest with Z up
     a_cal = acc_cal.apply(acc_si[pz.rows])
     g_cal = gyr_cal.apply(gyr_si[pz.rows])
-    warnings = []
+    # physics and the data sheets: a wrong count scale, an inverted axis or an offset no chip has stops here
+    warnings = checks.check_triad(acc_cal.matrix, acc_cal.bias, checks.ACC_PRIOR)
+    warnings += checks.check_triad(gyr_cal.matrix, gyr_cal.bias, checks.GYR_PRIOR)
     try:
         noise, _curves = noise_from_arrays(
             a_cal, g_cal, float(session.plan.rate_hz), yaw_var_rad2=settings.yaw_var_rad2
