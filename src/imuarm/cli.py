@@ -307,11 +307,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     q = sub.add_parser(
         "calibrate",
-        help="calibrate the handheld: on the arm (--plan seed|full), from a recording, "
-        "or hand-held (--plan tumble --input TABLE)",
+        help="calibrate the handheld: on the arm (--plan seed|full), from a recording, hand-held "
+        "(--plan tumble --input TABLE), or from any arm's pose log (--plan robot-log --input F ...)",
         description="Calibrate the handheld: run a plan on the arm (--plan seed|full), solve a "
-        "recording of one again (--from-recording), or calibrate it hand-held from a "
-        "table (--plan tumble --input TABLE). Each plan's options are in its group below.",
+        "recording of one again (--from-recording), calibrate it hand-held from a table (--plan tumble "
+        "--input TABLE), or from a log of an IMU on any arm with the tool's orientation per row (--plan robot-log "
+        "--input F1 --input F2 ...). Each plan's options are in its group below.",
     )
     from imuarm.calibration import cli as calcli
 
