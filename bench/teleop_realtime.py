@@ -99,16 +99,22 @@ class Keyboard:
                 pass
 
 
-def teleop_child(
-    rt, tmp: Path, seconds: float, name: str, keyboard=None, cell=None
-) -> tuple[subprocess.Popen, Path, Path]:
-    """`imuarm teleop --engage` as a child on the served cell, calibrated with the cell's own device model (engaging
-    needs an attitude the filter trusts: docs/safety.md §3)."""
+def calibration_file(cell: SimCell, tmp: Path, name: str) -> Path:
+    """The cell's own device model as a calibration file for the teleop child (engaging needs an attitude the filter
+    trusts: docs/safety.md §3). Written before the cell is served: the loop's first deadline starts then."""
     from imuarm.calibration import file as calfile
     from imuarm.demo.cell import truth_calibration
 
-    rec, screens, cal = tmp / f"{name}.mcap", tmp / f"{name}.screens", tmp / f"{name}-calibration.yaml"
-    calfile.save(truth_calibration(cell), cal)
+    path = tmp / f"{name}-calibration.yaml"
+    calfile.save(truth_calibration(cell), path)
+    return path
+
+
+def teleop_child(
+    rt, tmp: Path, seconds: float, name: str, keyboard=None, cal: Path | None = None
+) -> tuple[subprocess.Popen, Path, Path]:
+    """`imuarm teleop --engage --calibration cal` as a child on the served cell."""
+    rec, screens = tmp / f"{name}.mcap", tmp / f"{name}.screens"
     proc = subprocess.Popen(
         [
             sys.executable,
@@ -180,11 +186,12 @@ def reversing_roll(start, t0_s: float, seconds: float) -> ScriptedMotion:
 def stream_run(seconds: float, seed: int, tmp: Path) -> dict:
     cell = SimCell.create(seed=seed)
     ctrl = Controller(cell)
+    cal = calibration_file(cell, tmp, "stream")
     rt = cell.serve(port=0, monitor_port=0, pty_link=str(tmp / "dev-stream"))
     try:
         on_step, given = when_engaged(cell, ctrl, lambda start, t0: reversing_roll(start, t0, seconds))
         keys = Keyboard()
-        proc, rec, screens = teleop_child(rt, tmp, seconds + 30.0, "stream", keys, cell)  # quit by key after the script
+        proc, rec, screens = teleop_child(rt, tmp, seconds + 30.0, "stream", keys, cal)  # quit by key after the script
         t_end = [None]
 
         def step() -> None:
@@ -221,6 +228,7 @@ def stale_run(target_mm_s: float, seed: int, tmp: Path) -> dict:
     cfg = TeleopConfig()
     cell = SimCell.create(seed=seed)
     ctrl = Controller(cell)
+    cal = calibration_file(cell, tmp, f"stale-{target_mm_s:.0f}")
     rt = cell.serve(port=0, monitor_port=0, pty_link=str(tmp / f"dev-{target_mm_s:.0f}"))
     rows = []  # (wall, |v| mm/s, TCP position m, simulated time) at every tick around the silence
     angle = min(target_mm_s / (cfg.max_speed_m_s * 1e3), 1.0) * cfg.full_speed_angle_rad
@@ -236,7 +244,7 @@ def stale_run(target_mm_s: float, seed: int, tmp: Path) -> dict:
     try:
         on_engaged, given = when_engaged(cell, ctrl, tilt)
         offset = rt.sim_time() - time.monotonic()  # simulated − wall (speed 1)
-        proc, rec, screens = teleop_child(rt, tmp, 120.0, "stale", keys, cell)
+        proc, rec, screens = teleop_child(rt, tmp, 120.0, "stale", keys, cal)
         state = {"t_silence": math.inf, "silenced": False, "quit": False}
 
         def on_step() -> None:
