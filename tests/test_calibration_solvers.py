@@ -159,6 +159,19 @@ def full_solution(full_recording):
     return model, tilt, solve_session(copy.deepcopy(session))
 
 
+def test_the_full_solver_refuses_a_result_no_chip_could_give(full_recording):
+    # issue 13 #1, the full solver too: accelerometer counts at twice the data sheet's scale fit their own data with
+    # K ≈ 2; no Sensor Stick has that, so it is refused naming the cause instead of written. (A gyro at the wrong scale
+    # is refused earlier, by the segmenter: each sweep must show the commanded rate.)
+    from imuarm.calibration.checks import ImplausibleCalibration
+
+    _model, _tilt, session, _path = full_recording
+    bad = copy.deepcopy(session)
+    bad.samples.acc = bad.samples.acc * 2
+    with pytest.raises(ImplausibleCalibration, match="accelerometer: scale"):
+        solve_session(bad)
+
+
 def test_solving_the_full_recording_gives_the_live_calibration(full_recording, full_solution):
     _model, _tilt, _session, path = full_recording
     live = full_solution[2].calibration

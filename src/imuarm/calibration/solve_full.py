@@ -991,6 +991,10 @@ def _calibration(session, seg, settings, acc, gyr, mag, r_fb, ws_all, gw, warnin
     gyr_cal = _sensor_cal(
         gyr.k_fl, gyr.bias, gyr.tempco, ck, cb, cc, r_fb, frame_cov, acc.t_ref_c, g_fl=gyr.g_fl, cov_g=cg
     )
+    # physics and the data sheets: a fit that converged to what no chip gives (a wrong count scale, an inverted axis)
+    # is refused, naming the likely cause (checks.check_triad), rather than written
+    warnings += checks.check_triad(acc_cal.matrix, acc_cal.bias, checks.ACC_PRIOR)
+    warnings += checks.check_triad(gyr_cal.matrix, gyr_cal.bias, checks.GYR_PRIOR)
     r_cov = _propagate(
         lambda x: rotation_angles(sensor_frame(x.reshape(3, 3)) @ r_fb.T), acc.k_fl.ravel(), acc.cov[2:11, 2:11]
     )
