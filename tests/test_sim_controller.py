@@ -159,3 +159,45 @@ def test_go_refuses_turn_flags_and_repeated_groups(cell):
         with pytest.raises(RobotError) as err:
             client.go_pose(world.arm.commanded_target(), flags)
         assert err.value.code == ErrCode.BAD_FIELD
+
+
+def _replies(program):
+    """The replies queued since the last call, as (seq, fields)."""
+    out = [line.rstrip("\r\n").split(",") for line in program.outbox]
+    program.outbox.clear()
+    return [(int(f[0]), f[1:]) for f in out]
+
+
+def test_a_stop_during_a_wait_acts_at_once_and_replies_stay_in_request_order(cell):
+    # docs/controller-protocol.md §2 (replies in request order; STOP and MOTOR,OFF act at once during a WAIT), as
+    # the SPEL+ program's HoldLine (controller/spel/README.md, "Differences", WAIT)
+    _, program, world = cell
+    program.handle_line("1,GOJ,90,0,0,0,-90,0", world.now())  # several seconds at the default SPEEDJ
+    world.advance(world.now() + 0.5)
+    program.handle_line("2,WAIT,30", world.now())
+    program.handle_line("3,STATUS", world.now())
+    world.advance(world.now() + 0.1)
+    assert [seq for seq, _ in _replies(program)] == [1]  # STATUS waits behind WAIT
+    program.handle_line("4,STOP", world.now())
+    t_stop = world.now()
+    assert program.state == "STOPPING"  # at once, not once the GOJ has ended
+    while program.state != "IDLE":
+        world.advance(world.now() + 0.01)
+    assert world.now() - t_stop < 1.0 and abs(world.arm.state.q_rad[0]) < np.radians(45.0)
+    world.advance(world.now() + 0.05)
+    replies = _replies(program)
+    assert [seq for seq, _ in replies] == [2, 3, 4]
+    assert replies[0][1] == ["OK", "IDLE"] and replies[1][1][1] == "IDLE" and replies[2][1] == ["OK"]
+
+
+def test_motor_off_during_a_wait_brakes_at_once_and_wait_answers_off(cell):
+    _, program, world = cell
+    program.handle_line("1,GOJ,90,0,0,0,-90,0", world.now())
+    world.advance(world.now() + 0.5)
+    program.handle_line("2,WAIT,30", world.now())
+    program.handle_line("3,TIME", world.now())
+    program.handle_line("4,MOTOR,OFF", world.now())
+    assert program.state == "OFF" and not world.arm.state.moving
+    world.advance(world.now() + 0.05)
+    replies = _replies(program)
+    assert [seq for seq, _ in replies] == [1, 2, 3, 4] and replies[1][1] == ["OK", "OFF"]

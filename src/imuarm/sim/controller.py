@@ -83,7 +83,8 @@ class ControllerProgram:
         self.logging = False
         self._log_total = 0  # entries logged since LOG,START (indices of LOGGET count from there)
         self._next_log_s = t0_s
-        self._waits: list[tuple[int, float]] = []  # (seq, deadline) of WAITs not answered yet
+        self._waits: list[tuple[int, float]] = []  # (seq, deadline) of the WAIT not answered yet
+        self._held: list[str] = []  # request lines read while a WAIT is pending: they run after its reply
         self._after_stop = "IDLE"  # the state once the arm is at rest: IDLE, or ERROR after a fault
         self._t_s = t0_s
         self.greeted = False  # this connection said HELLO: until then only QUERIES are served
@@ -96,8 +97,39 @@ class ControllerProgram:
     # ---- requests --------------------------------------------------------------------------------------------
 
     def handle_line(self, line: str, t_s: float) -> None:
-        """Execute one request line (if it is entirely valid) and queue its reply; never raises."""
+        """Execute one request line (if it is entirely valid) and queue its reply; never raises.
+
+        While a WAIT is pending the line is kept and runs after WAIT's reply, so replies stay in request order
+        (docs/controller-protocol.md §2); a STOP or MOTOR,OFF among the kept lines also acts at once, as the SPEL+
+        program's HoldLine does (both are harmless when they run again in their turn).
+        """
         self._t_s = t_s
+        if self._waits:
+            self._held.append(line)
+            self._act_at_once(line, t_s)
+            return
+        self._run_line(line, t_s)
+
+    def _act_at_once(self, line: str, t_s: float) -> None:
+        """A STOP or MOTOR,OFF read during a WAIT: stop (or brake) the arm now, not when WAIT has been answered."""
+        try:
+            req = cp.parse_request(line)
+        except ProtocolError:
+            return  # answered (refused) in its turn
+        if req.command == "STOP" and self.state in ("MOVING", "STREAMING"):
+            self._stop("CMD", t_s)
+        elif req.command == "MOTOR" and req.args == ("OFF",):
+            self.arm.halt()
+            self.stream, self.state = None, "OFF"
+            self._answer_waits("OFF")
+            self._run_held(t_s)
+
+    def _run_held(self, t_s: float) -> None:
+        """Run the lines kept during a WAIT, oldest first; a kept WAIT that pends keeps the rest."""
+        while self._held and not self._waits:
+            self._run_line(self._held.pop(0), t_s)
+
+    def _run_line(self, line: str, t_s: float) -> None:
         try:
             self._handle(line, t_s)
         except Exception as exc:  # noqa: BLE001 - a bug must not end the controller: answer, report, stay safe
@@ -370,6 +402,7 @@ class ControllerProgram:
     def connect(self, t_s: float) -> None:
         """A new command connection: it must say HELLO before anything but a query (ERR 15)."""
         self.greeted = False
+        self._waits, self._held = [], []
 
     def disconnect(self, t_s: float) -> None:
         """The command connection dropped: stop the arm (reason LINK), then Power Low once it is at rest.
@@ -377,7 +410,7 @@ class ControllerProgram:
         As the SPEL+ program does. The motors stay on (turning them off mid-stop would be a category 0 stop), but
         no later connection inherits Power High or a previous host's speeds: it gets what POWER,LOW gives.
         """
-        self._waits = []
+        self._waits, self._held = [], []
         self.greeted = False
         if self.state in ("MOVING", "STREAMING"):
             self._stop("LINK", t_s)
@@ -485,10 +518,12 @@ class ControllerProgram:
             return
         if self.state in ("IDLE", "ERROR", "OFF"):
             self._answer_waits(self.state)
+            self._run_held(t_s)
             return
         for seq, deadline in [w for w in self._waits if w[1] <= t_s]:
             self.outbox.append(cp.format_err(seq, ErrCode.WAIT_TIMEOUT, "the arm did not come to rest in time"))
         self._waits = [w for w in self._waits if w[1] > t_s]
+        self._run_held(t_s)
 
     def monitor_line(self, t_s: float) -> str:
         return ",".join(["MON", fmt(t_s), *(fmt(v) for v in self.status_values(measured=True))]) + "\r\n"
