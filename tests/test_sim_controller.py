@@ -201,3 +201,33 @@ def test_motor_off_during_a_wait_brakes_at_once_and_wait_answers_off(cell):
     world.advance(world.now() + 0.05)
     replies = _replies(program)
     assert [seq for seq, _ in replies] == [1, 2, 3, 4] and replies[1][1] == ["OK", "OFF"]
+
+
+def _min_speed_between(client, world, first, second):
+    """Queue MOVE first,CP then `second` (a callable); the least TCP speed between 20 % and 80 % of the whole run."""
+    client.move(first, cp_blend=True)
+    second()
+    t, v = [], []
+    while world.arm.state.moving:
+        world.advance(world.now() + 0.002)
+        t.append(world.now())
+        v.append(np.linalg.norm(world.arm.state.tcp_vel_m_s))
+    t, v = np.array(t), np.array(v)
+    mid = (t > t[0] + 0.2 * (t[-1] - t[0])) & (t < t[0] + 0.8 * (t[-1] - t[0]))
+    return v[mid].min()
+
+
+def test_only_a_move_blends_into_a_move_cp_a_point_to_point_motion_starts_from_rest(cell):
+    # SPEL+ ref. p250: a CP motion followed by a PTP motion decelerates fully; docs/controller-protocol.md, MOVE row
+    client, _, world = cell
+    p = world.arm.commanded_target()
+    a, b = p.copy(), p.copy()
+    a[:3, 3] += (0.05, 0.0, 0.0)
+    b[:3, 3] += (0.10, 0.0, 0.0)
+    assert _min_speed_between(client, world, a, lambda: client.move(b)) > 0.02  # MOVE → MOVE blends
+    back_a, back_b = a.copy(), p.copy()
+    back_a[:3, 3] = b[:3, 3] - (0.05, 0.0, 0.0)
+    assert _min_speed_between(client, world, back_a, lambda: client.go_pose(back_b)) < 1e-6  # MOVE,CP → GO
+    assert _min_speed_between(client, world, a, lambda: client.go_joints(READY_Q_RAD)) < 1e-6  # → GOJ
+    sweep = lambda: client.sweep(1, np.radians(20.0), np.radians(30.0))  # noqa: E731
+    assert _min_speed_between(client, world, a, sweep) < 1e-6  # → SWEEP
