@@ -97,10 +97,14 @@ def test_streaming_into_the_workspace_wall_stops_at_the_last_good_target(cell):
     client.workspace(p0 - 0.3, p0 + (0.02, 0.3, 0.3))
     with pytest.raises(RobotError) as err:  # the stream keeps asking; once the wall is hit, VEL is refused
         _stream(client, world, (0.1, 0.0, 0.0), 1.0)
-    assert err.value.code == 21
+    assert err.value.code == ErrCode.MOVING  # STOPPING, also after a fault → ERR,24 (docs/controller-protocol.md §4)
+    assert program.state == "STOPPING"
     client.wait(5.0)
     assert (program.state, program.error, program.stop_reason) == ("ERROR", 31, "WORKSPACE")
     assert world.arm.state.tcp_pose[0, 3] <= p0[0] + 0.02 + 1e-9
+    with pytest.raises(RobotError) as err:  # at rest in ERROR: 21
+        client.vel((0.1, 0.0, 0.0))
+    assert err.value.code == ErrCode.ERROR_STATE
 
 
 def test_motion_log_of_a_sweep_shows_the_commanded_rate(cell):

@@ -242,7 +242,8 @@ def test_error_state_needs_reset_before_motion(robot):
         while time.monotonic() < deadline:
             robot.vel((0.05, 0.0, 0.0))
             time.sleep(0.05)
-    assert err.value.code == cp.ErrCode.ERROR_STATE
+    # STOPPING, also after a fault → ERR,24; at rest in ERROR → ERR,21 (docs/controller-protocol.md §2, §4)
+    assert err.value.code in (cp.ErrCode.MOVING, cp.ErrCode.ERROR_STATE)
     robot.wait(5.0)
     st = robot.status()
     assert (st.state, st.error, st.stop_reason) == ("ERROR", cp.ErrCode.WORKSPACE, "WORKSPACE")

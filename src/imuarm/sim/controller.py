@@ -176,7 +176,7 @@ class ControllerProgram:
     def _require_motion_allowed(self, streaming_ok: bool = False) -> None:
         if self.state == "OFF":
             raise ProtocolError(ErrCode.MOTORS_OFF, "motors are off: send MOTOR,ON")
-        if self.state == "ERROR" or (self.state == "STOPPING" and self._after_stop == "ERROR"):
+        if self.state == "ERROR":  # STOPPING, also after a fault, is not ERROR: 24 below, as the SPEL+ program
             raise ProtocolError(ErrCode.ERROR_STATE, f"in error state (code {self.error}): send RESET")
         if self.state in ("STREAMING", "STOPPING") and not streaming_ok:
             raise ProtocolError(ErrCode.MOVING, f"not allowed while {self.state}")
