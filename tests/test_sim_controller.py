@@ -235,3 +235,15 @@ def test_only_a_move_blends_into_a_move_cp_a_point_to_point_motion_starts_from_r
     assert _min_speed_between(client, world, a, lambda: client.go_joints(READY_Q_RAD)) < 1e-6  # → GOJ
     sweep = lambda: client.sweep(1, np.radians(20.0), np.radians(30.0))  # noqa: E731
     assert _min_speed_between(client, world, a, sweep) < 1e-6  # → SWEEP
+
+
+def test_logget_refuses_a_fractional_or_out_of_range_first_index(cell):
+    # docs/controller-protocol.md, LOGGET row: the first index is an integer 0..999999, a fraction is ERR,13
+    client, _, world = cell
+    client.log_start()
+    world.advance(world.now() + 0.5)
+    for first in ("3.5", "0.1", "-1", "1000000"):
+        with pytest.raises(RobotError) as err:
+            client.request("LOGGET", first, 2)
+        assert err.value.code == ErrCode.BAD_FIELD
+    assert int(client.request("LOGGET", "3", 2)[1]) == 2
