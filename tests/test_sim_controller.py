@@ -247,3 +247,15 @@ def test_logget_refuses_a_fractional_or_out_of_range_first_index(cell):
             client.request("LOGGET", first, 2)
         assert err.value.code == ErrCode.BAD_FIELD
     assert int(client.request("LOGGET", "3", 2)[1]) == 2
+
+
+def test_a_refused_segment_lets_the_running_one_end_at_its_target(cell):
+    # docs/controller-protocol.md §3: a segment beyond a limit is not started, the arm decelerates to rest at the
+    # last good target (the SPEL+ program finishes the running segment; review 16)
+    client, program, world = cell
+    p0 = world.arm.state.tcp_pose[:3, 3].copy()
+    client.workspace(p0 - 0.3, p0 + (0.025, 0.3, 0.3))  # segments of 10 mm: the targets x0 + 10, 20 mm are good
+    with pytest.raises(RobotError):
+        _stream(client, world, (0.1, 0.0, 0.0), 1.0)
+    assert client.wait(5.0) == "ERROR" and (program.error, program.stop_reason) == (31, "WORKSPACE")
+    np.testing.assert_allclose(world.arm.state.tcp_pose[:3, 3], p0 + (0.02, 0.0, 0.0), atol=1e-6)

@@ -346,9 +346,15 @@ class ControllerProgram:
                 self.arm.set_rotation_speed(np.linalg.norm(st.w_rad_s), *ROTATION_ACCEL_RAD_S2)
             self.arm.move_linear(target, cp=True)
         except MotionRejected as exc:
-            self._fault(exc.code, REASON_OF_CODE.get(ErrCode(exc.code), "ERROR"), t_s)
+            self._refuse_segment(exc.code, REASON_OF_CODE.get(ErrCode(exc.code), "ERROR"))
         finally:
             self.arm.set_cartesian_speed(s.speed_mm_s * MM, s.accel_mm_s2 * MM, s.decel_mm_s2 * MM)
+
+    def _refuse_segment(self, code: int, reason: str) -> None:
+        """A segment beyond a limit is not started: the running one ends at its target, decelerating as planned (the
+        last good target, docs/controller-protocol.md §3), rather than braking at once; then ERROR with the code."""
+        self.stream = None
+        self.state, self.stop_reason, self.error, self._after_stop = "STOPPING", reason, int(code), "ERROR"
 
     def _check_segment_end(self, target: np.ndarray) -> None:
         """A segment must not end at a wrist singularity (|J5| < 5°, docs/controller-protocol.md §3)."""
