@@ -259,3 +259,16 @@ def test_a_refused_segment_lets_the_running_one_end_at_its_target(cell):
         _stream(client, world, (0.1, 0.0, 0.0), 1.0)
     assert client.wait(5.0) == "ERROR" and (program.error, program.stop_reason) == (31, "WORKSPACE")
     np.testing.assert_allclose(world.arm.state.tcp_pose[:3, 3], p0 + (0.02, 0.0, 0.0), atol=1e-6)
+
+
+def test_a_rotating_segment_ramps_at_720_deg_s2(cell):
+    # docs/controller-protocol.md §3: rotating segments use AccelR = DecelR = 720 °/s² (the SPEL+ program's)
+    client, _, world = cell
+    client.vel((0.0, 0.0, 0.0), (0.0, 0.0, np.radians(50.0)))
+    t, w = [], []
+    for _ in range(60):
+        world.advance(world.now() + 0.001)
+        t.append(world.now())
+        w.append(np.linalg.norm(world.arm.state.tcp_omega_rad_s))
+    alpha = np.degrees(np.diff(w) / np.diff(t))
+    assert np.max(alpha) == pytest.approx(720.0, rel=0.03)

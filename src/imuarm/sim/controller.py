@@ -27,7 +27,7 @@ LOG_PERIOD_S = 0.01  # motion log and monitor: 100 Hz
 LOG_CAPACITY = 10_000  # 100 s at 100 Hz: the RC180's global array limit; older entries are overwritten
 WRIST_SINGULAR_RAD = math.radians(5.0)  # streaming refuses to end a segment closer to J5 = 0
 TICK_S = 0.005  # how often the program's tasks run (World.add_task period)
-ROTATION_ACCEL_RAD_S2 = (math.radians(900.0), math.radians(900.0))  # AccelR of rotating segments
+ROTATION_ACCEL_RAD_S2 = (math.radians(720.0), math.radians(720.0))  # AccelR of rotating segments (spec §3; imuarm.inc)
 # |ω| of VEL in Power Low: SPEL+ does not clamp SpeedR there (Power, ref. p639, names Speed, Accel, SpeedS, AccelS;
 # SpeedR takes 0.1..1000 °/s, p783), so the protocol sets its own: 10 % of the slowest wrist joint's maximum
 # (J4, J5: 553 °/s), the fraction Power Low allows SPEEDJ (docs/controller-protocol.md §6)
