@@ -54,9 +54,15 @@ Fend
 ' the end. Entries already overwritten in the ring are refused rather than answered wrongly.
 Function CmdLogGet
     Long code, first, cnt, n, k
-    code = NumArg(0, 0, LOG_MAX)
+    code = NumArg(0, 0, 999999)
     If code = 0 Then
         code = NumArg(1, 0, 12)
+    EndIf
+    If code = 0 Then
+        If FloorL(g_num(0)) <> g_num(0) Or FloorL(g_num(1)) <> g_num(1) Then
+            g_errText$ = "first and count must be whole numbers"
+            code = E_BAD_FIELD
+        EndIf
     EndIf
     n = g_logN
     first = FloorL(g_num(0))
