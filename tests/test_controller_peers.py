@@ -211,6 +211,16 @@ def test_the_line_after_an_over_long_one_runs(ep):
     assert answers[0].startswith("0,ERR,10,") and answers[1].startswith("7,OK,") and len(answers) == 2
 
 
+def test_an_over_long_line_during_a_wait_is_answered_in_its_turn(ep):
+    # the SPEL+ program keeps the lines it reads during a pending WAIT and answers them after WAIT's reply, an
+    # over-long one included (Comm.prg HoldLine): replies stay in request order (docs/controller-protocol.md §2)
+    host = greeted_host(ep)
+    assert say(ep, host, b"2,MOTOR,ON\r\n3,GOJ,20,0,0,0,-90,0\r\n", seconds=0.05) == ["2,OK", "3,OK"]
+    answers = say(ep, host, b"4,WAIT,30\r\n" + b"x" * 5000 + b"\r\n5,TIME\r\n", seconds=8.0)
+    assert [a.split(",")[0] for a in answers] == ["4", "0", "5"], answers
+    assert answers[0] == "4,OK,IDLE" and answers[1].startswith("0,ERR,10,")
+
+
 # ---- 4. HELLO on every connection, and what a lost link leaves ------------------------------------------------------------
 
 

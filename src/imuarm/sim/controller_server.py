@@ -13,6 +13,8 @@ from imuarm.protocol import controller as cp
 from imuarm.sim.controller import LOG_PERIOD_S, ControllerProgram
 from imuarm.sim.realtime import RealtimeLoop
 
+# What the reader hands the program in place of an over-long line: longer than any line, so refused as malformed.
+_OVERLONG = b"\x00" * (cp.MAX_LINE + 1)
 MONITOR_BACKLOG_BYTES = 64 * 1024  # an observer this far behind is dropped rather than allowed to delay others
 REPLY_BACKLOG_BYTES = 64 * 1024  # a command client that reads no replies is dropped (a LINK stop) past this
 MONITOR_OBSERVERS_MAX = 8  # observers served at once; a further one is accepted and closed at once
@@ -179,7 +181,9 @@ class ControllerServer:
             if end < 0:
                 if len(self._rx) > cp.MAX_LINE + 1:  # no line end in sight (+1: the CR of CR LF)
                     self._rx, self._discarding = b"", True
-                    self.program.outbox.append(cp.format_err(0, cp.ErrCode.MALFORMED, "line too long"))
+                    # refused as a line of its own (0,ERR,10), in order with the others: during a WAIT it is then
+                    # answered in its turn, as the SPEL+ program's HoldLine does
+                    lines.append(_OVERLONG)
                 return lines
             lines.append(self._rx[:end])
             self._rx = self._rx[end + 1 :]
