@@ -26,14 +26,14 @@ forward filling), and equals it sample by sample, to the bit.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from imuarm.quaternion import quaternion_to_euler
 from imuarm.teleop.config import MODES, TeleopConfig
-from imuarm.teleop.laws import _check_quaternion, _one_quaternion  # input checks, not the law: shared
+from imuarm.teleop.laws import LawOutput, _check_quaternion, _one_quaternion  # the output type and input checks:
+# not the law, so shared with the product
 
 __all__ = [
     "ROLL",
@@ -145,16 +145,6 @@ def _select(prev: int, a: np.ndarray, cfg: TeleopConfig) -> int:
     if act[PITCH]:
         return PITCH
     return YAW if act[YAW] else NO_AXIS
-
-
-@dataclass(frozen=True)
-class LawOutput:
-    """One step of a law, for displays and logs: the input angles, the seed law's axis, the commands."""
-
-    angles_rad: np.ndarray  # (roll, pitch, yaw relative to engage)
-    axis: str | None  # seed: "roll" / "pitch" / "yaw" / None (no motion); continuous: None
-    v_m_s: np.ndarray  # TCP velocity, robot frame
-    omega_rad_s: np.ndarray  # TCP angular velocity, robot frame (zero unless orientation is selected)
 
 
 class ControlLaw:
