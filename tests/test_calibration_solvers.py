@@ -117,8 +117,8 @@ def test_the_seed_method_gives_the_reports_R_with_the_yaw_variance_a_setting():
 # ---- the full method -------------------------------------------------------------------------------------------------
 
 
-def mini_full_plan() -> Plan:
-    """About 75 s: the six ±axis poses and three diagonals, and a block of fast sweeps about each axis."""
+def nine_poses() -> list[Static]:
+    """The six ±axis poses and three diagonals, 1 s each, at headings spread by the golden angle."""
     q = np.array(plans.Q_Z_DOWN)
     ups = [plans.AXES[a] for a in ("+z", "-z", "+x", "-x", "+y", "-y")]
     ups += [np.array(d) / math.sqrt(3) for d in ((1, 1, 1), (1, -1, -1), (-1, 1, -1))]
@@ -126,6 +126,12 @@ def mini_full_plan() -> Plan:
     for k, up in enumerate(ups):
         q = plans.pose_near_heading(up, k * plans.GOLDEN_ANGLE_RAD, q)
         statics.append(Static(f"pose {k}", tuple(q), 1.0))
+    return statics
+
+
+def mini_full_plan() -> Plan:
+    """About 75 s: the six ±axis poses and three diagonals, and a block of fast sweeps about each axis."""
+    statics = nine_poses()
     blocks = (
         sweep_block("z", with_joint(plans.Q_Z_DOWN, 6, -180 * DEG), 6, [(70.0, 360.0)], 0.7)
         + sweep_block("x", with_joint(plans.Q_X_UP, 4, -135 * DEG), 4, [(55.0, 270.0)], 0.7)
@@ -354,13 +360,7 @@ def test_a_sweep_corrupt_for_the_gyro_alone_is_left_out_of_the_gyro_fit_and_name
 
 def coverage_plan() -> Plan:
     """About 70 s at 50 Hz (4 s of CPU to simulate): mini_full_plan's poses, one 180° sweep each way per axis."""
-    q = np.array(plans.Q_Z_DOWN)
-    ups = [plans.AXES[a] for a in ("+z", "-z", "+x", "-x", "+y", "-y")]
-    ups += [np.array(d) / math.sqrt(3) for d in ((1, 1, 1), (1, -1, -1), (-1, 1, -1))]
-    statics = []
-    for k, up in enumerate(ups):
-        q = plans.pose_near_heading(up, k * plans.GOLDEN_ANGLE_RAD, q)
-        statics.append(Static(f"pose {k}", tuple(q), 1.0))
+    statics = nine_poses()
     blocks = (
         sweep_block("z", with_joint(plans.Q_Z_DOWN, 6, -90 * DEG), 6, [(70.0, 180.0)], 0.7)
         + sweep_block("x", with_joint(plans.Q_X_UP, 4, -90 * DEG), 4, [(55.0, 180.0)], 0.7)
