@@ -36,9 +36,9 @@ from imuarm.sim.playback import load_hand_file
 from imuarm.teleop.config import TeleopConfig
 
 
-def print_step(mode: str, timing: ProgramTiming | None = None) -> None:
+def print_step(mode: str, timing: ProgramTiming | None = None, config: TeleopConfig | None = None) -> None:
     t0 = time.perf_counter()
-    r = step_response(mode, timing=timing)
+    r = step_response(mode, config, timing=timing)
     print(
         f"step response ({mode} law, 30° roll in {r.tilt_s * 1e3:.0f} ms, 100 Hz, nominal calibration; "
         f"{time.perf_counter() - t0:.1f} s of wall time)"
@@ -65,17 +65,20 @@ def main(argv=None) -> int:
         default=None,
         help="the controller's streaming segment T_seg in ms (default: the twin's)",
     )
+    ap.add_argument(
+        "--lead-ms", type=float, default=None, help="the law's lead in ms (TeleopConfig.lead_s; default: the config's)"
+    )
     ap.add_argument("--data", default=None, help=f"folder of BROAD .mat trials (default {default_data_dir()})")
     args = ap.parse_args(argv)
     timing = ProgramTiming(t_seg_s=args.tseg_ms / 1e3) if args.tseg_ms else None
-    print_step(args.mode, timing)
+    cfg = TeleopConfig() if args.lead_ms is None else TeleopConfig(lead_s=args.lead_ms / 1e3)
+    print_step(args.mode, timing, cfg)
     if args.no_broad:
         return 0
     paths = trial_paths(args.data)
     if args.trials:
         want = args.trials.split(",")
         paths = [p for p in paths if any(p.name.startswith(w) for w in want)]
-    cfg = TeleopConfig()
     print(
         f"\nBROAD replayed ({len(paths)} trials, {args.mode} law, 200 Hz device, nominal calibration): arm TCP "
         "velocity against the law on the optical truth; the demo's box; engaged movement-phase samples, truth tracked, no "

@@ -21,6 +21,7 @@ from imuarm.device import DeviceLink
 from imuarm.record import Recorder
 from imuarm.sim.link import SimLink
 from imuarm.sim.playback import load_hand_file, playback_handheld
+from imuarm.teleop.config import TeleopConfig
 
 G = 9.80665
 FIELD_ENU_UT = np.array([0.0, 21.0, -43.0])
@@ -202,7 +203,10 @@ def test_the_step_response_measures_against_the_laws_own_settled_speed():
 
     r = step_response("seed")
     assert r.law_mm_s == pytest.approx(LAW_MM_S, abs=1e-9)  # 30/90 · 250 mm/s: speed ∝ the angle itself
-    assert 0.0 < r.t50_s <= r.t90_s < 1.0 and r.t50_from_start_s == pytest.approx(r.t50_s + r.tilt_s)
+    # without the lead (docs/teleop.md §10.4) the arm answers only after the tilt; with it, as early or earlier
+    r0 = step_response("seed", TeleopConfig(lead_s=0.0))
+    assert 0.0 < r0.t50_s <= r0.t90_s < 1.0 and r0.t50_from_start_s == pytest.approx(r0.t50_s + r0.tilt_s)
+    assert 0.0 <= r.t50_s <= r0.t50_s and r.t90_s <= r0.t90_s and r0.settled_mm_s == pytest.approx(r.settled_mm_s)
     assert r.settled_max_mm_s == pytest.approx(PEAK_K * LAW_MM_S, rel=0.01) and r.settled_mm_s <= r.settled_max_mm_s
     assert r.settled_mm_s == pytest.approx(LAW_MM_S, rel=0.05)  # the mean is the law's (issue 15's target)
     c = step_response("continuous")  # u = (30 − 5)/(90 − 5), the rate limiter's steady state
@@ -220,3 +224,6 @@ def test_the_lag_is_the_shift_that_lines_a_delayed_velocity_up_with_its_referenc
     assert lag == pytest.approx(k * dt)
     assert rms_at_lag == pytest.approx(0.0, abs=1e-12)
     assert rms == pytest.approx(float(np.sqrt(np.mean(np.sum((v - ref) ** 2, axis=1)))))
+    early = np.vstack([ref[10:], np.zeros((10, 3))])  # 50 ms ahead of the reference (a lead that overshoots)
+    lag, _, rms_at_lag = lag_and_rms(early, ref, np.ones(n, bool), dt)
+    assert lag == pytest.approx(-10 * dt) and rms_at_lag == pytest.approx(0.0, abs=1e-12)

@@ -13,6 +13,7 @@ from imuarm.sim.cell import SimCell, flange_mount
 from imuarm.demo.lag import StepResponse, step_response
 from imuarm.demo.pick_place import PickPlaceResult, run_pick_place
 from imuarm.demo.teleop import TeleopResult, run_teleop
+from imuarm.teleop.config import TeleopConfig
 
 # The targets for the full method (docs/calibration.md): what the summary checks the errors against.
 TARGETS = {
@@ -232,12 +233,14 @@ def _teleop_summary(r: TeleopResult, wall_s: float, step: StepResponse) -> dict:
         f"    in the run itself, the simulator sharing the process  p50 {r.latency_us[0]:.0f} µs, "
         f"p99 {r.latency_us[1]:.0f} µs"
     )
+    lead_ms = TeleopConfig().lead_s * 1e3  # the step response runs the default config
     print(
         "  lag as the operator feels it (the step response: level, a 30° roll in 50 ms, held; the whole host loop "
         "lock-step, nominal calibration; docs/teleop.md §10):"
     )
     print(
-        f"    TCP speed at 50 % {step.t50_s * 1e3:.0f} ms and at 90 % {step.t90_s * 1e3:.0f} ms after the tilt; "
+        f"    TCP speed at 50 % {step.t50_s * 1e3:.0f} ms and at 90 % {step.t90_s * 1e3:.0f} ms after the tilt "
+        f"({step.t50_from_start_s * 1e3:.0f} ms from its start, the law led by {lead_ms:g} ms, §10.4); "
         f"settled {step.settled_mm_s:.1f} mm/s against the law's {step.law_mm_s:.1f} mm/s "
         f"({100 * step.settled_error:+.1f} %); on real motion (BROAD): .venv/bin/python bench/teleop_lag.py"
     )

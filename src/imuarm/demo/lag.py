@@ -118,7 +118,8 @@ def step_response(
 
 # ---------------------------------------------------------------------------------------------------------- BROAD
 
-MAX_LAG_S = 1.0  # the cross-correlation looks for the lag in [0, 1] s
+MAX_LAG_S = 1.0  # the cross-correlation looks for the lag in [MIN_LAG_S, MAX_LAG_S]
+MIN_LAG_S = -0.2  # below 0: ahead of the truth (the law's lead, docs/teleop.md §10.4, can overshoot it)
 
 
 @dataclass(frozen=True)
@@ -157,13 +158,14 @@ def truth_velocity(result: ReplayResult, mode: str, config: TeleopConfig) -> tup
 
 def lag_and_rms(v: np.ndarray, v_ref: np.ndarray, use: np.ndarray, dt_s: float) -> tuple[float, float, float]:
     """(lag s, RMS, RMS at the lag) of v (N, 3) against v_ref on the rows `use`: the lag is the shift k·dt in
-    [0, MAX_LAG_S] that maximises Σ v[j + k]·v_ref[j] / √(Σ|v[j + k]|² Σ|v_ref[j]|²) over rows j and j + k both used."""
+    [MIN_LAG_S, MAX_LAG_S] that maximises Σ v[j + k]·v_ref[j] / √(Σ|v[j + k]|² Σ|v_ref[j]|²) over rows j and j + k
+    both used (a negative lag: v is ahead of v_ref)."""
     idx = np.nonzero(use)[0]
     if len(idx) == 0:
         return math.nan, math.nan, math.nan
     best, best_k = -math.inf, 0
-    for k in range(round(MAX_LAG_S / dt_s) + 1):
-        j = idx[idx + k < len(v)]
+    for k in range(round(MIN_LAG_S / dt_s), round(MAX_LAG_S / dt_s) + 1):
+        j = idx[(idx + k >= 0) & (idx + k < len(v))]
         j = j[use[j + k]]
         if len(j) < 10:
             continue
@@ -172,7 +174,7 @@ def lag_and_rms(v: np.ndarray, v_ref: np.ndarray, use: np.ndarray, dt_s: float) 
         if c > best:
             best, best_k = c, k
     err = np.linalg.norm(v[idx] - v_ref[idx], axis=1)
-    j = idx[idx + best_k < len(v)]
+    j = idx[(idx + best_k >= 0) & (idx + best_k < len(v))]
     err_s = np.linalg.norm(v[j + best_k] - v_ref[j], axis=1)
     return best_k * dt_s, float(np.sqrt(np.mean(err**2))), float(np.sqrt(np.mean(err_s**2)))
 

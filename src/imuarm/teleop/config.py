@@ -167,6 +167,25 @@ class TeleopConfig:
         lo_open=True,
         hi=45 * _DEG,
     )
+    lead_s: float = _f(
+        0.03,
+        "lead_ms",
+        1e-3,
+        "ms",
+        "the law sees the attitude this far ahead, carried on along the gyro's rate (0: off): the controller's dead "
+        "time, docs/teleop.md §10.4",
+        lo=0.0,
+        hi=0.1,
+    )
+    lead_max_rad: float = _f(
+        10 * _DEG,
+        "lead_max_deg",
+        _DEG,
+        "deg",
+        "the lead's rotation is at most this (a flick is not carried on further)",
+        lo=0.0,
+        hi=math.pi / 4,
+    )
     # ---- supervisor --------------------------------------------------------------------------------------------
     engage_hold_s: float = _f(
         0.5, "engage_hold_s", 1.0, "s", "device held within the deadbands this long before it engages", lo=0.0

@@ -52,6 +52,7 @@ __all__ = [
     "wrap_angle",
     "law_angles",
     "within_deadbands",
+    "lead_attitude",
 ]
 
 ROLL, PITCH, YAW, NO_AXIS = 0, 1, 2, -1
@@ -80,6 +81,32 @@ def law_angles(q_wxyz: ArrayLike, yaw_ref_rad: float | ArrayLike) -> np.ndarray:
     e = _core.law_euler(np.ascontiguousarray(q.reshape(-1, 4))).reshape(q.shape[:-1] + (3,))
     # the same wrap, bit for bit, as imu_law_wrap_angle: fmod is exact and the floor correction is the same
     return np.stack(np.broadcast_arrays(e[..., 0], e[..., 1], wrap_angle(e[..., 2] - yaw_ref_rad)), axis=-1)
+
+
+def lead_attitude(q_wxyz: ArrayLike, rate_rad_s: ArrayLike, lead_s: float, max_rad: float) -> np.ndarray:
+    """The body→ENU attitude `lead_s` ahead of q, if the body keeps turning at `rate_rad_s` (body frame, the gyro's
+    rate less its offset): q ⊗ exp(ω·lead/2), the rotation ω·lead capped at `max_rad` (docs/teleop.md §10.4).
+
+    A constant body rate turns the body by exactly ω·lead in that time, so the result is exact for it; a hand that
+    speeds up or slows down is predicted to first order. Per sample: plain floats, no arrays made but the result.
+    """
+    w, x, y, z = q_wxyz.tolist() if hasattr(q_wxyz, "tolist") else q_wxyz
+    rx, ry, rz = (float(r) * lead_s for r in (rate_rad_s.tolist() if hasattr(rate_rad_s, "tolist") else rate_rad_s))
+    angle = math.sqrt(rx * rx + ry * ry + rz * rz)
+    if angle < 1e-12:
+        return np.array([w, x, y, z], dtype=float)
+    if angle > max_rad:
+        rx, ry, rz, angle = rx * max_rad / angle, ry * max_rad / angle, rz * max_rad / angle, max_rad
+    c, k = math.cos(0.5 * angle), math.sin(0.5 * angle) / angle
+    bx, by, bz = k * rx, k * ry, k * rz  # exp(r/2) = (c, k·r): the Hamilton product q ⊗ (c, b) follows
+    return np.array(
+        [
+            w * c - x * bx - y * by - z * bz,
+            w * bx + x * c + y * bz - z * by,
+            w * by - x * bz + y * c + z * bx,
+            w * bz + x * by - y * bx + z * c,
+        ]
+    )
 
 
 def _deadbands(cfg: TeleopConfig) -> np.ndarray:

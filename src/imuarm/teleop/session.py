@@ -28,6 +28,7 @@ from imuarm.device import DeviceLink, DeviceSample
 from imuarm.robot import ConnectionLost, RobotClient, RobotError, RobotStatus
 from imuarm.teleop.config import TeleopConfig
 from imuarm.teleop.grip import GripControl, TapHold
+from imuarm.teleop.laws import lead_attitude
 from imuarm.teleop.supervisor import CommandKind, State, SupervisorStatus, Teleop, send
 
 # VEL at 100 Hz, the IMU's rate: a new law value waits at most 10 ms (docs/teleop.md §10.3: 25 ms gave the step
@@ -96,6 +97,7 @@ class TeleopSession:
         self._use_mag = calibration.mag is not None
         self.stats = SessionStats()
         self.q = None  # latest attitude, body → ENU
+        self.q_law = None  # the law's input: q with the lead (TeleopConfig.lead_s)
         self.sample_t_s = None  # host time of the latest sample
         self.status: SupervisorStatus | None = None
         self.robot_status: RobotStatus | None = None
@@ -169,7 +171,7 @@ class TeleopSession:
         self._handle_taps()  # a grip takes the arm to rest and back: before this tick's samples, not after them
         new = self._read_samples(poll_s)
         now = self.link.transport.now()
-        cmd, st = self._decide(now, self.q, self.sample_t_s)
+        cmd, st = self._decide(now, self.q, self.sample_t_s, self.q_law)
         if new and self._rx_t is not None:
             observers_s = self.link.observer_time_s - self._rx_obs_s  # recording is not the pipeline's cost
             self.stats.latency_us.append((time.perf_counter() - self._rx_t - observers_s) * 1e6)
@@ -186,8 +188,9 @@ class TeleopSession:
             self._process_sample(s)
         return new
 
-    def _decide(self, now: float, q, sample_t_s: float | None):
-        """The supervisor's step at host time `now` on the attitude q of the sample that arrived at sample_t_s."""
+    def _decide(self, now: float, q, sample_t_s: float | None, q_law=None):
+        """The supervisor's step at host time `now` on the attitude q of the sample that arrived at sample_t_s (the
+        law on q_law, q with the lead, when given)."""
         trust = {}
         if self.teleop.state is State.ARMING:  # the engage check's inputs (not needed, not paid for, once engaged)
             age = None if self._first_t_dev is None else self._last_t_dev - self._first_t_dev
@@ -197,7 +200,14 @@ class TeleopSession:
                 "acc_rejected": bool(self.filter.status & AhrsStatus.ACC_REJECTED),
             }
         return self.teleop.step(
-            now, q, sample_t_s, link_ok=self.link_ok, robot=self.robot_status, robot_t_s=self._robot_t_s, **trust
+            now,
+            q,
+            sample_t_s,
+            q_law_wxyz=q_law,
+            link_ok=self.link_ok,
+            robot=self.robot_status,
+            robot_t_s=self._robot_t_s,
+            **trust,
         )
 
     def _act(self, now: float, cmd, st: SupervisorStatus) -> None:
@@ -226,10 +236,18 @@ class TeleopSession:
         # Ahrs.quaternion is a fresh array each call: no copy needed; during a tap's spike the law keeps the
         # attitude from before it (TapHold)
         self.q = self.tap_hold.filter(acc, s.t_dev_s, self.q, self.filter.quaternion)
+        self.q_law = self._lead(self.q, gyr)
         self.sample_t_s = s.t_host_s
         self.stats.samples += 1
         if self.log is not None:
             self.log.attitude(s.t_host_s, self.q)
+
+    def _lead(self, q, gyr):
+        """The law's input: q carried on by the lead along the bias-corrected body rate (docs/teleop.md §10.4)."""
+        c = self.teleop.config
+        if c.lead_s <= 0.0 or self.tap_hold.holding or q is None:  # a tap's spike: the held attitude, not led
+            return q
+        return lead_attitude(q, gyr - self.filter.bias, c.lead_s, c.lead_max_rad)
 
     def _refresh_robot(self, now: float) -> None:
         if now < self._next_status_s or not self.link_ok:
@@ -315,7 +333,11 @@ class RealtimeRunner:
         self.clock = clock if clock is not None else session.link.transport.now
         self._sleep = sleep
         self.lock = threading.Lock()  # the supervisor and the robot link: the control thread and the operator
-        self._latest = (session.q, session.sample_t_s)  # (attitude, its sample's arrival time): one reference
+        self._latest = (
+            session.q,
+            session.sample_t_s,
+            session.q_law,
+        )  # (attitude, its arrival, the law's): one reference
         self._stopping = threading.Event()
         self._threads: list[threading.Thread] = []
         self.failures: list[BaseException] = []
@@ -362,7 +384,7 @@ class RealtimeRunner:
         """One pass of the input thread: read the device, process its samples, publish the latest attitude."""
         s = self.session
         if s._read_samples(self.poll_s):
-            self._latest = (s.q, s.sample_t_s)
+            self._latest = (s.q, s.sample_t_s, s.q_law)
         if s.log is not None:  # after publishing: the control thread already has the attitude
             s.log.write()
 
@@ -388,9 +410,9 @@ class RealtimeRunner:
         with self.lock:
             s._refresh_robot(now)
             s._handle_taps()
-            q, sample_t_s = self._latest
+            q, sample_t_s, q_law = self._latest
             now = self.clock()  # after the round trip, as tick() steps after its reads
-            cmd, st = s._decide(now, q, sample_t_s)
+            cmd, st = s._decide(now, q, sample_t_s, q_law)
             s._act(now, cmd, st)
         if s.log is not None:  # the command is out, the lock free for the operator
             s.log.write()

@@ -687,6 +687,7 @@ class Teleop:
         q_wxyz: ArrayLike | None,
         sample_t_s: float | None,
         *,
+        q_law_wxyz: ArrayLike | None = None,
         filter_ok: bool = True,
         attitude_std_rad: float | None = None,
         gyro_bias_std_rad_s: float | None = None,
@@ -696,15 +697,19 @@ class Teleop:
         robot: RobotStatus | None = None,
         robot_t_s: float | None = None,
     ) -> tuple[Command, SupervisorStatus]:
-        """Run the law on a new sample (a sample_t_s not seen before), then the supervisor; send the Command."""
+        """Run the law on a new sample (a sample_t_s not seen before), then the supervisor; send the Command.
+
+        The law runs on q_law_wxyz when given (the attitude with the session's lead, docs/teleop.md §10.4), the
+        supervisor's checks and the engage on q_wxyz, the attitude itself."""
         law = self.law
         if sample_t_s is not None and sample_t_s != self._last_sample_t_s:  # a new sample
-            if law.engaged and q_wxyz is not None and _all_finite(q_wxyz):
+            q_law = q_wxyz if q_law_wxyz is None else q_law_wxyz
+            if law.engaged and q_law is not None and _all_finite(q_law):
                 dt = 0.0 if self._last_sample_t_s is None else max(0.0, sample_t_s - self._last_sample_t_s)
                 if self._joint:
-                    self._qd = law.step(q_wxyz, dt)
+                    self._qd = law.step(q_law, dt)
                 else:
-                    self._v, self._w = law.step_twist(q_wxyz, dt)
+                    self._v, self._w = law.step_twist(q_law, dt)
                 self._at_rest = False
             self._last_sample_t_s = sample_t_s
         orientation = law.mode == "continuous" and self.config.orientation_control
