@@ -2,7 +2,7 @@
 
 Both run `imuarm teleop --replay FILE --sim`'s path (imuarm.demo.replay.replay_teleop: the virtual handheld plays the
 readings over the device protocol; decode, nominal calibration, filter, law, supervisor and RobotClient drive the
-virtual C3 lock-step; default TeleopConfig; the arm starts at the demo's pose). docs/teleop.md §10.3 defines the figures:
+virtual C3 lock-step; default TeleopConfig, its lead 30 ms unless --lead-ms; the arm starts at the demo's pose). docs/teleop.md §10.3 defines the figures:
 
 - step response (imuarm.demo.lag.step_response): 4 s level rest, a 30° roll in 50 ms, held 2 s; the time from the
   end of the tilt to the TCP speed first reaching 50 % and 90 % of its settled value (the mean over the hold's last
@@ -14,7 +14,8 @@ virtual C3 lock-step; default TeleopConfig; the arm starts at the demo's pose). 
   RMS of their difference (unshifted, and shifted by that lag); the same lag and RMS of the host's last command
   (cmd: what the host sent, before the controller), which splits the lag into the host's part and the controller's.
 
-    .venv/bin/python bench/teleop_lag.py [--mode seed|continuous] [--no-broad] [--trials 02,07] [--seconds S] [--tseg-ms MS] [--data DIR]
+    .venv/bin/python bench/teleop_lag.py [--mode seed|continuous] [--no-broad] [--trials 02,07] [--seconds S] [--tseg-ms MS]
+        [--lead-ms MS] [--data DIR]
     # about 1 s for the step, 40-60 s per BROAD trial
 """
 
