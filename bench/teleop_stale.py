@@ -1,7 +1,7 @@
 """Stale-stream stop: the IMU stream goes silent while the arm streams at a steady speed; how soon is it at rest?
 
-A TeleopSession (seed law, default TeleopConfig, the controller set up as docs/safety.md says: Power Low,
-SPEED 250,2500,2500, WATCHDOG 0.1) drives the virtual C3 of a SimCell. The handheld is held level until the
+A TeleopSession (seed law, default TeleopConfig, the controller set up as TeleopSession.setup_robot does: Power
+High, SPEED 250,5000,5000, WATCHDOG 0.1) drives the virtual C3 of a SimCell. The handheld is held level until the
 supervisor engages, then rolled by the angle that commands the target speed along +x (v = roll/90°·250 mm/s) and
 held. Once the arm cruises, the device link goes silent (`Fault("silence", t)` on `cell.device.faults`: nothing
 gets through, as with a radio out of range). Measured from the last sample the host received:
@@ -9,10 +9,11 @@ gets through, as with a radio out of range). Measured from the last sample the h
 - STOP: when the supervisor sent STOP (STALE_INPUT, stale_timeout_s = 60 ms, checked on every 5 ms tick);
 - rest: when the TCP speed fell below 1 mm/s for good;
 - bound: 100 ms + v/decel, with v the streaming speed (the larger of the commanded speed and the TCP speed when
-  STOP went out) and decel the controller's SPEED deceleration (2500 mm/s²).
+  STOP went out) and decel the controller's SPEED deceleration (5000 mm/s²).
 
 Lock-step (deterministic): rest is read from the arm's own history on a 1 ms grid; the silence starts at several
-phases of the controller's 0.1 s velocity segments, because what the arm does at a STOP depends on where in a
+phases of one period of the controller's velocity segments (T_seg 50 ms + the 10 ms statement start), because what the arm
+does at a STOP depends on where in a
 segment (or in a CP blend of two) it lands. Real time (`cell.serve()`: the handheld on a pseudo-terminal, the
 controller on TCP): the same session over DeviceLink.open and RobotClient.connect, rest read from the monitor port
 (`imuarm.robot.Monitor`, 100 Hz MON lines, measured TCP velocity), one run per speed, the simulator and the host
@@ -36,7 +37,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from imuarm.sim.arm import STATEMENT_START_S
 from imuarm.sim.cell import SimCell
+from imuarm.sim.controller import T_SEG_S
 from imuarm.sim.faults import Fault
 from imuarm.sim.motion import Hold, Rotate, ScriptedMotion
 from imuarm.teleop import Code, State, TeleopConfig
@@ -46,7 +49,8 @@ from imuarm.teleop.session import TeleopSession
 
 TICK_POLL_S = 0.005  # the host loop's poll per tick (as the demo runs it)
 REST_MM_S = 1.0  # "at rest": TCP speed below this
-SEGMENT_S = 0.1  # the controller's velocity segment (docs/controller-protocol.md §3)
+# one period of the controller's velocity segments: T_seg and the statement start (docs/controller-protocol.md §3)
+SEGMENT_S = T_SEG_S + STATEMENT_START_S
 LEVEL_HOLD_S = 2.0  # held level first: the supervisor engages after the filter has run 1 s and a 0.5 s hold
 CRUISE_S = 0.5  # cruising before the silence (plus the phase)
 AFTER_S = 0.3  # kept running after the silence (rest comes ≤ 0.2 s after the last sample)
@@ -335,11 +339,14 @@ def _realtime_once(conn, target_mm_s: float, seed: int):
         while rt.sim_time() < t_silence:
             time.sleep(0.0005)
         cell.device.faults.add(Fault("silence", rt.sim_time()))
+        # the SPEED deceleration the host set up (once the host's link closes, the controller goes back to its
+        # defaults, Power Low's 200 mm/s²: read now, while the session streams)
+        decel = cell.program.settings.decel_mm_s2
         kind, result = conn.recv()
         after = controller_after(cell)
         if kind == "done" and cell.arm.state.fault is not None:
             result["fault"] = cell.arm.state.fault.text
-        return kind, result, offset, cell.program.settings.decel_mm_s2, after
+        return kind, result, offset, decel, after
 
 
 def _realtime_result(target_mm_s: float, r: dict, offset: float, decel: float, after: str) -> Run:
@@ -416,7 +423,9 @@ def print_summary(runs: list[Run]) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--speeds", default="50,100,200,250", help="target speeds, mm/s (default 50,100,200,250)")
-    ap.add_argument("--phases", type=int, default=5, help="lock-step silence phases per speed over one 0.1 s segment")
+    ap.add_argument(
+        "--phases", type=int, default=5, help="lock-step silence phases per speed over one segment period (60 ms)"
+    )
     ap.add_argument("--no-realtime", action="store_true", help="lock-step only (no pty/TCP endpoints)")
     ap.add_argument("--seed", type=int, default=0, help="device model seed")
     args = ap.parse_args(argv)
@@ -427,7 +436,7 @@ def main(argv=None) -> int:
     t1 = time.perf_counter()
     print(
         "Stale-stream stop: the IMU link goes silent while the arm streams at a steady speed (seed law, "
-        "default TeleopConfig, SPEED 250,2500,2500, WATCHDOG 0.1, host tick 5 ms); times from the last sample "
+        "default TeleopConfig, Power High, SPEED 250,5000,5000, WATCHDOG 0.1, host tick 5 ms); times from the last sample "
         "the host received"
     )
     print_runs(f"lock-step (deterministic; rest from the arm's history, 1 ms grid), {t1 - t0:.0f} s", lock)
