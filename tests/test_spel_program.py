@@ -405,6 +405,28 @@ def test_rotation_led_segments_follow_the_twin_s_rule():
     assert _define_number("ROT_ACCEL_DEG_S2") == pytest.approx(math.degrees(ROTATION_ACCEL_RAD_S2[0]))
 
 
+def test_joint_segments_are_scaled_before_their_end_is_checked_and_timed_as_their_go_returns():
+    """docs/controller-protocol.md §3.1: the rates are scaled by k (ScaleJointSegment) before the end is computed and
+    checked, Speed and Accel follow from the scaled rate, and the joint segment clock reads Tmr after the Go."""
+    body = [ln.strip() for ln in _body("NextJointSegment")]
+    scale = body.index("k = ScaleJointSegment(Abs(g_qdCur(lead - 1)), vmax)")
+    assert (
+        scale < body.index("r = k * Abs(g_qdCur(lead - 1))") < body.index("tau = r / (acc / 100 * vmax / ACCEL_RAMP_S)")
+    )
+    assert body.index("g_jNext(j) = g_jCmd(j) + k * g_qdCur(j) * tau") < body.index(
+        "code = JointLimitRefusal(ByRef g_jNext(), ByRef g_jNextPls())"
+    )
+    run = [ln.strip() for ln in _body("RunJointStream")]
+    go = next(i for i, ln in enumerate(run) if ln.startswith("Go AglToPls(g_jNext(0)"))
+    assert run.index("Call JointSegmentClock(issuedOnTime)") > go
+    clock = [ln.strip() for ln in _body("JointSegmentClock")]
+    assert "d = Tmr(SEG_TIMER) - g_jTau" in clock and "g_jExcess = g_jExcess + 0.5 * (d - g_jExcess)" in clock
+    scaling = "\n".join(_body("ScaleJointSegment"))
+    for cap in ("LOW_SPEED_CAP_PCT", "g_speedJ", "LOW_ACCEL_CAP_PCT", "If k < 1 Then"):
+        assert cap in scaling
+    assert "g_jExcess = SS_EST_S" in [ln.strip() for ln in _body("InitProgram")]
+
+
 def test_the_segment_length_and_the_power_low_caps_are_the_twin_s():
     from imuarm.sim.arm import POWER_LOW_CAPS
     from imuarm.sim.controller import T_SEG_S

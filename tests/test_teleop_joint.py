@@ -129,8 +129,8 @@ class Twin:
     """The controller program and its arm stepped as the World runs them (every TICK_S); Power High unless told
     otherwise, as teleoperation runs (TeleopSession.setup_robot)."""
 
-    def __init__(self, q0_deg=None, power_high=True) -> None:
-        self.arm = ArmSim(q0_rad=None if q0_deg is None else np.radians(q0_deg))
+    def __init__(self, q0_deg=None, power_high=True, statement_start_s=STATEMENT_START_S) -> None:
+        self.arm = ArmSim(q0_rad=None if q0_deg is None else np.radians(q0_deg), statement_start_s=statement_start_s)
         self.prog = ControllerProgram(self.arm)
         self.t, self.seq = 0.0, 0
         assert self.req("HELLO,1")[1] == "OK" and self.req("MOTOR,ON")[1] == "OK"
@@ -166,7 +166,8 @@ def test_velj_reaches_the_joint_rates_and_keeps_their_ratios():
     t, qd = twin.run(1.5, ",".join(f"{x:g}" for x in cmd))
     assert twin.refused is None
     steady = (t > 0.5) & (t < 1.5)
-    # each segment peaks at exactly the rate (acceleration-led segments, docs/controller-protocol.md §3.1) ...
+    # SPEEDJ is MOTOR,ON's 5 %, below J1's 27/450 = 6 %: the segments are not sized up (k = 1, never above what is
+    # allowed), so each peaks at exactly the rate (acceleration-led segments, docs/controller-protocol.md §3.1) ...
     assert qd[steady].max(axis=0)[[0, 2, 3]] == pytest.approx(cmd[[0, 2, 3]], rel=1e-6)
     assert qd[steady].min(axis=0)[1] == pytest.approx(cmd[1], rel=1e-6)
     # ... and between the peaks the 10 ms statement start costs a·dip, with the ramp a = r/T_seg (to the whole %)
@@ -178,6 +179,97 @@ def test_velj_reaches_the_joint_rates_and_keeps_their_ratios():
     assert np.all(qd[steady][:, 4:] == 0.0)
     st = twin.req("STATUS")
     assert st[2] == "STREAMING"  # (seq, OK, state, ...)
+
+
+def _whole_periods(t, qd, peak, t_from):
+    """(t_a, t_b) of the first peak after t_from and the last one before the end: the lead rate is periodic, one
+    segment's displacement per period between two of its peaks (the junctions)."""
+    at_peak = np.flatnonzero((qd >= peak * (1 - 1e-6)) & (t >= t_from))
+    return at_peak[0], at_peak[-1]
+
+
+def test_velj_segments_are_scaled_by_k_and_keep_the_joint_ratios():
+    # J1 27°/s leads (27/450 > 11/553): 100·27/(0.05 s · 2250°/s²) = 24 % exactly, τ = 27/(0.24·2250) = 50 ms, and
+    # with the 10 ms statement start k = (50 + 10)/50 = 1.2: every joint peaks at 1.2 times its rate, synchronised
+    twin = Twin()
+    assert twin.req("SPEEDJ,10,100,100")[1] == "OK"  # as TeleopSession.setup_robot: 1.2·27 = 7.2 % < 10 %
+    cmd = np.array([27.0, -9.0, 9.0, 11.0, 0.0, 0.0])
+    t, qd = twin.run(1.5, ",".join(f"{x:g}" for x in cmd))
+    assert twin.refused is None
+    steady = (t > 0.5) & (t < 1.5)
+    assert qd[steady].max(axis=0)[[0, 2, 3]] == pytest.approx(1.2 * cmd[[0, 2, 3]], rel=1e-6)
+    assert qd[steady].min(axis=0)[1] == pytest.approx(1.2 * cmd[1], rel=1e-6)
+    ratio = qd[steady] / np.where(cmd == 0.0, 1.0, cmd)
+    assert np.ptp(ratio[:, :4], axis=1).max() < 1e-9
+
+
+@pytest.mark.parametrize(
+    "ss_s, a_scaled_pct",
+    [(0.004, 26), (0.010, 29), (0.020, 34)],  # A' = round(24·k) for k = 1.08, 1.2, 1.4
+)
+def test_velj_sized_for_the_measured_period_streams_the_commanded_mean_rate(ss_s, a_scaled_pct):
+    # docs/controller-protocol.md §3.1: the program assumes a 10 ms statement start (SS_EST_S) until its joint
+    # segment clock has measured the excess e of the period over τ; the arm's real one is 4, 10 or 20 ms here.
+    # J1 at 27°/s: A = 24 % exactly, τ = 50 ms, so k = (τ + e)/τ = 1 + ss/50 ms. The scaled lead rate 27k needs
+    # A' = round(100·27k/(0.05·2250)) %, and τ' = 27k/(A' % of 2250°/s²); one segment (27k·τ') per period τ' + ss, so
+    # the mean rate over whole periods is 27k·τ'/(τ' + ss). Only the rounding of A' keeps it from 27: τ' is within
+    # T_seg·(1 ± 1/(2A')), so |mean − 27| ≤ 27·(ss/T_seg)/(2·A'·k).
+    twin = Twin(statement_start_s=ss_s)
+    assert twin.req("SPEEDJ,10,100,100")[1] == "OK"  # J1's cap 45°/s: 27·1.4 = 37.8 fits
+    t, qd = twin.run(3.0, "27,0,0,0,0,0")
+    assert twin.refused is None
+    k = 1.0 + ss_s / 0.05
+    tau_s = 27.0 * k / (a_scaled_pct / 100.0 * 2250.0)
+    expected = 27.0 * k * tau_s / (tau_s + ss_s)
+    assert twin.prog.joint_excess_s == pytest.approx(ss_s, abs=1e-6)
+    # each clean period halves the estimate's error: after 1.5 s (≥ 20 periods) k is the converged one to 1e-6
+    steady = t > 1.5
+    assert qd[steady, 0].max() == pytest.approx(27.0 * k, rel=1e-6) and qd[steady, 0].max() <= 45.0
+    _, q, _, _ = twin.arm.history()
+    a, b = _whole_periods(t, qd[:, 0], 27.0 * k, 1.5)
+    mean = math.degrees(q[b, 0] - q[a, 0]) / (t[b] - t[a])
+    assert t[b] - t[a] > 1.0 and mean == pytest.approx(expected, rel=1e-5)
+    assert abs(mean - 27.0) <= 27.0 * (ss_s / 0.05) / (2 * a_scaled_pct * k)
+    # without the scaling the mean would be 27·τ/(τ + ss): 25.0, 22.5, 19.3°/s
+    assert abs(mean - 27.0 * 0.05 / (0.05 + ss_s)) > 1.5
+
+
+def test_velj_near_the_cap_is_scaled_only_up_to_it_and_the_mean_falls_short():
+    # SPEEDJ 10 %: J1's cap 45°/s. At 42°/s k = 1.2 would peak at 50.4, so k = 45/42: the peak is the cap itself,
+    # A' = 100·45/(0.05·2250) = 40 %, τ' = 45/(0.40·2250) = 50 ms, and the mean 45·50/(50 + 10) = 37.5°/s, 4.5°/s short
+    twin = Twin()
+    assert twin.req("SPEEDJ,10,100,100")[1] == "OK"
+    t, qd = twin.run(2.0, "42,0,0,0,0,0")
+    assert twin.refused is None
+    assert qd[:, 0].max() == pytest.approx(45.0, rel=1e-9) and qd[:, 0].max() <= 45.0 * (1 + 1e-12)
+    _, q, _, _ = twin.arm.history()
+    a, b = _whole_periods(t, qd[:, 0], 45.0, 0.8)
+    assert math.degrees(q[b, 0] - q[a, 0]) / (t[b] - t[a]) == pytest.approx(37.5, rel=1e-6)
+
+
+def test_in_power_low_the_scaled_ramp_stays_within_its_accel_cap_so_the_velj_is_not_refused():
+    # Power Low: Accel at most 10 %. J1 at 10°/s: A = round(8.9) = 9 %, τ = 10/(0.09·2250) = 49.4 ms, k = 1.2025, and
+    # 12.03°/s would need A' = round(10.7) = 11 %, above the cap (refused, ERR 33). k is held to 0.10·0.05·2250/10
+    # = 1.125 instead: the peak 11.25°/s, A' = 10 %, τ' = 50 ms, the mean 11.25·50/60 = 9.375°/s
+    twin = Twin(power_high=False)
+    t, qd = twin.run(2.0, "10,0,0,0,0,0")
+    assert twin.refused is None and twin.req("STATUS")[2] == "STREAMING"
+    assert qd[:, 0].max() == pytest.approx(11.25, rel=1e-9)
+    _, q, _, _ = twin.arm.history()
+    a, b = _whole_periods(t, qd[:, 0], 11.25, 0.8)
+    assert math.degrees(q[b, 0] - q[a, 0]) / (t[b] - t[a]) == pytest.approx(9.375, rel=1e-6)
+
+
+def test_the_limits_are_checked_at_the_scaled_segments_end():
+    # J1 1.5° below its 170° limit, 27°/s: the unscaled segment would end at 168.5 + 27·0.05 = 169.85°, inside; the
+    # scaled one (k = 1.2, A' = 29 %, τ' = 32.4/(0.29·2250) = 49.66 ms) at 168.5 + 32.4·0.04966 = 170.11°: refused
+    # (30) before it starts, and the arm never moves
+    twin = Twin(q0_deg=(168.5, 0, 0, 0, -90, 0))
+    assert twin.req("SPEEDJ,10,100,100")[1] == "OK"
+    twin.run(0.5, "27,0,0,0,0,0")
+    st = twin.req("STATUS")
+    assert st[2] == "ERROR" and st[-2] == "30" and st[-1] == "LIMIT"
+    assert np.degrees(twin.arm.state.q_rad[0]) == pytest.approx(168.5, abs=1e-12)
 
 
 def test_velj_stops_on_its_watchdog_and_on_velj_zero():
@@ -357,9 +449,11 @@ def test_a_joint_mode_session_pitches_the_arm_on_its_elbow_and_yaws_it_on_j1():
     assert qd[1] == pytest.approx(-20.0 / 3.0, abs=0.25) and qd[2] == -qd[1]
     assert qd[[0, 3, 4, 5]] == pytest.approx(np.zeros(4), abs=1e-12)
     arm_qd = np.degrees(cell.arm.state.qd_rad_s)
-    # within a junction's dip of the rate: the ramp r/T_seg for the statement start takes at most ss/T_seg of it
-    low = 1.0 - 1.2 * STATEMENT_START_S / T_SEG_S
-    assert arm_qd[2] == pytest.approx(-arm_qd[1], rel=1e-9) and low * qd[2] <= arm_qd[2] <= qd[2] + 1e-9
+    # the segments are sized for their period (docs/controller-protocol.md §3.1): they peak at k·r, k = 1 + ss/τ,
+    # and τ is within 10 % of T_seg at Accel ≥ 5 % (J2 at 6.7°/s: 6 %; J1 at 15-18°/s: 13-16 %), so k ≤ 1 + ss/(0.9
+    # T_seg); between the peaks a junction's dip, the ramp k·r/τ' for the statement start, at most ss/(0.9 T_seg) of it
+    low, high = 1.0 - STATEMENT_START_S / (0.9 * T_SEG_S), 1.0 + STATEMENT_START_S / (0.9 * T_SEG_S)
+    assert arm_qd[2] == pytest.approx(-arm_qd[1], rel=1e-9) and low * qd[2] <= arm_qd[2] <= high * qd[2]
     # J3 = −J2 kept the tool's orientation
     assert cell.arm.state.tcp_pose[:3, :3] == pytest.approx(r0, abs=1e-9)
     run_until(6.5)
@@ -371,7 +465,7 @@ def test_a_joint_mode_session_pitches_the_arm_on_its_elbow_and_yaws_it_on_j1():
     assert yaw == pytest.approx(45.0, abs=10.0)
     assert qd[0] == pytest.approx(30.0 * yaw / 90.0, rel=1e-9) and qd[1] == pytest.approx(-20.0 / 3.0, abs=0.25)
     run_until(6.9)
-    assert low * qd[0] <= np.degrees(cell.arm.state.qd_rad_s[0]) <= qd[0] + 1e-9
+    assert low * qd[0] <= np.degrees(cell.arm.state.qd_rad_s[0]) <= high * qd[0]
     assert session.stats.stops == 0 and cell.program.state == "STREAMING"
 
 

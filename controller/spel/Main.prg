@@ -84,6 +84,7 @@ Function InitProgram
     g_planSeq = 0
     g_planOf = -1
     g_segPeriod = T_SEG_S + SS_EST_S
+    g_jExcess = SS_EST_S
     MemOff MB_REPLAN
     g_streamJ = 0
     Call InitLog

@@ -18,6 +18,13 @@ Global Double g_qdPrev(5)
 Global Double g_jCmd(5)
 Global Double g_jNext(5)
 Global Double g_jNextPls(5)
+' the joint segment clock (JointSegmentClock): the measured excess of a joint segment's period over its tau (s; the
+' segments are sized for it), the tau of the segment issued, and its rates as issued (scaled) and the previous
+' segment's (deg/s)
+Global Double g_jExcess
+Global Double g_jTau
+Global Double g_qdSeg(5)
+Global Double g_qdSegPrev(5)
 
 ' ---- the planner's slot: P(PT_NEXT), its code and velocity, planned from the base P(PT_CMD). Two sequence locks
 ' (odd = being written, as g_velSeq), no SyncLock: the motion task alone writes the base and g_baseSeq, the planner
@@ -521,19 +528,23 @@ Fend
 
 ' Joint-velocity streaming (spec sec. 3.1), parallel to RunStream: Go ... CP segments from the commanded joints
 ' g_jCmd (seeded from Agl at rest, then only ever the last segment's end), each checked before it starts. SPEL+
-' blends two PTP motions under CP (ref. CP p250). A segment beyond a limit is not started (as for VEL).
+' blends two PTP motions under CP (ref. CP p250). A segment beyond a limit is not started (as for VEL). The joint
+' segment clock times each segment as its Go returns (JointSegmentClock).
 Function RunJointStream
-    Long code, i
+    Long code, i, onTime, issuedOnTime
     Call ArmStopCondition
     For i = 0 To 5
         g_jCmd(i) = Agl(i + 1)
         g_qdPrev(i) = 0
+        g_qdSeg(i) = 0
     Next i
+    onTime = 0
     Do While g_velReq <> 0 And MemSw(MB_STOP) = Off
         Call ReadJointVelocity
         If JointReverses Then
             ' a blend cannot reverse: let the running segment end at rest first
             WaitPos
+            onTime = 0
         EndIf
         code = NextJointSegment
         If code <> 0 Then
@@ -544,12 +555,82 @@ Function RunJointStream
             g_state = ST_STOPPING
             Exit Do
         EndIf
+        issuedOnTime = onTime
         Go AglToPls(g_jNext(0), g_jNext(1), g_jNext(2), g_jNext(3), g_jNext(4), g_jNext(5)) CP Till
+        If MemSw(MB_STOP) = Off Then
+            Call JointSegmentClock(issuedOnTime)
+        EndIf
+        onTime = 1
         For i = 0 To 5
             g_jCmd(i) = g_jNext(i)
             g_qdPrev(i) = g_qdCur(i)
         Next i
     Loop
+Fend
+
+' (motion task) The joint segment clock, as a joint segment's Go returns (its junction), as SegmentClock: the time
+' since the last junction is that segment's tau plus the excess (the statement start, and the planning between two
+' Go), if the segment was issued at that junction without waiting (onTime) and ran within 5 % of the rates of the one
+' before it. A clean excess, clamped to 0 .. T_SEG_S, moves g_jExcess half-way to it. Tmr resolves 1 ms (ref. Tmr).
+Function JointSegmentClock(onTime As Long)
+    Double d, dd, nn
+    Long i
+    d = Tmr(SEG_TIMER) - g_jTau
+    TmReset SEG_TIMER
+    dd = 0
+    nn = 0
+    For i = 0 To 5
+        dd = dd + (g_qdSeg(i) - g_qdSegPrev(i)) * (g_qdSeg(i) - g_qdSegPrev(i))
+        nn = nn + g_qdSeg(i) * g_qdSeg(i)
+    Next i
+    If onTime <> 0 And dd <= 0.0025 * nn Then
+        If d < 0 Then
+            d = 0
+        ElseIf d > T_SEG_S Then
+            d = T_SEG_S
+        EndIf
+        g_jExcess = g_jExcess + 0.5 * (d - g_jExcess)
+    EndIf
+Fend
+
+' k >= 1 for the lead joint's rate r (maximum vmax): the joint segment sized for the period it really takes. A segment
+' of qd tau peaks at r as it starts to decelerate and the next starts g_jExcess later, so over its period it moves at
+' r tau / (tau + g_jExcess) on average: k = (tau + g_jExcess) / tau gives r. k r stays within the power mode's joint
+' cap and the SPEEDJ speed (percents of each joint's maximum: the lead joint binds) and, in Power Low, its ramp
+' k r / T_SEG_S within the Accel cap, so that a VELJ accepted is never refused for its scaling (as ScaleSegment).
+' The virtual controller's joint_segment_scale.
+Function ScaleJointSegment(r As Double, vmax As Double) As Double
+    Double k, tau, cap, acap
+    Long acc
+    If r <= 0 Then
+        ScaleJointSegment = 1
+        Exit Function
+    EndIf
+    acc = WholePct(100 * r * ACCEL_RAMP_S / (T_SEG_S * vmax))
+    tau = r / (acc / 100 * vmax / ACCEL_RAMP_S)
+    k = (tau + g_jExcess) / tau
+    cap = 100
+    If g_powerHigh = 0 Then
+        cap = LOW_SPEED_CAP_PCT
+    EndIf
+    If g_speedJ < cap Then
+        cap = g_speedJ
+    EndIf
+    cap = cap / 100 * vmax
+    If k * r > cap Then
+        k = cap / r
+    EndIf
+    If g_powerHigh = 0 Then
+        acap = LOW_ACCEL_CAP_PCT
+        acap = acap / 100 * T_SEG_S * vmax / ACCEL_RAMP_S
+        If k * r > acap Then
+            k = acap / r
+        EndIf
+    EndIf
+    If k < 1 Then
+        k = 1
+    EndIf
+    ScaleJointSegment = k
 Fend
 
 ' True if the new joint rates turn by more than 90 deg (in joint space) from the last segment's.
@@ -583,11 +664,13 @@ Fend
 ' (ref. Speed, Accel), so a segment cannot cruise at any rate. With the lead joint (the largest rate / maximum) at
 ' r: Accel = Decel = A % (whole), a = A % of vmax / ACCEL_RAMP_S, so that the ramp to r takes about T_SEG_S; Speed
 ' above r; the end g_jNext = g_jCmd + qd r / a. The segment is a triangle peaking at r as it starts to decelerate,
-' where the next one blends in. Sets Speed and Accel; returns 0 or the ERR code of the limit the end would cross:
-' joint limits (30), the wrist singularity (34), the TCP outside the box (31).
+' where the next one blends in a statement start later: the rates are scaled by k (ScaleJointSegment), Speed, Accel
+' and tau follow from the scaled lead rate k r, and the end is g_jCmd + k qd tau. Sets Speed and Accel; returns 0 or
+' the ERR code of the limit the end would cross: joint limits (30), the wrist singularity (34), the TCP outside the
+' box (31).
 Function NextJointSegment As Long
     Long j, lead, spd, acc, code
-    Double ratio, best, r, vmax, tau
+    Double ratio, best, r, vmax, tau, k
     best = -1
     lead = 1
     For j = 1 To 6
@@ -598,12 +681,13 @@ Function NextJointSegment As Long
         EndIf
     Next j
     vmax = JointVmax(lead)
-    r = Abs(g_qdCur(lead - 1))
+    k = ScaleJointSegment(Abs(g_qdCur(lead - 1)), vmax)
+    r = k * Abs(g_qdCur(lead - 1))
     spd = WholePct(-FloorL(-(100 * r / vmax - 0.000000001)))
     acc = WholePct(100 * r * ACCEL_RAMP_S / (T_SEG_S * vmax))
     tau = r / (acc / 100 * vmax / ACCEL_RAMP_S)
     For j = 0 To 5
-        g_jNext(j) = g_jCmd(j) + g_qdCur(j) * tau
+        g_jNext(j) = g_jCmd(j) + k * g_qdCur(j) * tau
         g_jNextPls(j) = g_pls0(j) + g_jNext(j) * g_ppd(j)
     Next j
     code = JointLimitRefusal(ByRef g_jNext(), ByRef g_jNextPls())
@@ -618,6 +702,11 @@ Function NextJointSegment As Long
     If code = 0 Then
         Speed spd
         Accel acc, acc
+        g_jTau = tau
+        For j = 0 To 5
+            g_qdSegPrev(j) = g_qdSeg(j)
+            g_qdSeg(j) = k * g_qdCur(j)
+        Next j
     EndIf
     NextJointSegment = code
 Fend

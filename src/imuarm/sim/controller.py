@@ -142,6 +142,14 @@ class JointStream:
     last_vel_s: float = 0.0
     # (ready for the motion task at, q̇) of the VELJs not yet superseded: read, parsed and planned as a VEL is
     planned: list = field(default_factory=list)
+    # the joint segment clock (JointSegmentClock in Motion.prg): when the last segment's Go returned (its junction), whether
+    # that segment was issued at its junction without waiting, its τ and its rates as issued (scaled, rad/s) and
+    # the rates of the one before it
+    t_return_s: float | None = None
+    on_time: bool = False
+    tau_seg_s: float = 0.0
+    qd_seg: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    qd_before: np.ndarray = field(default_factory=lambda: np.full(6, np.nan))
 
     def rates_at(self, t_s: float):
         """q̇ of the newest VELJ planned by t_s, or None if none is yet; older entries are dropped."""
@@ -155,6 +163,15 @@ class JointStream:
 def whole_percent(x: float) -> int:
     """SPEL+ Speed and Accel take whole percent 1..100 (the SPEL+ program's WholePct): x rounded, within 1..100."""
     return min(100, max(1, math.floor(x + 0.5)))
+
+
+def joint_segment_timing(r_rad_s: float, vmax_rad_s: float, amax_rad_s2: float) -> tuple[int, int, float]:
+    """(Speed %, Accel %, τ s) of an acceleration-led joint segment whose lead joint (maximum speed vmax, maximum
+    acceleration amax) peaks at r (NextJointSegment in Motion.prg): Speed r/vmax rounded up to a whole percent,
+    Accel = Decel = A = r/(T_seg·amax) as a whole percent, τ = r/a with a = A % of amax."""
+    speed_pct = whole_percent(math.ceil(100.0 * r_rad_s / vmax_rad_s - 1e-9))
+    accel_pct = whole_percent(100.0 * r_rad_s / (T_SEG_S * amax_rad_s2))
+    return speed_pct, accel_pct, r_rad_s / (accel_pct / 100.0 * amax_rad_s2)
 
 
 class ControllerProgram:
@@ -189,6 +206,8 @@ class ControllerProgram:
         self.internal_errors = 0  # requests whose handling raised (a bug): answered ERR 40, reported on stderr
         # the measured period between two segment junctions (SegmentClock in Motion.prg): starts at the estimate
         self.segment_period_s = self.timing.t_seg_s + self.timing.statement_start_est_s
+        # the measured excess of a joint segment's period over its τ (JointSegmentClock): starts at the estimate
+        self.joint_excess_s = self.timing.statement_start_est_s
         self._workspace_mm = (-700.0, 700.0, -700.0, 700.0, -200.0, 800.0)
         self._apply_settings()
         self.arm.set_workspace(np.array(self._workspace_mm[0::2]) * MM, np.array(self._workspace_mm[1::2]) * MM)
@@ -454,17 +473,19 @@ class ControllerProgram:
         instead (docs/controller-protocol.md §3.1): Accel = Decel = A % of the lead joint's maximum (A whole, so
         that the ramp to the rate r takes about T_seg), Speed above r, and the segment q̇·τ with τ = r/a. Such a
         segment is a triangle that peaks at exactly r when it starts to decelerate; the next one blends in there
-        and ramps up while this one ramps down, so the chain runs at r, whatever the whole percents."""
+        and ramps up while this one ramps down, so the chain runs at r, whatever the whole percents. The next starts
+        the statement start e later, so the period is τ + e: the rates are scaled by k (joint_segment_scale), the
+        percents and τ' follow from the scaled lead rate k·r, and the segment is q̇·k·τ'."""
         st = self.stream
         s = self.settings
         m = self.arm.model
-        ratio = np.abs(st.qdot_rad_s) / np.array(m.joint_speed_max_rad_s)
-        lead = int(np.argmax(ratio))
-        r, vmax, amax = abs(st.qdot_rad_s[lead]), m.joint_speed_max_rad_s[lead], m.joint_accel_max_rad_s2[lead]
-        speed_pct = whole_percent(math.ceil(100.0 * r / vmax - 1e-9))
-        accel_pct = whole_percent(100.0 * r / (T_SEG_S * amax))
-        tau = r / (accel_pct / 100.0 * amax)
-        target = self.arm.commanded_joints() + st.qdot_rad_s * tau
+        lead = int(np.argmax(np.abs(st.qdot_rad_s) / np.array(m.joint_speed_max_rad_s)))
+        k = self.joint_segment_scale(st.qdot_rad_s)
+        qd = k * st.qdot_rad_s
+        speed_pct, accel_pct, tau = joint_segment_timing(
+            abs(qd[lead]), m.joint_speed_max_rad_s[lead], m.joint_accel_max_rad_s2[lead]
+        )
+        target = self.arm.commanded_joints() + qd * tau
         try:
             excess = self._joint_rate_excess(st.qdot_rad_s)
             if excess:  # accepted in another power mode: cannot happen while streaming, checked as SPEL+ does
@@ -475,10 +496,32 @@ class ControllerProgram:
                 )
             self.arm.set_joint_speed(speed_pct / 100.0, accel_pct / 100.0, accel_pct / 100.0)
             self.arm.go_joints(target, cp=True)  # joint limits (30), the TCP in the workspace box (31)
+            st.qd_before, st.qd_seg, st.tau_seg_s = st.qd_seg, qd, tau
         except MotionRejected as exc:
             self._refuse_segment(exc.code, REASON_OF_CODE.get(ErrCode(exc.code), "ERROR"))
         finally:
             self.arm.set_joint_speed(*(x / 100.0 for x in s.speedj_pct))
+
+    def joint_segment_scale(self, qd: np.ndarray) -> float:
+        """k ≥ 1: the joint segment sized for the period it really takes (ScaleJointSegment in Motion.prg). A segment of
+        q̇·τ peaks at r as it starts to decelerate and the next starts e later (the measured joint_excess_s), so
+        over its period τ + e the mean rate is r·τ/(τ + e): k = (τ + e)/τ gives r. Never above the rate allowed:
+        k·|q̇_j| within the power mode's joint cap and the SPEEDJ speed (both a fraction of each joint's maximum,
+        so the lead joint binds), and in Power Low the scaled ramp within its Accel cap (k·r ≤ T_seg × the cap),
+        so that a VELJ accepted is never refused for its scaling; near the cap the mean falls short of r."""
+        m = self.arm.model
+        ratio = np.abs(qd) / np.array(m.joint_speed_max_rad_s)
+        lead = int(np.argmax(ratio))
+        r, vmax, amax = abs(qd[lead]), m.joint_speed_max_rad_s[lead], m.joint_accel_max_rad_s2[lead]
+        if r == 0.0:
+            return 1.0
+        tau = joint_segment_timing(r, vmax, amax)[2]
+        k = (tau + self.joint_excess_s) / tau
+        speed_frac, accel_frac = self.arm.joint_caps()
+        k = min(k, min(speed_frac, self.settings.speedj_pct[0] / 100.0) * vmax / r)
+        if not self.settings.power_high:
+            k = min(k, accel_frac * T_SEG_S * amax / r)
+        return max(k, 1.0)
 
     def arm_speed_cap_mm_s(self) -> float:
         """|v| of VEL (TCP and flange): SpeedS's cap in the power mode (Power Low: the C3's default SpeedS)."""
@@ -714,6 +757,9 @@ class ControllerProgram:
                 rates = self.stream.rates_at(self.arm.next_issue_time())
                 if rates is None:  # the first VELJ is not planned yet
                     return
+                # a blend cannot reverse: the program waits for rest (WaitPos), so that Go is not issued at a junction
+                reverses = float(rates @ self.stream.qdot_rad_s) < 0.0
+                self._clock_joint_junction(t_s, reverses)
                 self.stream.qdot_rad_s = rates
                 self._next_joint_segment(t_s)
                 return
@@ -742,6 +788,22 @@ class ControllerProgram:
             if abs(v_now - v_before) <= 0.05 * max(v_now, 1e-9) and abs(w_now - w_before) <= 0.05 * max(w_now, 1e-9):
                 period = min(max(t_ret - st.t_return_s, t_seg), 2.0 * t_seg)
                 self.segment_period_s += 0.5 * (period - self.segment_period_s)
+        st.t_return_s = None if issued_late else t_ret
+        st.on_time = not issued_late
+
+    def _clock_joint_junction(self, t_s: float, reverses: bool) -> None:
+        """The motion task's joint segment clock (Motion.prg JointSegmentClock), as _clock_junction: at the junction where
+        the next Go is issued, the time since the previous junction is the returning segment's τ plus the excess e
+        (the statement start, and on the controller the planning between two Go), if that segment was issued at its
+        junction without waiting and ran within 5 % of the rates of the one before it. A clean e, clamped to
+        0..T_seg, moves the estimate half-way."""
+        st = self.stream
+        t_ret = self.arm.tail_return_time()
+        issued_late = t_ret is None or t_ret < t_s - TICK_S - 1e-9 or reverses
+        if st.t_return_s is not None and t_ret is not None and st.on_time:
+            if float(np.sum((st.qd_seg - st.qd_before) ** 2)) <= 0.0025 * float(np.sum(st.qd_seg**2)):
+                e = min(max(t_ret - st.t_return_s - st.tau_seg_s, 0.0), T_SEG_S)
+                self.joint_excess_s += 0.5 * (e - self.joint_excess_s)
         st.t_return_s = None if issued_late else t_ret
         st.on_time = not issued_late
 
