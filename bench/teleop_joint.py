@@ -160,7 +160,7 @@ def main() -> None:
     m = smoothness(arm, float(np.mean(window)), t0, t1)
     print(
         f"\njoint-mode session, yaw 45° held (the law: 15 deg/s at exactly 45°): J1 sent {window.min():.2f}.."
-        f"{window.max():.2f} deg/s, mean {np.mean(window):.2f} (the filter's yaw creeps); the arm over the same 1.85 s:"
+        f"{window.max():.2f} deg/s, mean {np.mean(window):.2f} (the filter's yaw creeps: the magnetometer is uncalibrated); the arm over the same 1.85 s:"
     )
     print(
         f"{'VELJ (whole host loop)':<28} {m['mean']:9.2f} {m['min']:8.2f} {m['below_half'] * 100:9.1f}% "

@@ -460,8 +460,8 @@ def test_a_joint_mode_session_pitches_the_arm_on_its_elbow_and_yaws_it_on_j1():
     roll, pitch, yaw = np.degrees(session.status.law.angles_rad)
     qd = np.degrees(session.status.qdot_out_rad_s)
     # the yaw the filter reads relative to engage: 45° right after the turn, then its heading creeps (on this cell
-    # about 8° in the 5 s after the turn, a property of the filter, not of the law): within 10°; J1 follows the
-    # law on the angle the filter reads
+    # about 8° in the 5 s after the turn: the uncalibrated magnetometer's hard iron pulls the heading, not the
+    # law; docs/teleop.md §8): within 10°; J1 follows the law on the angle the filter reads
     assert yaw == pytest.approx(45.0, abs=10.0)
     assert qd[0] == pytest.approx(30.0 * yaw / 90.0, rel=1e-9) and qd[1] == pytest.approx(-20.0 / 3.0, abs=0.25)
     run_until(6.9)
