@@ -200,8 +200,8 @@ def test_joint_stream_turns_the_joints_it_names_and_keeps_the_others(robot):
 
 
 def test_joint_stream_watchdog_caps_and_field_count(robot):
-    # the watchdog of §3 also stops VELJ; a rate above Power Low's joint cap (10 % of J2's 450°/s) is ERR,33 and
-    # moves nothing; VELJ takes exactly six fields
+    # the watchdog of §3 also stops VELJ; a rate above Power Low's joint cap (the C3's default Speed, 5 % of J2's
+    # 450 °/s: 22.5 °/s; 46 is above it) is ERR,33 and moves nothing; VELJ takes exactly six fields
     robot.watchdog(0.2)
     robot.velj(np.radians([0.0, 0.0, 0.0, 0.0, 0.0, 10.0]))
     assert robot.wait(5.0) == "IDLE"
