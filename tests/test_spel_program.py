@@ -422,8 +422,12 @@ def test_joint_segments_are_scaled_before_their_end_is_checked_and_timed_as_thei
     clock = [ln.strip() for ln in _body("JointSegmentClock")]
     assert "d = Tmr(SEG_TIMER) - g_jTau" in clock and "g_jExcess = g_jExcess + 0.5 * (d - g_jExcess)" in clock
     scaling = "\n".join(_body("ScaleJointSegment"))
-    for cap in ("LOW_SPEED_CAP_PCT", "g_speedJ", "LOW_ACCEL_CAP_PCT", "If k < 1 Then"):
+    for cap in ("LOW_SPEED_CAP_PCT", "g_speedJ", "acc = JointSegmentAccel(r, vmax)", "If k < 1 Then"):
         assert cap in scaling
+    # the Accel of every joint segment (scaled or not) is JointSegmentAccel's: in Power Low at most the cap
+    assert "acc = JointSegmentAccel(r, vmax)" in body
+    accel = [ln.strip() for ln in _body("JointSegmentAccel")]
+    assert "If g_powerHigh = 0 And acc > LOW_ACCEL_CAP_PCT Then" in accel and "acc = LOW_ACCEL_CAP_PCT" in accel
     assert "g_jExcess = SS_EST_S" in [ln.strip() for ln in _body("InitProgram")]
 
 

@@ -247,17 +247,32 @@ def test_velj_near_the_cap_is_scaled_only_up_to_it_and_the_mean_falls_short():
     assert math.degrees(q[b, 0] - q[a, 0]) / (t[b] - t[a]) == pytest.approx(37.5, rel=1e-6)
 
 
-def test_in_power_low_the_scaled_ramp_stays_within_its_accel_cap_so_the_velj_is_not_refused():
-    # Power Low: Accel at most 10 %. J1 at 10°/s: A = round(8.9) = 9 %, τ = 10/(0.09·2250) = 49.4 ms, k = 1.2025, and
-    # 12.03°/s would need A' = round(10.7) = 11 %, above the cap (refused, ERR 33). k is held to 0.10·0.05·2250/10
-    # = 1.125 instead: the peak 11.25°/s, A' = 10 %, τ' = 50 ms, the mean 11.25·50/60 = 9.375°/s
+def test_in_power_low_a_segments_accel_is_held_at_the_cap_so_it_is_longer_at_the_same_rate():
+    # Power Low: Accel at most 10 %. J1 at 10°/s: A = round(8.9) = 9 %, τ = 10/(0.09·2250) = 49.38 ms, k = (τ +
+    # 10 ms)/τ = 1.2025, so k·r = 12.025°/s, which would need A' = round(10.69) = 11 %: held at 10 %, a = 225°/s²,
+    # τ' = 12.025/225 = 53.44 ms (longer than T_seg, the same peak rate). The mean 12.025·τ'/(τ' + 10 ms) = 10.13°/s
     twin = Twin(power_high=False)
     t, qd = twin.run(2.0, "10,0,0,0,0,0")
     assert twin.refused is None and twin.req("STATUS")[2] == "STREAMING"
-    assert qd[:, 0].max() == pytest.approx(11.25, rel=1e-9)
+    tau = 10.0 / (0.09 * 2250.0)
+    peak = 10.0 * (tau + 0.010) / tau
+    tau_s = peak / 225.0
+    assert qd[:, 0].max() == pytest.approx(peak, rel=1e-9)
     _, q, _, _ = twin.arm.history()
-    a, b = _whole_periods(t, qd[:, 0], 11.25, 0.8)
-    assert math.degrees(q[b, 0] - q[a, 0]) / (t[b] - t[a]) == pytest.approx(9.375, rel=1e-6)
+    a, b = _whole_periods(t, qd[:, 0], peak, 0.8)
+    assert math.degrees(q[b, 0] - q[a, 0]) / (t[b] - t[a]) == pytest.approx(peak * tau_s / (tau_s + 0.010), rel=1e-6)
+
+
+def test_in_power_low_a_rate_at_the_speed_cap_streams_with_the_accel_held_at_its_cap():
+    # J6 at 36°/s, Power Low's Speed cap (5 % of 720°/s): its 50 ms ramp would need Accel 20 %; held at 10 % (a =
+    # 360°/s²), τ = 36/360 = 0.1 s; k = 1.1 would go above the cap, so k = 1: the peak 36°/s, the mean 36·0.1/0.11
+    twin = Twin(power_high=False)
+    t, qd = twin.run(2.0, "0,0,0,0,0,36")
+    assert twin.refused is None and twin.req("STATUS")[2] == "STREAMING"
+    assert qd[:, 5].max() == pytest.approx(36.0, rel=1e-9)
+    _, q, _, _ = twin.arm.history()
+    a, b = _whole_periods(t, qd[:, 5], 36.0, 0.8)
+    assert math.degrees(q[b, 5] - q[a, 5]) / (t[b] - t[a]) == pytest.approx(36.0 * 0.1 / 0.11, rel=1e-6)
 
 
 def test_the_limits_are_checked_at_the_scaled_segments_end():

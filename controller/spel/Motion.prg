@@ -596,17 +596,16 @@ Fend
 ' k >= 1 for the lead joint's rate r (maximum vmax): the joint segment sized for the period it really takes. A segment
 ' of qd tau peaks at r as it starts to decelerate and the next starts g_jExcess later, so over its period it moves at
 ' r tau / (tau + g_jExcess) on average: k = (tau + g_jExcess) / tau gives r. k r stays within the power mode's joint
-' cap and the SPEEDJ speed (percents of each joint's maximum: the lead joint binds) and, in Power Low, its ramp
-' k r / T_SEG_S within the Accel cap, so that a VELJ accepted is never refused for its scaling (as ScaleSegment).
-' The virtual controller's joint_segment_scale.
+' cap and the SPEEDJ speed (percents of each joint's maximum: the lead joint binds); its Accel is held within Power
+' Low's cap by JointSegmentAccel (a longer segment, not a refusal). The virtual controller's joint_segment_scale.
 Function ScaleJointSegment(r As Double, vmax As Double) As Double
-    Double k, tau, cap, acap
+    Double k, tau, cap
     Long acc
     If r <= 0 Then
         ScaleJointSegment = 1
         Exit Function
     EndIf
-    acc = WholePct(100 * r * ACCEL_RAMP_S / (T_SEG_S * vmax))
+    acc = JointSegmentAccel(r, vmax)
     tau = r / (acc / 100 * vmax / ACCEL_RAMP_S)
     k = (tau + g_jExcess) / tau
     cap = 100
@@ -620,17 +619,23 @@ Function ScaleJointSegment(r As Double, vmax As Double) As Double
     If k * r > cap Then
         k = cap / r
     EndIf
-    If g_powerHigh = 0 Then
-        acap = LOW_ACCEL_CAP_PCT
-        acap = acap / 100 * T_SEG_S * vmax / ACCEL_RAMP_S
-        If k * r > acap Then
-            k = acap / r
-        EndIf
-    EndIf
     If k < 1 Then
         k = 1
     EndIf
     ScaleJointSegment = k
+Fend
+
+' Accel (= Decel) of an acceleration-led joint segment whose lead joint (maximum vmax) peaks at r: the whole percent
+' that ramps to r in about T_SEG_S, at most Power Low's Accel cap in Power Low (spec sec. 6: the program never sets
+' more than the cap). Held at the cap, the ramp, and the segment tau = r / a, are longer than T_SEG_S: the rate is
+' still r, a new VELJ takes longer to act.
+Function JointSegmentAccel(r As Double, vmax As Double) As Long
+    Long acc
+    acc = WholePct(100 * r * ACCEL_RAMP_S / (T_SEG_S * vmax))
+    If g_powerHigh = 0 And acc > LOW_ACCEL_CAP_PCT Then
+        acc = LOW_ACCEL_CAP_PCT
+    EndIf
+    JointSegmentAccel = acc
 Fend
 
 ' True if the new joint rates turn by more than 90 deg (in joint space) from the last segment's.
@@ -684,7 +689,7 @@ Function NextJointSegment As Long
     k = ScaleJointSegment(Abs(g_qdCur(lead - 1)), vmax)
     r = k * Abs(g_qdCur(lead - 1))
     spd = WholePct(-FloorL(-(100 * r / vmax - 0.000000001)))
-    acc = WholePct(100 * r * ACCEL_RAMP_S / (T_SEG_S * vmax))
+    acc = JointSegmentAccel(r, vmax)
     tau = r / (acc / 100 * vmax / ACCEL_RAMP_S)
     For j = 0 To 5
         g_jNext(j) = g_jCmd(j) + k * g_qdCur(j) * tau

@@ -165,12 +165,15 @@ def whole_percent(x: float) -> int:
     return min(100, max(1, math.floor(x + 0.5)))
 
 
-def joint_segment_timing(r_rad_s: float, vmax_rad_s: float, amax_rad_s2: float) -> tuple[int, int, float]:
+def joint_segment_timing(
+    r_rad_s: float, vmax_rad_s: float, amax_rad_s2: float, accel_cap_pct: int = 100
+) -> tuple[int, int, float]:
     """(Speed %, Accel %, τ s) of an acceleration-led joint segment whose lead joint (maximum speed vmax, maximum
     acceleration amax) peaks at r (NextJointSegment in Motion.prg): Speed r/vmax rounded up to a whole percent,
-    Accel = Decel = A = r/(T_seg·amax) as a whole percent, τ = r/a with a = A % of amax."""
+    Accel = Decel = A = r/(T_seg·amax) as a whole percent, at most accel_cap_pct (Power Low's Accel cap:
+    JointSegmentAccel; held there the segment is longer than T_seg, at the same rate), τ = r/a with a = A % of amax."""
     speed_pct = whole_percent(math.ceil(100.0 * r_rad_s / vmax_rad_s - 1e-9))
-    accel_pct = whole_percent(100.0 * r_rad_s / (T_SEG_S * amax_rad_s2))
+    accel_pct = min(whole_percent(100.0 * r_rad_s / (T_SEG_S * amax_rad_s2)), accel_cap_pct)
     return speed_pct, accel_pct, r_rad_s / (accel_pct / 100.0 * amax_rad_s2)
 
 
@@ -483,7 +486,7 @@ class ControllerProgram:
         k = self.joint_segment_scale(st.qdot_rad_s)
         qd = k * st.qdot_rad_s
         speed_pct, accel_pct, tau = joint_segment_timing(
-            abs(qd[lead]), m.joint_speed_max_rad_s[lead], m.joint_accel_max_rad_s2[lead]
+            abs(qd[lead]), m.joint_speed_max_rad_s[lead], m.joint_accel_max_rad_s2[lead], self._joint_accel_cap_pct()
         )
         target = self.arm.commanded_joints() + qd * tau
         try:
@@ -507,21 +510,23 @@ class ControllerProgram:
         q̇·τ peaks at r as it starts to decelerate and the next starts e later (the measured joint_excess_s), so
         over its period τ + e the mean rate is r·τ/(τ + e): k = (τ + e)/τ gives r. Never above the rate allowed:
         k·|q̇_j| within the power mode's joint cap and the SPEEDJ speed (both a fraction of each joint's maximum,
-        so the lead joint binds), and in Power Low the scaled ramp within its Accel cap (k·r ≤ T_seg × the cap),
-        so that a VELJ accepted is never refused for its scaling; near the cap the mean falls short of r."""
+        so the lead joint binds); the Accel stays within Power Low's cap (joint_segment_timing: a longer segment,
+        never a refusal). Near the cap the mean falls short of r."""
         m = self.arm.model
         ratio = np.abs(qd) / np.array(m.joint_speed_max_rad_s)
         lead = int(np.argmax(ratio))
         r, vmax, amax = abs(qd[lead]), m.joint_speed_max_rad_s[lead], m.joint_accel_max_rad_s2[lead]
         if r == 0.0:
             return 1.0
-        tau = joint_segment_timing(r, vmax, amax)[2]
+        tau = joint_segment_timing(r, vmax, amax, self._joint_accel_cap_pct())[2]
         k = (tau + self.joint_excess_s) / tau
-        speed_frac, accel_frac = self.arm.joint_caps()
+        speed_frac = self.arm.joint_caps()[0]
         k = min(k, min(speed_frac, self.settings.speedj_pct[0] / 100.0) * vmax / r)
-        if not self.settings.power_high:
-            k = min(k, accel_frac * T_SEG_S * amax / r)
         return max(k, 1.0)
+
+    def _joint_accel_cap_pct(self) -> int:
+        """The most Accel a joint segment is given: Power Low's cap (10 %), 100 in Power High (JointSegmentAccel)."""
+        return round(self.arm.joint_caps()[1] * 100.0)
 
     def arm_speed_cap_mm_s(self) -> float:
         """|v| of VEL (TCP and flange): SpeedS's cap in the power mode (Power Low: the C3's default SpeedS)."""
