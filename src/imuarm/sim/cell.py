@@ -7,6 +7,7 @@ the handheld, TCP command and monitor ports for the controller), which `imuarm s
 
 from __future__ import annotations
 
+import gc
 import time
 from dataclasses import dataclass
 from typing import Callable
@@ -112,6 +113,11 @@ class RealtimeCell(RealtimeLoop):
     ) -> None:
         WallClock(speed)  # a bad speed is refused before the warm-up's work
         _warm_up()
+        # the objects made so far (modules, the cell) are left out of the collector's scans until close(): a full
+        # collection in the loop scanned them all, 55-90 ms measured, and made ticks that late (docs/simulator.md);
+        # before the clock starts, so that the collection here does not make the first tick late
+        gc.collect()
+        gc.freeze()
         super().__init__(speed, t0_s=cell.world.now(), wall=wall)
         self.cell, self.server, self.pty = cell, server, pty
         self._sleep = sleep
@@ -150,6 +156,7 @@ class RealtimeCell(RealtimeLoop):
     def close(self) -> None:
         self.server.close()
         self.pty.close()
+        gc.unfreeze()
 
 
 def _warm_up() -> None:

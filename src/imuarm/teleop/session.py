@@ -13,6 +13,7 @@ supervisor every CONTROL_PERIOD_S on the latest attitude and sends its command, 
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import threading
@@ -350,6 +351,10 @@ class RealtimeRunner:
         """Start both threads (once); returns self."""
         if self._threads:
             raise RuntimeError("RealtimeRunner is already running: start() it once")
+        # what exists now (modules, the session) is left out of the collector's scans until stop(): a full
+        # collection over it stalled both threads for tens of ms (as in the simulator, docs/simulator.md)
+        gc.collect()
+        gc.freeze()
         for name, body in (("imuarm-teleop-input", self.input_step), ("imuarm-teleop-control", self._control_loop)):
             t = threading.Thread(target=self._guard, args=(body,), name=name, daemon=True)
             self._threads.append(t)
@@ -362,6 +367,7 @@ class RealtimeRunner:
         for t in self._threads:
             if t is not threading.current_thread():
                 t.join(timeout=timeout_s)
+        gc.unfreeze()
 
     def check(self) -> None:
         """Raise the first exception either thread ended on (it stopped both)."""
