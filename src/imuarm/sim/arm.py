@@ -113,6 +113,20 @@ _PATH_STEP_M = 0.005  # path checks sample a line at least this finely ...
 _PATH_STEP_RAD = math.radians(2.0)  # ... and this finely in orientation
 _PATH_SAMPLES_MAX = 4000
 _BATCH_STEPS = 1000  # grid steps evaluated in one batch
+_AHEAD_S = 0.1  # a Cartesian batch is computed this far ahead at most (ArmSim._run_cartesian_ahead)
+_ON_GRID_S = 1e-9  # a time this close to a grid row is that row's (a tick's time is a grid time, to rounding)
+
+
+@dataclass
+class _PathAhead:
+    """Rows of a chain of lines computed past now (ArmSim._run_cartesian_ahead): the plan they belong to, their
+    times and (times, q, q̇, q̈, q̈ just before)."""
+
+    key: tuple
+    times: np.ndarray
+    rows: tuple
+
+
 _JUMP_FACTOR = 1.5  # an IK step larger than this × max speed × Δt is a jump through a singularity
 _TINY = 1e-12
 
@@ -269,6 +283,7 @@ class ArmSim:
         self._stopping = False
         self._fault: ArmFault | None = None
         self._kin_cache: tuple | None = None  # (q, q̇ bytes), model, TCP pose, twist: see _state_of
+        self._path_ahead: _PathAhead | None = None  # a Cartesian batch computed past now: see _run_cartesian_ahead
         self.last_stop_reason = "NONE"
         self._cmd_q = self._q.copy()
         self._cmd_pose = kin.fk(self._q, self.model)
@@ -848,8 +863,54 @@ class ArmSim:
                 times = self._step_times(t_next, chain)
                 self._append(times, *chain_joints(chain, times))
             else:
-                self._run_cartesian(chain, self._step_times(t_next, chain))
+                self._run_cartesian_ahead(chain, t_next)
         self._prune()
+
+    def _run_cartesian_ahead(self, chain: list[LinearMotion], t_next: float) -> None:
+        """Run lines to t_next from a batch computed ahead, to the chain's end (at most _AHEAD_S).
+
+        A Cartesian batch costs about the same for 1 step as for 100 (numpy's per-call overhead: 2.4 ms measured
+        on the development machine), and the World advances the arm every 5 ms tick: computed a tick at a time,
+        streaming took half a core and a late tick's catch-up cost as much wall time as it covered. The path of a
+        chain of lines is a function of time alone until the plan changes (a motion queued, a stop, a halt), so the
+        rows past t_next are kept and served to the next ticks while the chain is the same one, with the same
+        profiles; any change makes a new batch from now. The rows are those of the 1 ms grid and the profiles'
+        corners, as a tick's batch has them; a t_next off the grid gets its own row (computed as before). A batch
+        with a fault is not kept: the ticks find the fault as before."""
+        key = (
+            id(self.model),
+            tuple((id(m), id(m.profile), m.profile.t0_s, m.profile.t_end_s, m.profile.s_end) for m in chain),
+        )
+        ahead = self._path_ahead
+        if ahead is None or ahead.key != key or ahead.times[-1] < t_next - MIN_KNOT_GAP_S:
+            t_far = max(t_next, min(max(m.profile.t_end_s for m in chain), self._t + _AHEAD_S))
+            ahead = self._path_ahead = self._cartesian_batch(chain, self._step_times(t_far, chain), key)
+            if ahead is None:  # a fault on the way: a tick's batch at a time, as before
+                self._run_cartesian(chain, self._step_times(t_next, chain))
+                return
+        first = int(np.searchsorted(ahead.times, self._t + MIN_KNOT_GAP_S, side="right"))
+        if abs(t_next - float(ahead.times[-1])) <= _ON_GRID_S:
+            last = len(ahead.times)
+        else:
+            last = int(np.searchsorted(ahead.times, t_next - MIN_KNOT_GAP_S, side="left"))
+            if last < len(ahead.times) and abs(float(ahead.times[last]) - t_next) <= _ON_GRID_S:
+                last += 1  # a grid row at t_next (a tick's time is one, to rounding)
+        rows = [a[first:last] for a in ahead.rows]
+        if last > first and abs(float(rows[0][-1]) - t_next) <= _ON_GRID_S:
+            rows[0] = rows[0].copy()
+            rows[0][-1] = t_next  # the arm's time is the World's, as with a tick's own batch
+            self._append(*rows)
+            return
+        if last > first:  # the grid rows before an off-grid t_next, then that one computed on its own
+            self._append(*rows)
+        self._run_cartesian(chain, self._step_times(t_next, chain))
+
+    def _cartesian_batch(self, chain: list[LinearMotion], times: np.ndarray, key) -> _PathAhead | None:
+        """The rows of _run_cartesian for `times` (from now), or None if the batch has a fault."""
+        rows = self._cartesian_rows(chain, times)
+        if self._cartesian_fault(times, rows[1], rows[2], rows[5]) is not None:
+            return None
+        return _PathAhead(key, times, rows[:5])
 
     def _next_span(self, t_limit: float):
         """(end time, kind, motions) of the next stretch the arm runs in one way: idle, one joint motion, lines."""
@@ -887,8 +948,9 @@ class ArmSim:
         self._history.append(times, q, qd, qdd, qdd_left)
         self._t, self._q, self._qd, self._qdd = float(times[-1]), q[-1].copy(), qd[-1].copy(), qdd[-1].copy()
 
-    def _run_cartesian(self, chain: list[LinearMotion], times: np.ndarray) -> None:
-        """Lines: IK along the superposed path, q̇ = J⁻¹ξ, q̈ = J⁻¹(ξ̇ − J̇q̇); a fault halts at the last good step."""
+    def _cartesian_rows(self, chain: list[LinearMotion], times: np.ndarray) -> tuple:
+        """(times, q, q̇, q̈, q̈ just before, reach) of lines at `times` after now: IK along the superposed path,
+        q̇ = J⁻¹ξ, q̈ = J⁻¹(ξ̇ − J̇q̇)."""
         pose, xi, xi_dot = chain_motion(chain, times)  # xi_dot[:, 0] at, xi_dot[:, 1] just before each time
         q, reach = self._track_ik(pose, self._q)
         frames = kin.fk_all(q, self.model)
@@ -898,6 +960,11 @@ class ArmSim:
         _, bias_a, _, bias_alpha = kin.point_motion(frames, qd_safe, np.zeros_like(qd), frames[:, 7, :3, 3])
         bias = np.hstack([bias_a, bias_alpha])
         qdd, qdd_left = _solve(jac, xi_dot[:, 0] - bias), _solve(jac, xi_dot[:, 1] - bias)
+        return times, q, qd, qdd, qdd_left, reach
+
+    def _run_cartesian(self, chain: list[LinearMotion], times: np.ndarray) -> None:
+        """Lines: IK along the superposed path, q̇ = J⁻¹ξ, q̈ = J⁻¹(ξ̇ − J̇q̇); a fault halts at the last good step."""
+        times, q, qd, qdd, qdd_left, reach = self._cartesian_rows(chain, times)
         fault = self._cartesian_fault(times, q, qd, reach)
         if fault is None:
             self._append(times, q, qd, qdd, qdd_left)
