@@ -115,6 +115,8 @@ _PATH_SAMPLES_MAX = 4000
 _BATCH_STEPS = 1000  # grid steps evaluated in one batch
 _AHEAD_S = 0.1  # a Cartesian batch is computed this far ahead at most (ArmSim._run_cartesian_ahead)
 _ON_GRID_S = 1e-9  # a time this close to a grid row is that row's (a tick's time is a grid time, to rounding)
+_JUMP_FACTOR = 1.5  # an IK step larger than this × max speed × Δt is a jump through a singularity
+_TINY = 1e-12
 
 
 @dataclass
@@ -125,10 +127,6 @@ class _PathAhead:
     key: tuple
     times: np.ndarray
     rows: tuple
-
-
-_JUMP_FACTOR = 1.5  # an IK step larger than this × max speed × Δt is a jump through a singularity
-_TINY = 1e-12
 
 
 _ASCII = {
@@ -521,6 +519,7 @@ class ArmSim:
         at the sum, and every line that has started keeps its place in the sum, so the path cannot jump back.
         """
         self.last_stop_reason = reason
+        self._path_ahead = None
         t = self._t
         started = [m for m in self._motions if m.profile.t0_s <= t + _TINY]
         running = [m for m in started if m.profile.t_end_s > t + _TINY]
@@ -573,7 +572,7 @@ class ArmSim:
 
     def halt(self) -> None:
         """Immediate stop (motors off): the velocity goes to zero at once, the queue is dropped."""
-        self._motions, self._stopping = [], False
+        self._motions, self._stopping, self._path_ahead = [], False, None
         self._qd, self._qdd = np.zeros(6), np.zeros(6)
         self._history.append(np.array([self._t]), self._q[None], self._qd[None], self._qdd[None])
         self._cmd_q, self._cmd_pose = self._q.copy(), kin.fk(self._q, self.model)
@@ -827,6 +826,7 @@ class ArmSim:
         t_take, t_start = self._schedule(motion, profile)
         motion.profile, motion.t_take_s = profile.shifted(t_start), t_take
         self._motions.append(motion)
+        self._path_ahead = None  # the plan changed (the key would say so too: this also frees the rows)
 
     def _schedule(self, motion, profile: Profile) -> tuple[float, float]:
         """(issued, start) times. The statement is issued when the previous one returns: a CP motion's "as

@@ -334,11 +334,8 @@ class RealtimeRunner:
         self.clock = clock if clock is not None else session.link.transport.now
         self._sleep = sleep
         self.lock = threading.Lock()  # the supervisor and the robot link: the control thread and the operator
-        self._latest = (
-            session.q,
-            session.sample_t_s,
-            session.q_law,
-        )  # (attitude, its arrival, the law's): one reference
+        # (attitude, its sample's arrival time, the law's attitude with the lead): one reference, replaced whole
+        self._latest = (session.q, session.sample_t_s, session.q_law)
         self._stopping = threading.Event()
         self._threads: list[threading.Thread] = []
         self.failures: list[BaseException] = []
