@@ -16,7 +16,7 @@ virtual C3 lock-step; default TeleopConfig, its lead 30 ms unless --lead-ms; the
 
     .venv/bin/python bench/teleop_lag.py [--mode seed|continuous] [--no-broad] [--trials 02,07] [--seconds S] [--tseg-ms MS]
         [--lead-ms MS] [--data DIR]
-    # about 1 s for the step, 40-60 s per BROAD trial
+    # about 1 s for the step, 20-75 s per BROAD trial
 """
 
 from __future__ import annotations
